@@ -1,0 +1,67 @@
+//! The libtorch side of coseg: the runtime every network shares (thread budget, device) and,
+//! as the prior and co-segmentation networks arrive, the PointNet++ building blocks.
+//!
+//! ```
+//! let runtime = coseg_nn::Runtime::cpu(1);
+//! let report = runtime.self_check()?;
+//! assert_eq!(report.threads, 1);
+//! # Ok::<(), coseg_nn::NnError>(())
+//! ```
+
+use tch::{Device, Kind, Tensor};
+
+#[derive(Debug, thiserror::Error)]
+pub enum NnError {
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error("libtorch self-check computed {got}, expected {expected}")]
+    SelfCheck { got: f64, expected: f64 },
+}
+
+/// The libtorch settings of one worker. libtorch's thread pool is process-wide, so a job
+/// with W workers on C cores gives each `max(1, C / W)` threads instead of letting every
+/// worker take all cores.
+#[derive(Debug, Clone, Copy)]
+pub struct Runtime {
+    pub device: Device,
+    pub threads: usize,
+}
+
+/// What `Runtime::self_check` found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RuntimeReport {
+    pub threads: usize,
+    pub mkl: bool,
+    pub openmp: bool,
+}
+
+impl Runtime {
+    /// A CPU runtime with an explicit thread count (at least 1).
+    pub fn cpu(threads: usize) -> Self {
+        let threads = threads.max(1);
+        tch::set_num_threads(threads as i32);
+        tch::set_num_interop_threads(1).ok();
+        Self { device: Device::Cpu, threads }
+    }
+
+    /// Threads per worker when `workers` share this machine's cores.
+    pub fn threads_per_worker(workers: usize) -> usize {
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        (cores / workers.max(1)).max(1)
+    }
+
+    /// Runs a tiny computation through libtorch to prove the library loads and computes.
+    pub fn self_check(&self) -> Result<RuntimeReport, NnError> {
+        let a = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).reshape([2, 2]);
+        let got = a.matmul(&a).sum(Kind::Double).f_double_value(&[])?;
+        let expected = 7.0 + 10.0 + 15.0 + 22.0;
+        if (got - expected).abs() > 1e-9 {
+            return Err(NnError::SelfCheck { got, expected });
+        }
+        Ok(RuntimeReport {
+            threads: tch::get_num_threads() as usize,
+            mkl: tch::utils::has_mkl(),
+            openmp: tch::utils::has_openmp(),
+        })
+    }
+}

@@ -1,0 +1,399 @@
+//! A dataset is a folder (on any store) of Parquet parts plus `_manifest.json`:
+//!
+//! ```text
+//! OUT/_manifest.json                                 written last: what is committed
+//! OUT/shapes/<category>/part-00000.parquet           ShapeRecord rows
+//! OUT/segmentations/<category>/part-00000.parquet    SegmentationRecord rows
+//! ```
+//!
+//! A writer stages every part under `OUT/_staging/<token>/` and only moves them into place
+//! on `commit`, so an interrupted or failed ingest leaves the previous contents untouched,
+//! and running it again is safe.
+
+use std::collections::BTreeMap;
+
+use bytes::Bytes;
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use serde::{Deserialize, Serialize};
+
+use crate::tables::{segmentations_from_batch, shapes_from_batch};
+use crate::{Location, SegmentationRecord, ShapeRecord, StoreError, segmentations_to_batch, shapes_to_batch};
+
+/// Name of the manifest object at a dataset's root.
+pub const MANIFEST: &str = "_manifest.json";
+const STAGING: &str = "_staging";
+const SHAPES_PER_PART: usize = 128;
+const SEGMENTATIONS_PER_PART: usize = 512;
+
+/// What a dataset holds; the only file a reader trusts for the list of parts.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub version: u32,
+    /// Keyed by the category's folder name (lower case).
+    pub categories: BTreeMap<String, ManifestCategory>,
+    /// Inputs that were skipped (`--on-error skip`), with the reason.
+    #[serde(default)]
+    pub skipped: Vec<SkippedInput>,
+    /// How the data was produced (ingest format, input, points, seed…).
+    #[serde(default)]
+    pub produced_by: serde_json::Value,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ManifestCategory {
+    /// The category as its dataset names it (`chairs`, `Chair`, `Cap`…).
+    pub name: String,
+    pub shapes: usize,
+    pub segmentations: usize,
+    pub points: usize,
+    pub shape_parts: Vec<String>,
+    pub segmentation_parts: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedInput {
+    pub input: String,
+    pub reason: String,
+}
+
+/// The folder name of a category: lower case, anything but `[a-z0-9_-]` replaced by `-`.
+pub(crate) fn category_key(name: &str) -> String {
+    name.to_lowercase()
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '-' })
+        .collect()
+}
+
+fn to_parquet(batch: &arrow::array::RecordBatch, url: &str) -> Result<Bytes, StoreError> {
+    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    let parquet_err = |source| StoreError::Parquet { url: url.to_string(), source };
+    let mut writer = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props)).map_err(parquet_err)?;
+    writer.write(batch).map_err(parquet_err)?;
+    Ok(Bytes::from(writer.into_inner().map_err(parquet_err)?))
+}
+
+fn from_parquet(bytes: Bytes, url: &str) -> Result<Vec<arrow::array::RecordBatch>, StoreError> {
+    let parquet_err = |source| StoreError::Parquet { url: url.to_string(), source };
+    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(parquet_err)?.build().map_err(parquet_err)?;
+    reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|source| StoreError::Arrow { url: url.to_string(), source })
+}
+
+#[derive(Debug, Default)]
+struct CategoryBuffer {
+    name: String,
+    shapes: Vec<ShapeRecord>,
+    segmentations: Vec<SegmentationRecord>,
+    entry: ManifestCategory,
+}
+
+/// Streams records into a dataset: memory holds at most one part per category.
+#[derive(Debug)]
+pub struct DatasetWriter {
+    root: Location,
+    staging: String,
+    categories: BTreeMap<String, CategoryBuffer>,
+    committed: bool,
+}
+
+impl DatasetWriter {
+    /// Starts a write into `root`. Staging left by an earlier, interrupted write is removed:
+    /// one writer per dataset at a time.
+    pub fn create(root: &Location) -> Result<Self, StoreError> {
+        root.delete_all(STAGING)?;
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let staging = format!("{STAGING}/{}-{nanos}", std::process::id());
+        Ok(Self { root: root.clone(), staging, categories: BTreeMap::new(), committed: false })
+    }
+
+    fn buffer(&mut self, category: &str) -> (String, &mut CategoryBuffer) {
+        let key = category_key(category);
+        let buffer = self.categories.entry(key.clone()).or_insert_with(|| CategoryBuffer {
+            name: category.to_string(),
+            ..Default::default()
+        });
+        (key, buffer)
+    }
+
+    pub fn add_shape(&mut self, shape: ShapeRecord) -> Result<(), StoreError> {
+        let (key, buffer) = self.buffer(&shape.category);
+        buffer.entry.points = buffer.entry.points.max(shape.points.len());
+        buffer.shapes.push(shape);
+        if buffer.shapes.len() >= SHAPES_PER_PART {
+            self.flush_shapes(&key)?;
+        }
+        Ok(())
+    }
+
+    pub fn add_segmentation(&mut self, segmentation: SegmentationRecord) -> Result<(), StoreError> {
+        let (key, buffer) = self.buffer(&segmentation.category);
+        buffer.segmentations.push(segmentation);
+        if buffer.segmentations.len() >= SEGMENTATIONS_PER_PART {
+            self.flush_segmentations(&key)?;
+        }
+        Ok(())
+    }
+
+    fn flush_shapes(&mut self, key: &str) -> Result<(), StoreError> {
+        let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
+        if buffer.shapes.is_empty() {
+            return Ok(());
+        }
+        let rel = format!("shapes/{key}/part-{:05}.parquet", buffer.entry.shape_parts.len());
+        let staged = self.root.child(&self.staging);
+        let bytes = to_parquet(&shapes_to_batch(&buffer.shapes)?, &staged.child(&rel).url().to_string())?;
+        staged.put(&rel, bytes)?;
+        buffer.entry.shapes += buffer.shapes.len();
+        buffer.entry.shape_parts.push(rel);
+        buffer.shapes.clear();
+        Ok(())
+    }
+
+    fn flush_segmentations(&mut self, key: &str) -> Result<(), StoreError> {
+        let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
+        if buffer.segmentations.is_empty() {
+            return Ok(());
+        }
+        let rel = format!("segmentations/{key}/part-{:05}.parquet", buffer.entry.segmentation_parts.len());
+        let staged = self.root.child(&self.staging);
+        let bytes = to_parquet(&segmentations_to_batch(&buffer.segmentations)?, &staged.child(&rel).url().to_string())?;
+        staged.put(&rel, bytes)?;
+        buffer.entry.segmentations += buffer.segmentations.len();
+        buffer.entry.segmentation_parts.push(rel);
+        buffer.segmentations.clear();
+        Ok(())
+    }
+
+    /// Moves every staged part into place and writes the manifest last. Categories written
+    /// here replace the same categories of an earlier dataset at this location; other
+    /// categories are kept.
+    pub fn commit(mut self, mut manifest: Manifest) -> Result<Manifest, StoreError> {
+        let keys: Vec<String> = self.categories.keys().cloned().collect();
+        for key in &keys {
+            self.flush_shapes(key)?;
+            self.flush_segmentations(key)?;
+        }
+        let mut merged = match self.root.get(MANIFEST)? {
+            Some(bytes) => serde_json::from_slice::<Manifest>(&bytes)
+                .map_err(|source| StoreError::Manifest { url: self.root.child(MANIFEST).url().to_string(), source })?,
+            None => Manifest::default(),
+        };
+        for (key, buffer) in &self.categories {
+            self.root.delete_all(&format!("shapes/{key}"))?;
+            self.root.delete_all(&format!("segmentations/{key}"))?;
+            for rel in buffer.entry.shape_parts.iter().chain(&buffer.entry.segmentation_parts) {
+                self.root.rename(&format!("{}/{rel}", self.staging), rel)?;
+            }
+            let mut entry = buffer.entry.clone();
+            entry.name = buffer.name.clone();
+            merged.categories.insert(key.clone(), entry);
+        }
+        merged.format = "coseg-dataset".into();
+        merged.version = 1;
+        merged.skipped = std::mem::take(&mut manifest.skipped);
+        merged.produced_by = std::mem::take(&mut manifest.produced_by);
+        let json = serde_json::to_vec_pretty(&merged)
+            .map_err(|source| StoreError::Manifest { url: self.root.url().to_string(), source })?;
+        self.root.put(MANIFEST, Bytes::from(json))?;
+        self.root.delete_all(&self.staging)?;
+        self.committed = true;
+        Ok(merged)
+    }
+
+    /// Drops everything staged; the location keeps what it had before.
+    pub fn abort(mut self) -> Result<(), StoreError> {
+        self.committed = true;
+        self.root.delete_all(&self.staging)
+    }
+}
+
+impl Drop for DatasetWriter {
+    fn drop(&mut self) {
+        if !self.committed {
+            // Best effort: a failed ingest must not leave staged parts behind.
+            let _ = self.root.delete_all(&self.staging);
+        }
+    }
+}
+
+/// A committed dataset, read through its manifest.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    root: Location,
+    manifest: Manifest,
+}
+
+impl Dataset {
+    pub fn open(root: &Location) -> Result<Self, StoreError> {
+        let url = root.child(MANIFEST).url().to_string();
+        let bytes = root
+            .get(MANIFEST)?
+            .ok_or_else(|| StoreError::NotADataset { url: root.url().to_string(), file: MANIFEST.into() })?;
+        let manifest = serde_json::from_slice(&bytes).map_err(|source| StoreError::Manifest { url, source })?;
+        Ok(Self { root: root.clone(), manifest })
+    }
+
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    pub fn location(&self) -> &Location {
+        &self.root
+    }
+
+    /// Category names as their datasets spell them.
+    pub fn categories(&self) -> Vec<String> {
+        self.manifest.categories.values().map(|c| c.name.clone()).collect()
+    }
+
+    /// Finds a category by name, case-insensitively.
+    pub fn category(&self, name: &str) -> Result<&ManifestCategory, StoreError> {
+        let key = category_key(name);
+        self.manifest.categories.get(&key).ok_or_else(|| StoreError::UnknownCategory {
+            url: self.root.url().to_string(),
+            category: name.to_string(),
+            available: self.categories().join(", "),
+        })
+    }
+
+    fn read_parts<T>(
+        &self,
+        parts: &[String],
+        decode: fn(&arrow::array::RecordBatch, &str) -> Result<Vec<T>, StoreError>,
+        mut each: impl FnMut(Vec<T>) -> Result<(), StoreError>,
+    ) -> Result<(), StoreError> {
+        for rel in parts {
+            let url = self.root.child(rel).url().to_string();
+            let bytes = self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
+            for batch in from_parquet(bytes, &url)? {
+                each(decode(&batch, &url)?)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Calls `each` with the shapes of a category, one part at a time (memory stays flat).
+    pub fn for_each_shapes(
+        &self,
+        category: &str,
+        each: impl FnMut(Vec<ShapeRecord>) -> Result<(), StoreError>,
+    ) -> Result<(), StoreError> {
+        let parts = self.category(category)?.shape_parts.clone();
+        self.read_parts(&parts, shapes_from_batch, each)
+    }
+
+    pub fn read_shapes(&self, category: &str) -> Result<Vec<ShapeRecord>, StoreError> {
+        let mut all = Vec::new();
+        self.for_each_shapes(category, |rows| {
+            all.extend(rows);
+            Ok(())
+        })?;
+        Ok(all)
+    }
+
+    pub fn read_segmentations(&self, category: &str) -> Result<Vec<SegmentationRecord>, StoreError> {
+        let parts = self.category(category)?.segmentation_parts.clone();
+        let mut all = Vec::new();
+        self.read_parts(&parts, segmentations_from_batch, |rows| {
+            all.extend(rows);
+            Ok(())
+        })?;
+        Ok(all)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SegmentationKind;
+
+    fn seg(category: &str, id: &str) -> SegmentationRecord {
+        SegmentationRecord {
+            category: category.into(),
+            shape_id: id.into(),
+            segmentation_id: "gt".into(),
+            kind: SegmentationKind::GroundTruth,
+            point_labels: vec![1, 2],
+            element_labels: Some(vec![1, 2]),
+            label_names: Some(vec!["back".into(), "seat".into()]),
+            provenance: None,
+        }
+    }
+
+    #[test]
+    fn round_trip_many_parts_on_local_disk() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = Location::parse(dir.path().to_str().unwrap()).unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        for i in 0..300 {
+            let mut shape = ShapeRecord::example("Chair", &format!("{i:03}"));
+            shape.normals = (i % 2 == 0).then(|| vec![[1.0, 0.0, 0.0]; 2]);
+            w.add_shape(shape).unwrap();
+            w.add_segmentation(seg("Chair", &format!("{i:03}"))).unwrap();
+        }
+        let manifest = w.commit(Manifest::default()).unwrap();
+        assert_eq!(manifest.categories["chair"].shape_parts.len(), 3);
+        let ds = Dataset::open(&root).unwrap();
+        let shapes = ds.read_shapes("chair").unwrap();
+        assert_eq!(shapes.len(), 300);
+        assert_eq!(shapes[7].shape_id, "007");
+        assert_eq!(shapes[7].normals, None);
+        assert_eq!(shapes[8].normals, Some(vec![[1.0, 0.0, 0.0]; 2]));
+        assert_eq!(shapes[299], {
+            let mut s = ShapeRecord::example("Chair", "299");
+            s.normals = None;
+            s
+        });
+        assert_eq!(ds.read_segmentations("Chair").unwrap()[5], seg("Chair", "005"));
+        assert!(root.list(STAGING).unwrap().is_empty());
+    }
+
+    #[test]
+    fn aborted_write_leaves_previous_dataset() {
+        let root = Location::parse("memory://abort-test/out").unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        w.add_shape(ShapeRecord::example("lamp", "a")).unwrap();
+        w.commit(Manifest::default()).unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        for i in 0..200 {
+            w.add_shape(ShapeRecord::example("lamp", &format!("b{i}"))).unwrap();
+        }
+        drop(w); // an error path: never committed
+        let ds = Dataset::open(&root).unwrap();
+        assert_eq!(ds.read_shapes("lamp").unwrap().len(), 1);
+        assert!(root.list(STAGING).unwrap().is_empty());
+    }
+
+    #[test]
+    fn other_categories_survive_a_second_ingest() {
+        let root = Location::parse("memory://merge-test/out").unwrap();
+        for cat in ["chair", "table"] {
+            let mut w = DatasetWriter::create(&root).unwrap();
+            w.add_shape(ShapeRecord::example(cat, "x")).unwrap();
+            w.commit(Manifest::default()).unwrap();
+        }
+        let ds = Dataset::open(&root).unwrap();
+        assert_eq!(ds.categories(), vec!["chair".to_string(), "table".to_string()]);
+        assert!(matches!(ds.category("sofa"), Err(StoreError::UnknownCategory { .. })));
+    }
+
+    #[test]
+    fn missing_dataset_and_corrupt_part_are_clear_errors() {
+        let root = Location::parse("memory://corrupt-test/out").unwrap();
+        assert!(matches!(Dataset::open(&root), Err(StoreError::NotADataset { .. })));
+        let mut w = DatasetWriter::create(&root).unwrap();
+        w.add_shape(ShapeRecord::example("chair", "x")).unwrap();
+        w.commit(Manifest::default()).unwrap();
+        root.put("shapes/chair/part-00000.parquet", Bytes::from_static(b"not parquet")).unwrap();
+        let err = Dataset::open(&root).unwrap().read_shapes("chair").unwrap_err();
+        assert!(err.to_string().contains("part-00000.parquet"), "{err}");
+    }
+}
