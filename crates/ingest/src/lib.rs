@@ -1,1 +1,207 @@
-//! placeholder
+//! Ingest: reads shape collections in their own layouts (COSEG, Labeled PSB, PSB, ShapeNet
+//! part, ComplementMe, per-component meshes, plain mesh folders), samples every shape to a
+//! fixed number of points and writes the shapes and segmentations tables.
+//!
+//! ```
+//! use coseg_ingest::{ingest, Format, IngestOptions};
+//! use coseg_store::{Dataset, Location};
+//!
+//! // A COSEG-layout set with one tetrahedron whose four faces carry labels 1,1,2,2.
+//! let dir = tempfile::tempdir()?;
+//! let set = dir.path().join("tetra");
+//! coseg_ingest::formats::off::write_off(
+//!     &set.join("shapes/1.off"),
+//!     &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+//!     &[vec![0, 2, 1], vec![0, 1, 3], vec![0, 3, 2], vec![1, 2, 3]],
+//! )?;
+//! coseg_ingest::formats::seg::write_seg(&set.join("gt/1.seg"), &[1, 1, 2, 2])?;
+//!
+//! let out = Location::parse("memory://ingest-doc/out")?;
+//! let options = IngestOptions { points: 256, ..IngestOptions::default() };
+//! let summary = ingest(Format::Coseg, &set, &out, &options, &mut |_| {})?;
+//! assert_eq!((summary.shapes, summary.points), (1, 256));
+//!
+//! let segmentations = Dataset::open(&out)?.read_segmentations("tetra")?;
+//! assert!(segmentations[0].point_labels.iter().all(|&l| l == 1 || l == 2));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+pub mod collections;
+mod error;
+pub mod formats;
+mod text;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use coseg_geometry::{derive_seed, sample_shape};
+use coseg_store::{DatasetWriter, Location, Manifest, SegmentationRecord, ShapeRecord, SkippedInput};
+use rayon::prelude::*;
+
+pub use collections::{ElementSegmentation, Format, LoadedShape, SourceShape, discover, psb_category};
+pub use error::IngestError;
+
+/// What to do with an input that cannot be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnError {
+    /// Stop at the first bad input; the output location keeps what it had.
+    #[default]
+    Fail,
+    /// Record the input and the reason in the manifest and go on.
+    Skip,
+}
+
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    /// Points per shape (default 2048).
+    pub points: usize,
+    /// Seed of the sampling; each shape's own seed derives from it and the shape's name.
+    pub seed: u64,
+    pub on_error: OnError,
+    /// Only these categories (matched case-insensitively); all when empty.
+    pub categories: Vec<String>,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        Self { points: 2048, seed: 0, on_error: OnError::Fail, categories: Vec::new() }
+    }
+}
+
+/// Progress of an ingest, for a progress bar.
+#[derive(Debug, Clone)]
+pub enum IngestProgress {
+    /// The number of shapes that will be read.
+    Found(usize),
+    /// One shape done (`ok = false`: skipped).
+    Shape { shape_id: String, ok: bool },
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct IngestSummary {
+    pub shapes: usize,
+    /// Points per shape.
+    pub points: usize,
+    pub segmentations: usize,
+    /// Shapes per category.
+    pub categories: BTreeMap<String, usize>,
+    pub skipped: Vec<SkippedInput>,
+}
+
+/// Shapes processed together: enough to keep both cores busy, few enough that memory
+/// stays flat however large the collection is.
+const CHUNK: usize = 32;
+
+/// Reads one collection into a dataset at `out` (see `coseg_store::Dataset`).
+pub fn ingest(
+    format: Format,
+    input: &Path,
+    out: &Location,
+    options: &IngestOptions,
+    progress: &mut dyn FnMut(IngestProgress),
+) -> Result<IngestSummary, IngestError> {
+    let mut sources = discover(format, input)?;
+    if !options.categories.is_empty() {
+        let available: Vec<String> = {
+            let mut c: Vec<String> = sources.iter().map(|s| s.category.clone()).collect();
+            c.dedup();
+            c
+        };
+        sources.retain(|s| options.categories.iter().any(|c| c.eq_ignore_ascii_case(&s.category)));
+        if sources.is_empty() {
+            return Err(IngestError::layout(
+                input,
+                format!("no shapes of {} here (categories found: {})", options.categories.join(", "), available.join(", ")),
+            ));
+        }
+    }
+    if sources.is_empty() {
+        return Err(IngestError::layout(input, format!("no {} shapes found", format.name())));
+    }
+    progress(IngestProgress::Found(sources.len()));
+    let mut writer = DatasetWriter::create(out)?;
+    let mut summary = IngestSummary { points: options.points, ..Default::default() };
+    for chunk in sources.chunks(CHUNK) {
+        let results: Vec<Result<(ShapeRecord, Vec<SegmentationRecord>), IngestError>> =
+            chunk.par_iter().map(|source| sample_source(source, options)).collect();
+        for (source, result) in chunk.iter().zip(results) {
+            match result {
+                Ok((shape, segmentations)) => {
+                    *summary.categories.entry(shape.category.clone()).or_default() += 1;
+                    summary.shapes += 1;
+                    summary.segmentations += segmentations.len();
+                    writer.add_shape(shape)?;
+                    for s in segmentations {
+                        writer.add_segmentation(s)?;
+                    }
+                    progress(IngestProgress::Shape { shape_id: source.shape_id.clone(), ok: true });
+                }
+                Err(e) if options.on_error == OnError::Skip => {
+                    tracing::warn!("skipping {}: {e}", source.uri);
+                    summary.skipped.push(SkippedInput { input: source.uri.clone(), reason: e.to_string() });
+                    progress(IngestProgress::Shape { shape_id: source.shape_id.clone(), ok: false });
+                }
+                Err(e) => {
+                    writer.abort()?;
+                    return Err(e);
+                }
+            }
+        }
+    }
+    if summary.shapes == 0 {
+        writer.abort()?;
+        return Err(IngestError::layout(input, format!("every one of the {} shapes was skipped", summary.skipped.len())));
+    }
+    let manifest = Manifest {
+        skipped: summary.skipped.clone(),
+        produced_by: serde_json::json!({
+            "stage": "ingest",
+            "format": format.name(),
+            "input": input.display().to_string(),
+            "points": options.points,
+            "seed": options.seed,
+        }),
+        ..Default::default()
+    };
+    writer.commit(manifest)?;
+    Ok(summary)
+}
+
+/// Loads one shape, samples it and maps its per-element labels to the sampled points.
+pub fn sample_source(
+    source: &SourceShape,
+    options: &IngestOptions,
+) -> Result<(ShapeRecord, Vec<SegmentationRecord>), IngestError> {
+    let loaded = source.load(options.points)?;
+    let seed = derive_seed(options.seed, &format!("{}/{}", source.category, source.shape_id));
+    let sampled = sample_shape(&loaded.shape, options.points, seed)
+        .map_err(|e| IngestError::geometry(Path::new(&source.uri), e))?;
+    let shape = ShapeRecord {
+        category: source.category.clone(),
+        shape_id: source.shape_id.clone(),
+        source_uri: source.uri.clone(),
+        source_element: sampled.source_element.as_str().to_string(),
+        element_count: loaded.shape.element_count() as u32,
+        points: sampled.points,
+        normals: sampled.normals,
+        source_index: sampled.source_index,
+        center: sampled.normalization.center,
+        scale: sampled.normalization.scale,
+        sampling: format!("area+fps n={} seed={}", options.points, options.seed),
+    };
+    let segmentations = loaded
+        .segmentations
+        .into_iter()
+        .map(|s| SegmentationRecord {
+            category: source.category.clone(),
+            shape_id: source.shape_id.clone(),
+            segmentation_id: s.id,
+            kind: s.kind,
+            point_labels: shape.source_index.iter().map(|&i| s.labels[i as usize]).collect(),
+            element_labels: Some(s.labels),
+            label_names: s.names,
+            provenance: None,
+        })
+        .collect();
+    Ok((shape, segmentations))
+}

@@ -40,7 +40,7 @@ impl Runtime {
     pub fn cpu(threads: usize) -> Self {
         let threads = threads.max(1);
         tch::set_num_threads(threads as i32);
-        tch::set_num_interop_threads(1).ok();
+        tch::set_num_interop_threads(1);
         Self { device: Device::Cpu, threads }
     }
 
@@ -63,5 +63,16 @@ impl Runtime {
             mkl: tch::utils::has_mkl(),
             openmp: tch::utils::has_openmp(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn libtorch_computes_with_the_requested_threads() {
+        let report = Runtime::cpu(2).self_check().unwrap();
+        assert_eq!(report.threads, 2);
     }
 }

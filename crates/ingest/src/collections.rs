@@ -1,0 +1,444 @@
+//! The shape collections coseg ingests: where each one keeps its shapes and labels, how
+//! it names its categories, and how one shape of it is loaded.
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use coseg_geometry::{Shape, TriangleMesh, oversampling_count};
+use coseg_store::SegmentationKind;
+
+use crate::IngestError;
+use crate::formats::complementme::{self, ComplementMe};
+use crate::formats::{self, extension, labels_txt, points, seg};
+
+/// The collection layouts `coseg ingest --format` accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `shapes/<id>.off` + `gt/<id>.seg` (one label per face).
+    Coseg,
+    /// `<Category>/<id>.off` + `<id>_labels.txt`.
+    LabeledPsb,
+    /// `off/<id>.off` + `seg/<id>/<id>_<k>.seg`: several human segmentations per mesh.
+    Psb,
+    /// ShapeNet part v0 or v0_normal, found through `synsetoffset2category.txt`.
+    ShapenetPart,
+    /// ComplementMe component arrays per synset.
+    ComplementMe,
+    /// A folder per shape holding one mesh per component.
+    Components,
+    /// A folder of unlabeled meshes (category = folder name).
+    Meshes,
+}
+
+impl Format {
+    pub const ALL: [Format; 7] = [
+        Format::Coseg,
+        Format::LabeledPsb,
+        Format::Psb,
+        Format::ShapenetPart,
+        Format::ComplementMe,
+        Format::Components,
+        Format::Meshes,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Coseg => "coseg",
+            Format::LabeledPsb => "labeled-psb",
+            Format::Psb => "psb",
+            Format::ShapenetPart => "shapenet-part",
+            Format::ComplementMe => "complementme",
+            Format::Components => "components",
+            Format::Meshes => "meshes",
+        }
+    }
+
+    pub fn parse(text: &str) -> Option<Format> {
+        Format::ALL.into_iter().find(|f| f.name().eq_ignore_ascii_case(text))
+    }
+}
+
+/// The Princeton Segmentation Benchmark's categories, 20 consecutive model ids each from 1.
+pub const PSB_CATEGORIES: [&str; 20] = [
+    "Human", "Cup", "Glasses", "Airplane", "Ant", "Chair", "Octopus", "Table", "Teddy", "Hand", "Plier", "Fish",
+    "Bird", "Spring", "Armadillo", "Bust", "Mech", "Bearing", "Vase", "FourLeg",
+];
+
+/// The PSB category of a model id (1–20 Human, 21–40 Cup, …, 381–400 FourLeg).
+pub fn psb_category(id: u32) -> Option<&'static str> {
+    let index = id.checked_sub(1)? / 20;
+    PSB_CATEGORIES.get(index as usize).copied()
+}
+
+/// A segmentation as a source gives it: one label per element (face or point).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ElementSegmentation {
+    pub id: String,
+    pub kind: SegmentationKind,
+    pub labels: Vec<i32>,
+    pub names: Option<Vec<String>>,
+}
+
+/// A shape read from its files, not yet sampled.
+#[derive(Debug, Clone)]
+pub struct LoadedShape {
+    pub shape: Shape,
+    pub segmentations: Vec<ElementSegmentation>,
+}
+
+#[derive(Debug, Clone)]
+enum LabelFile {
+    Seg { file: PathBuf, id: String, kind: SegmentationKind },
+    LabelsTxt { file: PathBuf },
+}
+
+#[derive(Debug, Clone)]
+enum Loader {
+    Mesh { file: PathBuf, labels: Vec<LabelFile> },
+    ShapenetV0 { pts: PathBuf, seg: Option<PathBuf> },
+    ShapenetNormal { txt: PathBuf },
+    ComplementMe { data: Arc<ComplementMe>, md5: String },
+    Components { files: Vec<PathBuf> },
+    /// Found, but unusable; loading reports why (so `--on-error skip` can go on).
+    Invalid { path: PathBuf, reason: String },
+}
+
+/// One shape of a collection, found but not yet read.
+#[derive(Debug, Clone)]
+pub struct SourceShape {
+    pub category: String,
+    pub shape_id: String,
+    /// The shape's main file.
+    pub uri: String,
+    loader: Loader,
+}
+
+fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| IngestError::io(dir, e))?
+        .map(|e| e.map(|e| e.path()).map_err(|err| IngestError::io(dir, err)))
+        .collect::<Result<_, _>>()?;
+    entries.sort();
+    Ok(entries)
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem().and_then(|s| s.to_str()).unwrap_or("").to_string()
+}
+
+fn folder_name(path: &Path) -> String {
+    let absolute = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
+    absolute.file_name().and_then(|s| s.to_str()).unwrap_or("shapes").to_string()
+}
+
+/// Numeric ids sort as numbers (2 before 10), others as text.
+fn id_order(a: &SourceShape, b: &SourceShape) -> std::cmp::Ordering {
+    let key = |s: &SourceShape| (s.category.to_lowercase(), s.shape_id.parse::<u64>().ok(), s.shape_id.clone());
+    key(a).cmp(&key(b))
+}
+
+/// Finds every shape of a collection. Cheap: lists folders, reads no shape.
+pub fn discover(format: Format, input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    if !input.is_dir() {
+        return Err(IngestError::layout(input, "not a folder"));
+    }
+    let mut shapes = match format {
+        Format::Coseg => discover_coseg(input)?,
+        Format::LabeledPsb => discover_labeled_psb(input)?,
+        Format::Psb => discover_psb(input)?,
+        Format::ShapenetPart => discover_shapenet(input)?,
+        Format::ComplementMe => discover_complementme(input)?,
+        Format::Components => discover_components(input)?,
+        Format::Meshes => discover_meshes(input)?,
+    };
+    shapes.sort_by(id_order);
+    Ok(shapes)
+}
+
+fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let sets: Vec<PathBuf> = if input.join("shapes").is_dir() {
+        vec![input.to_path_buf()]
+    } else {
+        list_dir(input)?.into_iter().filter(|d| d.join("shapes").is_dir()).collect()
+    };
+    if sets.is_empty() {
+        return Err(IngestError::layout(input, "no COSEG set here (expected shapes/ and gt/, or folders holding them)"));
+    }
+    let mut out = Vec::new();
+    for set in sets {
+        let category = folder_name(&set);
+        for file in list_dir(&set.join("shapes"))? {
+            if !formats::is_shape_file(&file) {
+                continue;
+            }
+            let id = stem(&file);
+            let gt = set.join("gt").join(format!("{id}.seg"));
+            let loader = if gt.is_file() {
+                Loader::Mesh {
+                    file: file.clone(),
+                    labels: vec![LabelFile::Seg { file: gt, id: "gt".into(), kind: SegmentationKind::GroundTruth }],
+                }
+            } else {
+                Loader::Invalid { path: gt, reason: "ground-truth file is missing".into() }
+            };
+            out.push(SourceShape { category: category.clone(), shape_id: id, uri: file.display().to_string(), loader });
+        }
+    }
+    Ok(out)
+}
+
+fn discover_labeled_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let has_off = |d: &Path| list_dir(d).map(|e| e.iter().any(|f| extension(f) == "off")).unwrap_or(false);
+    let dirs: Vec<PathBuf> = if has_off(input) {
+        vec![input.to_path_buf()]
+    } else {
+        list_dir(input)?.into_iter().filter(|d| d.is_dir() && has_off(d)).collect()
+    };
+    if dirs.is_empty() {
+        return Err(IngestError::layout(input, "no Labeled PSB category here (expected <id>.off and <id>_labels.txt)"));
+    }
+    let mut out = Vec::new();
+    for dir in dirs {
+        let category = folder_name(&dir);
+        for file in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "off") {
+            let id = stem(&file);
+            let labels = dir.join(format!("{id}_labels.txt"));
+            let loader = if labels.is_file() {
+                Loader::Mesh { file: file.clone(), labels: vec![LabelFile::LabelsTxt { file: labels }] }
+            } else {
+                Loader::Invalid { path: labels, reason: "labels file is missing".into() }
+            };
+            out.push(SourceShape { category: category.clone(), shape_id: id, uri: file.display().to_string(), loader });
+        }
+    }
+    Ok(out)
+}
+
+fn discover_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let off_dir = input.join("off");
+    if !off_dir.is_dir() {
+        return Err(IngestError::layout(input, "no PSB collection here (expected off/ and seg/)"));
+    }
+    let mut out = Vec::new();
+    for file in list_dir(&off_dir)?.into_iter().filter(|f| extension(f) == "off") {
+        let id = stem(&file);
+        let category = id.parse::<u32>().ok().and_then(psb_category);
+        let seg_dir = input.join("seg").join(&id);
+        let loader = match category {
+            None => Loader::Invalid { path: file.clone(), reason: format!("'{id}' is not a PSB model id (1–400)") },
+            Some(_) if !seg_dir.is_dir() => Loader::Invalid { path: seg_dir.clone(), reason: "no segmentations".into() },
+            Some(_) => {
+                let mut segs: Vec<(u64, PathBuf)> = list_dir(&seg_dir)?
+                    .into_iter()
+                    .filter(|f| extension(f) == "seg")
+                    .map(|f| {
+                        let k = stem(&f).rsplit('_').next().and_then(|k| k.parse().ok()).unwrap_or(u64::MAX);
+                        (k, f)
+                    })
+                    .collect();
+                segs.sort();
+                let labels = segs
+                    .into_iter()
+                    .map(|(k, file)| LabelFile::Seg { file, id: format!("human-{k}"), kind: SegmentationKind::Human })
+                    .collect();
+                Loader::Mesh { file: file.clone(), labels }
+            }
+        };
+        out.push(SourceShape {
+            category: category.unwrap_or("unknown").to_string(),
+            shape_id: id,
+            uri: file.display().to_string(),
+            loader,
+        });
+    }
+    Ok(out)
+}
+
+/// `synsetoffset2category.txt`: `Name<TAB>synset` per line.
+pub fn read_synset_names(file: &Path) -> Result<Vec<(String, String)>, IngestError> {
+    let text = crate::text::read_text(file)?;
+    let mut out = Vec::new();
+    for (line, content) in crate::text::content_lines(&text) {
+        let tokens: Vec<&str> = content.split_whitespace().collect();
+        if tokens.len() != 2 {
+            return Err(IngestError::parse(file, Some(line), "expected 'Category<TAB>synset'"));
+        }
+        out.push((tokens[0].to_string(), tokens[1].to_string()));
+    }
+    Ok(out)
+}
+
+fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let index = input.join("synsetoffset2category.txt");
+    if !index.is_file() {
+        return Err(IngestError::layout(input, "no ShapeNet part collection here (no synsetoffset2category.txt)"));
+    }
+    let mut out = Vec::new();
+    for (name, synset) in read_synset_names(&index)? {
+        let dir = input.join(&synset);
+        if !dir.is_dir() {
+            continue; // The index lists all 16 categories; a copy may hold only some.
+        }
+        if dir.join("points").is_dir() {
+            for pts in list_dir(&dir.join("points"))?.into_iter().filter(|f| extension(f) == "pts") {
+                let id = stem(&pts);
+                let seg = dir.join("points_label").join(format!("{id}.seg"));
+                let loader = Loader::ShapenetV0 { pts: pts.clone(), seg: seg.is_file().then_some(seg) };
+                out.push(SourceShape { category: name.clone(), shape_id: id, uri: pts.display().to_string(), loader });
+            }
+        } else {
+            for txt in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "txt") {
+                let loader = Loader::ShapenetNormal { txt: txt.clone() };
+                out.push(SourceShape { category: name.clone(), shape_id: stem(&txt), uri: txt.display().to_string(), loader });
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let is_set = |d: &Path| d.join(complementme::POINT_CLOUDS).is_file();
+    let dirs: Vec<PathBuf> = if is_set(input) {
+        vec![input.to_path_buf()]
+    } else {
+        list_dir(input)?.into_iter().filter(|d| is_set(d)).collect()
+    };
+    if dirs.is_empty() {
+        return Err(IngestError::layout(input, format!("no ComplementMe components here (no {})", complementme::POINT_CLOUDS)));
+    }
+    let mut out = Vec::new();
+    for dir in dirs {
+        let data = Arc::new(ComplementMe::open(&dir)?);
+        let category = folder_name(&dir);
+        for md5 in data.shape_ids() {
+            out.push(SourceShape {
+                category: category.clone(),
+                shape_id: md5.to_string(),
+                uri: format!("{}#{md5}", dir.join(complementme::POINT_CLOUDS).display()),
+                loader: Loader::ComplementMe { data: data.clone(), md5: md5.to_string() },
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn discover_components(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let category = folder_name(input);
+    let mut out = Vec::new();
+    for dir in list_dir(input)?.into_iter().filter(|d| d.is_dir()) {
+        let files: Vec<PathBuf> = list_dir(&dir)?.into_iter().filter(|f| formats::is_shape_file(f)).collect();
+        if files.is_empty() {
+            continue;
+        }
+        out.push(SourceShape {
+            category: category.clone(),
+            shape_id: folder_name(&dir),
+            uri: dir.display().to_string(),
+            loader: Loader::Components { files },
+        });
+    }
+    if out.is_empty() {
+        return Err(IngestError::layout(input, "no component folders here (expected <shape>/<component>.off|obj|ply)"));
+    }
+    Ok(out)
+}
+
+fn discover_meshes(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let mut out = Vec::new();
+    let mut add_folder = |dir: &Path| -> Result<(), IngestError> {
+        let category = folder_name(dir);
+        for file in list_dir(dir)?.into_iter().filter(|f| f.is_file() && formats::is_shape_file(f)) {
+            out.push(SourceShape {
+                category: category.clone(),
+                shape_id: stem(&file),
+                uri: file.display().to_string(),
+                loader: Loader::Mesh { file, labels: Vec::new() },
+            });
+        }
+        Ok(())
+    };
+    add_folder(input)?;
+    for dir in list_dir(input)?.into_iter().filter(|d| d.is_dir()) {
+        add_folder(&dir)?;
+    }
+    if out.is_empty() {
+        return Err(IngestError::layout(input, "no .off, .obj or .ply files here or one folder down"));
+    }
+    Ok(out)
+}
+
+impl SourceShape {
+    /// Reads the shape and its segmentations, checking every label count.
+    pub fn load(&self, points_hint: usize) -> Result<LoadedShape, IngestError> {
+        match &self.loader {
+            Loader::Invalid { path, reason } => Err(IngestError::layout(path, reason.clone())),
+            Loader::Mesh { file, labels } => {
+                let shape = formats::read_shape(file)?;
+                let count = shape.element_count();
+                let what = if matches!(shape, Shape::Mesh(_)) { "faces" } else { "points" };
+                let segmentations = labels
+                    .iter()
+                    .map(|l| match l {
+                        LabelFile::Seg { file, id, kind } => Ok(ElementSegmentation {
+                            id: id.clone(),
+                            kind: *kind,
+                            labels: seg::read_seg(file, count, what)?,
+                            names: None,
+                        }),
+                        LabelFile::LabelsTxt { file } => {
+                            let (labels, names) = labels_txt::read_labels_txt(file, count)?;
+                            Ok(ElementSegmentation { id: "gt".into(), kind: SegmentationKind::GroundTruth, labels, names: Some(names) })
+                        }
+                    })
+                    .collect::<Result<_, IngestError>>()?;
+                Ok(LoadedShape { shape, segmentations })
+            }
+            Loader::ShapenetV0 { pts, seg: seg_file } => {
+                let cloud = points::read_pts(pts)?;
+                let segmentations = match seg_file {
+                    Some(f) => vec![ElementSegmentation {
+                        id: "gt".into(),
+                        kind: SegmentationKind::GroundTruth,
+                        labels: seg::read_seg(f, cloud.points.len(), "points")?,
+                        names: None,
+                    }],
+                    None => Vec::new(),
+                };
+                Ok(LoadedShape { shape: Shape::Cloud(cloud), segmentations })
+            }
+            Loader::ShapenetNormal { txt } => {
+                let (cloud, labels) = points::read_normal_txt(txt)?;
+                Ok(LoadedShape {
+                    shape: Shape::Cloud(cloud),
+                    segmentations: vec![ElementSegmentation { id: "gt".into(), kind: SegmentationKind::GroundTruth, labels, names: None }],
+                })
+            }
+            Loader::ComplementMe { data, md5 } => {
+                let (cloud, labels) = data.shape_cloud(md5, oversampling_count(points_hint))?;
+                Ok(LoadedShape {
+                    shape: Shape::Cloud(cloud),
+                    segmentations: vec![ElementSegmentation { id: "components".into(), kind: SegmentationKind::Component, labels, names: None }],
+                })
+            }
+            Loader::Components { files } => {
+                let mut parts: Vec<TriangleMesh> = Vec::with_capacity(files.len());
+                for file in files {
+                    match formats::read_shape(file)? {
+                        Shape::Mesh(m) => parts.push(m),
+                        Shape::Cloud(_) => return Err(IngestError::parse(file, None, "a component must be a mesh, this is a point cloud")),
+                    }
+                }
+                let (mesh, face_part) = TriangleMesh::merge(&parts);
+                let names = files.iter().map(|f| stem(f)).collect();
+                Ok(LoadedShape {
+                    shape: Shape::Mesh(mesh),
+                    segmentations: vec![ElementSegmentation {
+                        id: "components".into(),
+                        kind: SegmentationKind::Component,
+                        labels: face_part.into_iter().map(|p| p as i32).collect(),
+                        names: Some(names),
+                    }],
+                })
+            }
+        }
+    }
+}

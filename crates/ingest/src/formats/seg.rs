@@ -1,0 +1,59 @@
+//! `.seg` label files: one integer label per line, one line per face (COSEG, PSB) or per
+//! point (ShapeNet part).
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::IngestError;
+use crate::formats::off::write_atomically;
+use crate::text::{content_lines, number, read_text};
+
+/// Reads labels and checks there is exactly one per element (`what` names the elements).
+pub fn read_seg(file: &Path, expected: usize, what: &str) -> Result<Vec<i32>, IngestError> {
+    let text = read_text(file)?;
+    let mut labels = Vec::with_capacity(expected);
+    let mut last = 0;
+    for (line, content) in content_lines(&text) {
+        let mut tokens = content.split_whitespace();
+        let token = tokens.next().unwrap_or("");
+        if tokens.next().is_some() {
+            return Err(IngestError::parse(file, Some(line), "expected one label per line"));
+        }
+        labels.push(number(file, line, token, "an integer label")?);
+        last = line;
+    }
+    if labels.len() != expected {
+        return Err(IngestError::parse(
+            file,
+            Some(last.max(1)),
+            format!("has {} labels but the shape has {expected} {what}", labels.len()),
+        ));
+    }
+    Ok(labels)
+}
+
+pub fn write_seg(file: &Path, labels: &[i32]) -> Result<(), IngestError> {
+    let mut out = String::with_capacity(labels.len() * 3);
+    for l in labels {
+        let _ = writeln!(out, "{l}");
+    }
+    write_atomically(file, out.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn count_mismatch_and_junk_are_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("a.seg");
+        write_seg(&f, &[1, 2, 2]).unwrap();
+        assert_eq!(read_seg(&f, 3, "faces").unwrap(), vec![1, 2, 2]);
+        let err = read_seg(&f, 4, "faces").unwrap_err().to_string();
+        assert!(err.ends_with("a.seg:3: has 3 labels but the shape has 4 faces"), "{err}");
+        std::fs::write(&f, "1\nx\n").unwrap();
+        assert!(read_seg(&f, 2, "faces").unwrap_err().to_string().contains("a.seg:2: expected an integer label"));
+        std::fs::write(&f, [b'1', b'\n', 0xff, b'\n']).unwrap();
+        assert!(read_seg(&f, 2, "faces").unwrap_err().to_string().contains("a.seg:2: not UTF-8"));
+    }
+}
