@@ -203,7 +203,8 @@ impl DatasetWriter {
         let json = serde_json::to_vec_pretty(&merged)
             .map_err(|source| StoreError::Manifest { url: self.root.url().to_string(), source })?;
         self.root.put(MANIFEST, Bytes::from(json))?;
-        self.root.delete_all(&self.staging)?;
+        // One writer per dataset (see `create`), so all of the staging area is ours.
+        self.root.delete_all(STAGING)?;
         self.committed = true;
         Ok(merged)
     }
@@ -211,7 +212,7 @@ impl DatasetWriter {
     /// Drops everything staged; the location keeps what it had before.
     pub fn abort(mut self) -> Result<(), StoreError> {
         self.committed = true;
-        self.root.delete_all(&self.staging)
+        self.root.delete_all(STAGING)
     }
 }
 
@@ -219,7 +220,7 @@ impl Drop for DatasetWriter {
     fn drop(&mut self) {
         if !self.committed {
             // Best effort: a failed ingest must not leave staged parts behind.
-            let _ = self.root.delete_all(&self.staging);
+            let _ = self.root.delete_all(STAGING);
         }
     }
 }
@@ -354,6 +355,7 @@ mod tests {
         });
         assert_eq!(ds.read_segmentations("Chair").unwrap()[5], seg("Chair", "005"));
         assert!(root.list(STAGING).unwrap().is_empty());
+        assert!(!dir.path().join(STAGING).exists(), "empty staging folders are removed");
     }
 
     #[test]

@@ -17,6 +17,9 @@ pub struct Location {
     store: Arc<dyn ObjectStore>,
     prefix: Path,
     url: String,
+    /// The folder behind a local store: object stores have no folders, a disk does, and
+    /// emptied ones are removed so that nothing but data is left behind.
+    local_dir: Option<std::path::PathBuf>,
 }
 
 /// The I/O runtime. coseg's compute is synchronous (rayon, libtorch); object stores are
@@ -60,7 +63,7 @@ impl Location {
             "memory" => {
                 let name = url.host_str().unwrap_or("default").to_string();
                 let prefix = Path::parse(url.path().trim_matches('/')).map_err(|e| bad(e.to_string()))?;
-                Ok(Self { store: memory_store(&name), prefix, url: text.to_string() })
+                Ok(Self { store: memory_store(&name), prefix, url: text.to_string(), local_dir: None })
             }
             "s3" | "s3a" => {
                 let bucket = url.host_str().ok_or_else(|| bad("an s3 URL needs a bucket".into()))?;
@@ -69,7 +72,7 @@ impl Location {
                     .build()
                     .map_err(|source| StoreError::ObjectStore { url: text.to_string(), source })?;
                 let prefix = Path::parse(url.path().trim_matches('/')).map_err(|e| bad(e.to_string()))?;
-                Ok(Self { store: Arc::new(store), prefix, url: text.to_string() })
+                Ok(Self { store: Arc::new(store), prefix, url: text.to_string(), local_dir: None })
             }
             other => Err(bad(format!("unsupported scheme '{other}' (use a path, file://, s3:// or memory://)"))),
         }
@@ -81,7 +84,7 @@ impl Location {
         let absolute = std::fs::canonicalize(path).map_err(|e| bad(e.to_string()))?;
         let store = object_store::local::LocalFileSystem::new_with_prefix(&absolute)
             .map_err(|source| StoreError::ObjectStore { url: text.to_string(), source })?;
-        Ok(Self { store: Arc::new(store), prefix: Path::default(), url: text.to_string() })
+        Ok(Self { store: Arc::new(store), prefix: Path::default(), url: text.to_string(), local_dir: Some(absolute) })
     }
 
     /// The URL this location was parsed from, extended by any `child` calls.
@@ -99,6 +102,7 @@ impl Location {
             store: self.store.clone(),
             prefix,
             url: format!("{}/{}", self.url.trim_end_matches('/'), rel.trim_matches('/')),
+            local_dir: self.local_dir.clone(),
         }
     }
 
@@ -173,6 +177,12 @@ impl Location {
         for key in self.list(rel)? {
             self.delete(&key)?;
         }
+        if let Some(dir) = &self.local_dir {
+            let folder = dir.join(self.key(rel).as_ref());
+            if folder != *dir {
+                remove_empty_folders(&folder);
+            }
+        }
         Ok(())
     }
 
@@ -180,5 +190,17 @@ impl Location {
     pub fn rename(&self, from: &str, to: &str) -> Result<(), StoreError> {
         let (a, b) = (self.key(from), self.key(to));
         runtime()?.block_on(self.store.rename(&a, &b)).map_err(|e| self.os_error(from, e))
+    }
+}
+
+/// Removes `folder` and the folders below it that hold no file (best effort).
+fn remove_empty_folders(folder: &std::path::Path) {
+    if let Ok(entries) = std::fs::read_dir(folder) {
+        for entry in entries.flatten() {
+            if entry.path().is_dir() {
+                remove_empty_folders(&entry.path());
+            }
+        }
+        let _ = std::fs::remove_dir(folder);
     }
 }

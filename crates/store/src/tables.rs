@@ -119,8 +119,12 @@ fn append_points(builder: &mut PointListBuilder, points: &[[f32; 3]]) {
     builder.append(true);
 }
 
-fn batch(columns: Vec<(&str, ArrayRef)>, url: &str) -> Result<RecordBatch, crate::StoreError> {
-    RecordBatch::try_from_iter(columns)
+/// Builds a batch with fixed nullability (the optional columns are exactly the ones listed),
+/// so that every part of a table has the same schema whatever its rows hold.
+fn batch(columns: Vec<(&str, ArrayRef)>, optional: &[&str], url: &str) -> Result<RecordBatch, crate::StoreError> {
+    RecordBatch::try_from_iter_with_nullable(
+        columns.into_iter().map(|(name, array)| (name, array, optional.contains(&name))),
+    )
         .map_err(|source| crate::StoreError::Arrow { url: url.to_string(), source })
 }
 
@@ -172,6 +176,7 @@ pub fn shapes_to_batch(rows: &[ShapeRecord]) -> Result<RecordBatch, crate::Store
             ("scale", Arc::new(scale.finish())),
             ("sampling", Arc::new(sampling.finish())),
         ],
+        &["normals"],
         "shapes",
     )
 }
@@ -222,6 +227,7 @@ pub fn segmentations_to_batch(rows: &[SegmentationRecord]) -> Result<RecordBatch
             ("label_names", Arc::new(label_names.finish())),
             ("provenance", Arc::new(provenance.finish())),
         ],
+        &["element_labels", "label_names", "provenance"],
         "segmentations",
     )
 }

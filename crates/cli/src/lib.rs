@@ -1,0 +1,56 @@
+//! The `coseg` command line: a thin layer of argument parsing, progress bars and summaries
+//! over the library crates.
+
+mod commands;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "coseg", version, about = "Co-segment whole 3D shape repositories (AdaCoSeg at scale)")]
+struct Cli {
+    /// Log filter, e.g. `info`, `debug`, `coseg_ingest=trace` (also COSEG_LOG).
+    #[arg(long, global = true, env = "COSEG_LOG", default_value = "warn")]
+    log: String,
+    /// No progress bars (they are also off when stderr is not a terminal).
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Read a shape collection in its own layout into Parquet tables.
+    Ingest(commands::ingest::IngestArgs),
+    /// Generate part-labelled synthetic collections (built-in demo data).
+    Synth(commands::synth::SynthArgs),
+    /// Check that libtorch loads and computes, and show its settings.
+    Env(commands::env::EnvArgs),
+}
+
+/// Parses the command line, runs the command, and turns errors into a message and exit code 1.
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let progress = progress::Progress::new(cli.quiet);
+    let result = match cli.command {
+        Command::Ingest(args) => commands::ingest::run(args, &progress),
+        Command::Synth(args) => commands::synth::run(args, &progress),
+        Command::Env(args) => commands::env::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error}");
+            for cause in error.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
