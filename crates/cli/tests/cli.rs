@@ -1,0 +1,144 @@
+//! The `coseg` binary end to end: help without any environment set up, synth → ingest →
+//! pyarrow, and bad input that must fail cleanly or be skipped and recorded.
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn coseg(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coseg"))
+        .args(args)
+        // The binary must find libtorch by itself (rpath), in a shell with nothing set.
+        .env_remove("LD_LIBRARY_PATH")
+        .env_remove("LIBTORCH")
+        .output()
+        .expect("coseg binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = coseg(args);
+    assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn python_with_pyarrow() -> bool {
+    let found = Command::new("python3").args(["-c", "import pyarrow"]).output().map(|o| o.status.success()).unwrap_or(false);
+    if !found {
+        // CI installs pyarrow (scripts/test.sh); only a developer machine may lack it.
+        assert!(std::env::var_os("CI").is_none(), "pyarrow is missing in CI");
+        eprintln!("skipping pyarrow checks: python3 -c 'import pyarrow' failed");
+    }
+    found
+}
+
+#[test]
+fn help_and_libtorch_work_without_environment() {
+    assert!(ok(&["--help"]).contains("ingest"));
+    assert!(ok(&["env", "--threads", "1"]).contains("libtorch: ok"));
+}
+
+#[test]
+fn synth_ingest_and_read_with_pyarrow() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    let ds = dir.path().join("ds");
+    ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "Chair,LAMP", "--shapes", "5", "--seed", "3"]);
+    let summary = ok(&["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", ds.to_str().unwrap(), "--points", "512"]);
+    assert!(summary.contains("10 shapes × 512 points"), "{summary}");
+    let components = dir.path().join("components");
+    let summary = ok(&["ingest", "--format", "components", raw.join("components/chair").to_str().unwrap(), "--out", components.to_str().unwrap(), "--points", "512"]);
+    assert!(summary.contains("5 shapes"), "{summary}");
+
+    // Values as Rust reads them, to compare with pyarrow's reading.
+    let dataset = coseg_store::Dataset::open(&coseg_store::Location::parse(ds.to_str().unwrap()).unwrap()).unwrap();
+    let chair = dataset.read_shapes("chair").unwrap();
+    let first = chair[0].points[0];
+    if !python_with_pyarrow() {
+        return;
+    }
+    let script = format!(
+        r#"
+import pyarrow.parquet as pq, pyarrow.compute as pc
+shapes = pq.read_table("{ds}/shapes")
+segs = pq.read_table("{ds}/segmentations")
+assert shapes.num_rows == 10, shapes.num_rows
+assert sorted(set(shapes.column("category").to_pylist())) == ["chair", "lamp"]
+assert set(shapes.column("num_points").to_pylist()) == {{512}}
+assert all(len(p) == 512 for p in shapes.column("points").to_pylist())
+assert segs.num_rows == 10 and set(segs.column("kind").to_pylist()) == {{"ground_truth"}}
+chair = shapes.filter(pc.equal(shapes.column("category"), "chair")).sort_by("shape_id")
+p = chair.column("points")[0].as_py()[0]
+expected = [{x}, {y}, {z}]
+assert all(abs(a - b) < 1e-6 for a, b in zip(p, expected)), (p, expected)
+labels = set(l for row in segs.column("point_labels").to_pylist() for l in row)
+assert labels <= {{1, 2, 3, 4}}, labels
+print("pyarrow ok")
+"#,
+        ds = ds.display(),
+        x = first[0],
+        y = first[1],
+        z = first[2]
+    );
+    let out = Command::new("python3").args(["-c", &script]).output().unwrap();
+    assert!(out.status.success(), "pyarrow check failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}
+
+fn write_bad_set(root: &Path) {
+    coseg_ingest::formats::off::write_off(
+        &root.join("shapes/1.off"),
+        &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        &[vec![0, 2, 1], vec![0, 1, 3], vec![0, 3, 2], vec![1, 2, 3]],
+    )
+    .unwrap();
+    coseg_ingest::formats::seg::write_seg(&root.join("gt/1.seg"), &[1, 1, 2, 2]).unwrap();
+    // Truncated mesh, and a label file with the wrong count.
+    std::fs::write(root.join("shapes/2.off"), "OFF\n4 4 0\n0 0 0\n1 0 0\n").unwrap();
+    coseg_ingest::formats::seg::write_seg(&root.join("gt/2.seg"), &[1, 1, 2, 2]).unwrap();
+    std::fs::copy(root.join("shapes/1.off"), root.join("shapes/3.off")).unwrap();
+    coseg_ingest::formats::seg::write_seg(&root.join("gt/3.seg"), &[1, 1, 2]).unwrap();
+}
+
+#[test]
+fn bad_input_fails_cleanly_or_is_skipped_and_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let set = dir.path().join("tetra");
+    write_bad_set(&set);
+    let out = dir.path().join("out");
+    let out_s = out.to_str().unwrap();
+
+    // An earlier, good dataset at the output location must survive a failed ingest.
+    let good = dir.path().join("good");
+    coseg_ingest::formats::off::write_off(&good.join("shapes/1.off"), &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[vec![0, 1, 2]]).unwrap();
+    coseg_ingest::formats::seg::write_seg(&good.join("gt/1.seg"), &[5]).unwrap();
+    ok(&["ingest", "--format", "coseg", good.to_str().unwrap(), "--out", out_s, "--points", "64"]);
+    let before = std::fs::read(out.join("_manifest.json")).unwrap();
+
+    let failed = coseg(&["ingest", "--format", "coseg", set.to_str().unwrap(), "--out", out_s, "--points", "64"]);
+    assert_eq!(failed.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&failed.stderr);
+    assert!(stderr.contains("2.off:4: file ends after 2 of 4 vertices"), "{stderr}");
+    assert_eq!(std::fs::read(out.join("_manifest.json")).unwrap(), before);
+    assert!(!out.join("_staging").exists());
+    assert!(!out.join("shapes/tetra").exists());
+
+    let skipped = ok(&["ingest", "--format", "coseg", set.to_str().unwrap(), "--out", out_s, "--points", "64", "--on-error", "skip"]);
+    assert!(skipped.contains("1 shapes") && skipped.contains("skipped 2 inputs"), "{skipped}");
+    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("_manifest.json")).unwrap()).unwrap();
+    let reasons: Vec<String> = manifest["skipped"].as_array().unwrap().iter().map(|s| s["reason"].as_str().unwrap().to_string()).collect();
+    assert!(reasons[0].contains("2.off:4"), "{reasons:?}");
+    assert!(reasons[1].contains("3.seg:3: has 3 labels but the shape has 4 faces"), "{reasons:?}");
+    // The earlier category is still there beside the new one.
+    assert!(manifest["categories"]["good"].is_object() && manifest["categories"]["tetra"].is_object());
+}
+
+#[test]
+fn unknown_category_and_missing_input_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "table", "--shapes", "2"]);
+    let out = coseg(&["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap(), "--categories", "sofa"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("no shapes of sofa here (categories found: table)"), "{stderr}");
+    let out = coseg(&["ingest", "--format", "psb", "/nonexistent/psb", "--out", dir.path().join("o").to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/psb: not a folder"));
+    let out = coseg(&["synth", "--out", raw.to_str().unwrap(), "--categories", "sofa"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown category 'sofa'"));
+}
