@@ -1,1 +1,118 @@
-fn main() {}
+//! Benchmark runner for whole-job figures that criterion does not measure well: end-to-end
+//! ingest time and peak memory as a collection grows.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::{Parser, Subcommand};
+use coseg_geometry::{Shape, sample_shape};
+use coseg_ingest::{Format, IngestOptions, ingest};
+use coseg_store::Location;
+
+#[derive(Parser)]
+#[command(about = "coseg benchmark runner")]
+struct Args {
+    #[command(subcommand)]
+    command: Bench,
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// Meshes per second per core: 2,048 points from a 30k-face mesh.
+    Sampling {
+        #[arg(long, default_value_t = 30_000)]
+        faces: usize,
+        #[arg(long, default_value_t = 20)]
+        repeat: usize,
+    },
+    /// Ingest of the Labeled PSB meshes in ../shared/data, end to end.
+    LpsbIngest {
+        #[arg(long, default_value = "../shared/data/labeled_psb")]
+        data: PathBuf,
+    },
+    /// Peak memory of ingesting synthetic collections of growing size (one process each).
+    IngestMemory {
+        #[arg(long, value_delimiter = ',', default_value = "250,500,1000")]
+        shapes: Vec<usize>,
+    },
+    /// (internal) Ingest one folder and print the peak resident memory.
+    IngestOnce { input: PathBuf, out: PathBuf },
+}
+
+fn peak_rss_kib() -> anyhow::Result<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:")).context("no VmHWM in /proc/self/status")?;
+    Ok(line.split_whitespace().nth(1).context("malformed VmHWM")?.parse()?)
+}
+
+fn main() -> anyhow::Result<()> {
+    match Args::parse().command {
+        Bench::Sampling { faces, repeat } => {
+            let shape = Shape::Mesh(coseg_bench::sphere_mesh(faces));
+            let start = Instant::now();
+            for seed in 0..repeat as u64 {
+                sample_shape(&shape, 2048, seed)?;
+            }
+            let per = start.elapsed().as_secs_f64() / repeat as f64;
+            println!("sampling: {faces} faces → 2048 points: {:.1} ms/mesh, {:.1} meshes/s/core", per * 1e3, 1.0 / per);
+        }
+        Bench::LpsbIngest { data } => {
+            if !data.is_dir() {
+                bail!("{}: not found (pass --data)", data.display());
+            }
+            let out = tempfile::tempdir()?;
+            let start = Instant::now();
+            let summary = ingest(
+                Format::LabeledPsb,
+                &data,
+                &Location::parse(out.path().to_str().context("temp path")?)?,
+                &IngestOptions::default(),
+                &mut |_| {},
+            )?;
+            let secs = start.elapsed().as_secs_f64();
+            println!(
+                "lpsb-ingest: {} meshes × 2048 points in {secs:.2} s ({:.1} shapes/s, {} threads), peak RSS {} MiB",
+                summary.shapes,
+                summary.shapes as f64 / secs,
+                rayon_threads(),
+                peak_rss_kib()? / 1024
+            );
+        }
+        Bench::IngestMemory { shapes } => {
+            let exe = std::env::current_exe()?;
+            println!("| shapes | ingest s | peak RSS MiB |\n|---|---|---|");
+            for n in shapes {
+                let dir = tempfile::tempdir()?;
+                let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: n, seed: 0 };
+                coseg_synth::generate(dir.path(), &options)?;
+                let start = Instant::now();
+                let output = Command::new(&exe)
+                    .args(["ingest-once"])
+                    .arg(dir.path().join("coseg/chair"))
+                    .arg(dir.path().join("out"))
+                    .output()?;
+                if !output.status.success() {
+                    bail!("ingest of {n} shapes failed: {}", String::from_utf8_lossy(&output.stderr));
+                }
+                let kib: u64 = String::from_utf8_lossy(&output.stdout).trim().parse()?;
+                println!("| {n} | {:.1} | {} |", start.elapsed().as_secs_f64(), kib / 1024);
+            }
+        }
+        Bench::IngestOnce { input, out } => {
+            ingest_once(&input, &out)?;
+            println!("{}", peak_rss_kib()?);
+        }
+    }
+    Ok(())
+}
+
+fn ingest_once(input: &Path, out: &Path) -> anyhow::Result<()> {
+    let location = Location::parse(out.to_str().context("non-UTF-8 path")?)?;
+    ingest(Format::Coseg, input, &location, &IngestOptions::default(), &mut |_| {})?;
+    Ok(())
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
