@@ -1,5 +1,6 @@
 //! Ingest of every real collection in ../shared/data, with counts and labels checked
 //! against the source files.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 use std::collections::BTreeSet;
 
 use coseg_ingest::{Format, IngestOptions, OnError, ingest};
@@ -78,20 +79,25 @@ fn psb_keeps_every_human_segmentation_and_names_categories_by_id() {
 
 #[test]
 fn shapenet_part_caps_v0_normal() {
-    let Some(root) = shared_data("shapenet_part/shapenetcore_partanno_segmentation_benchmark_v0_normal") else { return };
+    let Some(root) = shared_data("shapenet_part/shapenetcore_partanno_segmentation_benchmark_v0_normal") else {
+        return;
+    };
     let out = Location::parse("memory://real-shapenet/out").unwrap();
     let summary = ingest(Format::ShapenetPart, &root, &out, &options(2048), &mut |_| {}).unwrap();
     assert_eq!(summary.categories["Cap"], 16);
     let ds = Dataset::open(&out).unwrap();
     let shapes = ds.read_shapes("cap").unwrap();
     assert!(shapes.iter().all(|s| s.source_element == "point" && s.normals.is_some()));
-    let labels: BTreeSet<i32> = ds.read_segmentations("cap").unwrap().iter().flat_map(|s| s.point_labels.clone()).collect();
+    let labels: BTreeSet<i32> =
+        ds.read_segmentations("cap").unwrap().iter().flat_map(|s| s.point_labels.clone()).collect();
     assert_eq!(labels, BTreeSet::from([6, 7]));
 }
 
 #[test]
 fn too_many_points_for_a_cloud_is_skipped_with_its_reason() {
-    let Some(root) = shared_data("shapenet_part/shapenetcore_partanno_segmentation_benchmark_v0_normal") else { return };
+    let Some(root) = shared_data("shapenet_part/shapenetcore_partanno_segmentation_benchmark_v0_normal") else {
+        return;
+    };
     let out = Location::parse("memory://real-shapenet-skip/out").unwrap();
     // Cap clouds have 2,329–2,792 points: at 2,500 some are too small.
     let opts = IngestOptions { points: 2500, on_error: OnError::Skip, ..IngestOptions::default() };

@@ -84,7 +84,8 @@ fn main() -> anyhow::Result<()> {
             println!("| shapes | ingest s | peak RSS MiB |\n|---|---|---|");
             for n in shapes {
                 let dir = tempfile::tempdir()?;
-                let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: n, seed: 0 };
+                let options =
+                    coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: n, seed: 0 };
                 coseg_synth::generate(dir.path(), &options)?;
                 let start = Instant::now();
                 let output = Command::new(&exe)

@@ -1,5 +1,6 @@
 //! The `coseg` binary end to end: help without any environment set up, synth → ingest →
 //! pyarrow, and bad input that must fail cleanly or be skipped and recorded.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -20,7 +21,8 @@ fn ok(args: &[&str]) -> String {
 }
 
 fn python_with_pyarrow() -> bool {
-    let found = Command::new("python3").args(["-c", "import pyarrow"]).output().map(|o| o.status.success()).unwrap_or(false);
+    let found =
+        Command::new("python3").args(["-c", "import pyarrow"]).output().map(|o| o.status.success()).unwrap_or(false);
     if !found {
         // CI installs pyarrow (scripts/test.sh); only a developer machine may lack it.
         assert!(std::env::var_os("CI").is_none(), "pyarrow is missing in CI");
@@ -41,10 +43,28 @@ fn synth_ingest_and_read_with_pyarrow() {
     let raw = dir.path().join("raw");
     let ds = dir.path().join("ds");
     ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "Chair,LAMP", "--shapes", "5", "--seed", "3"]);
-    let summary = ok(&["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", ds.to_str().unwrap(), "--points", "512"]);
+    let summary = ok(&[
+        "ingest",
+        "--format",
+        "coseg",
+        raw.join("coseg").to_str().unwrap(),
+        "--out",
+        ds.to_str().unwrap(),
+        "--points",
+        "512",
+    ]);
     assert!(summary.contains("10 shapes × 512 points"), "{summary}");
     let components = dir.path().join("components");
-    let summary = ok(&["ingest", "--format", "components", raw.join("components/chair").to_str().unwrap(), "--out", components.to_str().unwrap(), "--points", "512"]);
+    let summary = ok(&[
+        "ingest",
+        "--format",
+        "components",
+        raw.join("components/chair").to_str().unwrap(),
+        "--out",
+        components.to_str().unwrap(),
+        "--points",
+        "512",
+    ]);
     assert!(summary.contains("5 shapes"), "{summary}");
 
     // Values as Rust reads them, to compare with pyarrow's reading.
@@ -106,7 +126,12 @@ fn bad_input_fails_cleanly_or_is_skipped_and_recorded() {
 
     // An earlier, good dataset at the output location must survive a failed ingest.
     let good = dir.path().join("good");
-    coseg_ingest::formats::off::write_off(&good.join("shapes/1.off"), &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[vec![0, 1, 2]]).unwrap();
+    coseg_ingest::formats::off::write_off(
+        &good.join("shapes/1.off"),
+        &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        &[vec![0, 1, 2]],
+    )
+    .unwrap();
     coseg_ingest::formats::seg::write_seg(&good.join("gt/1.seg"), &[5]).unwrap();
     ok(&["ingest", "--format", "coseg", good.to_str().unwrap(), "--out", out_s, "--points", "64"]);
     let before = std::fs::read(out.join("_manifest.json")).unwrap();
@@ -119,10 +144,23 @@ fn bad_input_fails_cleanly_or_is_skipped_and_recorded() {
     assert!(!out.join("_staging").exists());
     assert!(!out.join("shapes/tetra").exists());
 
-    let skipped = ok(&["ingest", "--format", "coseg", set.to_str().unwrap(), "--out", out_s, "--points", "64", "--on-error", "skip"]);
+    let skipped = ok(&[
+        "ingest",
+        "--format",
+        "coseg",
+        set.to_str().unwrap(),
+        "--out",
+        out_s,
+        "--points",
+        "64",
+        "--on-error",
+        "skip",
+    ]);
     assert!(skipped.contains("1 shapes") && skipped.contains("skipped 2 inputs"), "{skipped}");
-    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("_manifest.json")).unwrap()).unwrap();
-    let reasons: Vec<String> = manifest["skipped"].as_array().unwrap().iter().map(|s| s["reason"].as_str().unwrap().to_string()).collect();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("_manifest.json")).unwrap()).unwrap();
+    let reasons: Vec<String> =
+        manifest["skipped"].as_array().unwrap().iter().map(|s| s["reason"].as_str().unwrap().to_string()).collect();
     assert!(reasons[0].contains("2.off:4"), "{reasons:?}");
     assert!(reasons[1].contains("3.seg:3: has 3 labels but the shape has 4 faces"), "{reasons:?}");
     // The earlier category is still there beside the new one.
@@ -134,10 +172,20 @@ fn unknown_category_and_missing_input_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw");
     ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "table", "--shapes", "2"]);
-    let out = coseg(&["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap(), "--categories", "sofa"]);
+    let out = coseg(&[
+        "ingest",
+        "--format",
+        "coseg",
+        raw.join("coseg").to_str().unwrap(),
+        "--out",
+        dir.path().join("o").to_str().unwrap(),
+        "--categories",
+        "sofa",
+    ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && stderr.contains("no shapes of sofa here (categories found: table)"), "{stderr}");
-    let out = coseg(&["ingest", "--format", "psb", "/nonexistent/psb", "--out", dir.path().join("o").to_str().unwrap()]);
+    let out =
+        coseg(&["ingest", "--format", "psb", "/nonexistent/psb", "--out", dir.path().join("o").to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/psb: not a folder"));
     let out = coseg(&["synth", "--out", raw.to_str().unwrap(), "--categories", "sofa"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown category 'sofa'"));

@@ -1,4 +1,5 @@
 //! Ingest to and from a real S3 server (s3s-fs) on loopback, started by the test.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -37,7 +38,16 @@ fn start_server(binary: &Path) -> S3Server {
     let root = tempfile::tempdir().unwrap();
     std::fs::create_dir(root.path().join("bucket")).unwrap();
     let child = Command::new(binary)
-        .args(["--host", "127.0.0.1", "--port", &port.to_string(), "--access-key", "test", "--secret-key", "testsecret"])
+        .args([
+            "--host",
+            "127.0.0.1",
+            "--port",
+            &port.to_string(),
+            "--access-key",
+            "test",
+            "--secret-key",
+            "testsecret",
+        ])
         .arg(root.path())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -91,10 +101,23 @@ fn ingest_writes_to_and_reads_from_s3() {
     ok(&server, &["synth", "--out", raw.to_str().unwrap(), "--categories", "chair", "--shapes", "4"]);
 
     // Write: local collection → s3://bucket/ds.
-    let summary = ok(&server, &["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", "s3://bucket/ds", "--points", "256"]);
+    let summary = ok(
+        &server,
+        &[
+            "ingest",
+            "--format",
+            "coseg",
+            raw.join("coseg").to_str().unwrap(),
+            "--out",
+            "s3://bucket/ds",
+            "--points",
+            "256",
+        ],
+    );
     assert!(summary.contains("4 shapes"), "{summary}");
     let on_server = server.root.path().join("bucket/ds");
-    let dataset = coseg_store::Dataset::open(&coseg_store::Location::parse(on_server.to_str().unwrap()).unwrap()).unwrap();
+    let dataset =
+        coseg_store::Dataset::open(&coseg_store::Location::parse(on_server.to_str().unwrap()).unwrap()).unwrap();
     let via_s3 = dataset.read_shapes("chair").unwrap();
     assert_eq!(via_s3.len(), 4);
     // No staged object is left (s3s-fs may keep the emptied folder on its disk).
@@ -104,7 +127,19 @@ fn ingest_writes_to_and_reads_from_s3() {
     // Read: a collection on S3 → local dataset, identical to ingesting it from disk.
     copy_tree(&raw.join("coseg/chair"), &server.root.path().join("bucket/raw/chair"));
     let local_out = work.path().join("from-s3");
-    ok(&server, &["ingest", "--format", "coseg", "s3://bucket/raw/chair", "--out", local_out.to_str().unwrap(), "--points", "256"]);
+    ok(
+        &server,
+        &[
+            "ingest",
+            "--format",
+            "coseg",
+            "s3://bucket/raw/chair",
+            "--out",
+            local_out.to_str().unwrap(),
+            "--points",
+            "256",
+        ],
+    );
     let from_s3 = coseg_store::Dataset::open(&coseg_store::Location::parse(local_out.to_str().unwrap()).unwrap())
         .unwrap()
         .read_shapes("chair")
@@ -116,7 +151,19 @@ fn ingest_writes_to_and_reads_from_s3() {
 
     // A failed ingest leaves no object behind on S3.
     std::fs::write(raw.join("coseg/chair/shapes/1.off"), "OFF\n3 1 0\n0 0 0\n").unwrap();
-    let failed = coseg(&server, &["ingest", "--format", "coseg", raw.join("coseg").to_str().unwrap(), "--out", "s3://bucket/bad", "--points", "256"]);
+    let failed = coseg(
+        &server,
+        &[
+            "ingest",
+            "--format",
+            "coseg",
+            raw.join("coseg").to_str().unwrap(),
+            "--out",
+            "s3://bucket/bad",
+            "--points",
+            "256",
+        ],
+    );
     assert!(!failed.status.success());
     assert!(String::from_utf8_lossy(&failed.stderr).contains("1.off:3"));
     let left = walk(&server.root.path().join("bucket/bad"));

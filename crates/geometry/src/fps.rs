@@ -68,8 +68,7 @@ mod tests {
     #[test]
     fn matches_brute_force() {
         let mut rng = crate::SeededRng::new(3);
-        let points: Vec<Point3> =
-            (0..300).map(|_| [0, 1, 2].map(|_| rng.unit_f64() as f32)).collect();
+        let points: Vec<Point3> = (0..300).map(|_| [0, 1, 2].map(|_| rng.unit_f64() as f32)).collect();
         assert_eq!(farthest_point_sampling(&points, 40, 5), brute_force(&points, 40, 5));
     }
 

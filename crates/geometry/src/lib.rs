@@ -34,7 +34,7 @@ pub use fps::farthest_point_sampling;
 pub use mesh::{PointCloud, Shape, SourceElement, TriangleMesh};
 pub use normalize::Normalization;
 pub use rng::{SeededRng, derive_seed};
-pub use sample::{SampledShape, oversampling_count, sample_shape, sample_surface};
+pub use sample::{SampledShape, SurfacePoints, oversampling_count, sample_shape, sample_surface};
 
 /// A point or vector in 3D, single precision as the networks consume it.
 pub type Point3 = [f32; 3];

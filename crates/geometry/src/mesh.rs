@@ -26,11 +26,7 @@ impl TriangleMesh {
                 return Err(GeometryError::TooFewCorners { face, corners: corners.len() });
             }
             if let Some(&index) = corners.iter().find(|&&i| i as usize >= vertices.len()) {
-                return Err(GeometryError::IndexOutOfRange {
-                    face,
-                    index: u64::from(index),
-                    vertices: vertices.len(),
-                });
+                return Err(GeometryError::IndexOutOfRange { face, index: u64::from(index), vertices: vertices.len() });
             }
             let face_id = u32::try_from(face).unwrap_or(u32::MAX);
             for k in 1..corners.len() - 1 {
@@ -44,20 +40,14 @@ impl TriangleMesh {
     /// Concatenates meshes (e.g. the components of one shape). Returns the merged mesh and,
     /// per original face of the result, which input mesh it came from.
     pub fn merge(parts: &[TriangleMesh]) -> (TriangleMesh, Vec<u32>) {
-        let mut merged = TriangleMesh {
-            vertices: Vec::new(),
-            triangles: Vec::new(),
-            triangle_face: Vec::new(),
-            face_count: 0,
-        };
+        let mut merged =
+            TriangleMesh { vertices: Vec::new(), triangles: Vec::new(), triangle_face: Vec::new(), face_count: 0 };
         let mut face_part = Vec::new();
         for (part_id, part) in parts.iter().enumerate() {
             let vertex_offset = merged.vertices.len() as u32;
             let face_offset = merged.face_count as u32;
             merged.vertices.extend_from_slice(&part.vertices);
-            merged
-                .triangles
-                .extend(part.triangles.iter().map(|t| t.map(|i| i + vertex_offset)));
+            merged.triangles.extend(part.triangles.iter().map(|t| t.map(|i| i + vertex_offset)));
             merged.triangle_face.extend(part.triangle_face.iter().map(|f| f + face_offset));
             merged.face_count += part.face_count;
             face_part.extend(std::iter::repeat_n(part_id as u32, part.face_count));
@@ -207,11 +197,8 @@ mod tests {
 
     #[test]
     fn merge_offsets_vertices_and_faces() {
-        let tri = TriangleMesh::from_polygons(
-            vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-            &[vec![0, 1, 2]],
-        )
-        .unwrap();
+        let tri =
+            TriangleMesh::from_polygons(vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[vec![0, 1, 2]]).unwrap();
         let (merged, face_part) = TriangleMesh::merge(&[tri.clone(), tri]);
         assert_eq!(merged.triangles()[1], [3, 4, 5]);
         assert_eq!(merged.triangle_face(), &[0, 1]);

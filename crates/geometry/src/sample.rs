@@ -1,6 +1,5 @@
 use crate::{
-    GeometryError, Normalization, Point3, SeededRng, Shape, SourceElement, TriangleMesh,
-    farthest_point_sampling,
+    GeometryError, Normalization, Point3, SeededRng, Shape, SourceElement, TriangleMesh, farthest_point_sampling,
 };
 
 /// A shape as the networks see it: `points.len()` normalised points, each with the index of
@@ -21,14 +20,13 @@ pub fn oversampling_count(target: usize) -> usize {
     target.saturating_mul(8)
 }
 
+/// Points, their unit normals, and the original face index of each.
+pub type SurfacePoints = (Vec<Point3>, Vec<Point3>, Vec<u32>);
+
 /// Area-weighted uniform samples on the surface: triangle chosen in proportion to its
 /// area, then a uniform barycentric point in it. Returns points, the triangle's unit
 /// normal, and the original face index of each sample.
-pub fn sample_surface(
-    mesh: &TriangleMesh,
-    count: usize,
-    rng: &mut SeededRng,
-) -> Result<(Vec<Point3>, Vec<Point3>, Vec<u32>), GeometryError> {
+pub fn sample_surface(mesh: &TriangleMesh, count: usize, rng: &mut SeededRng) -> Result<SurfacePoints, GeometryError> {
     if mesh.triangles().is_empty() {
         return Err(GeometryError::Empty);
     }
@@ -111,8 +109,14 @@ mod tests {
         // Face 0: a 1×1 square; face 1: a 2×2 square, far away. Face 1 has 4× the area.
         TriangleMesh::from_polygons(
             vec![
-                [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0],
-                [5.0, 0.0, 0.0], [7.0, 0.0, 0.0], [7.0, 2.0, 0.0], [5.0, 2.0, 0.0],
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0, 0.0, 0.0],
+                [7.0, 0.0, 0.0],
+                [7.0, 2.0, 0.0],
+                [5.0, 2.0, 0.0],
             ],
             &[vec![0, 1, 2, 3], vec![4, 5, 6, 7]],
         )
@@ -147,10 +151,7 @@ mod tests {
         let flat = TriangleMesh::from_polygons(vec![[0.0; 3]; 3], &[vec![0, 1, 2]]).unwrap();
         assert_eq!(sample_shape(&Shape::Mesh(flat), 8, 0).unwrap_err(), GeometryError::ZeroArea);
         let cloud = Shape::Cloud(PointCloud::new(vec![[0.0; 3]; 5], None).unwrap());
-        assert_eq!(
-            sample_shape(&cloud, 8, 0).unwrap_err(),
-            GeometryError::TooFewPoints { have: 5, need: 8 }
-        );
+        assert_eq!(sample_shape(&cloud, 8, 0).unwrap_err(), GeometryError::TooFewPoints { have: 5, need: 8 });
     }
 
     #[test]

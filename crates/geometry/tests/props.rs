@@ -1,4 +1,5 @@
 //! Property tests: sampling never panics and always honours its contract.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 use coseg_geometry::{Shape, TriangleMesh, sample_shape};
 use proptest::prelude::*;
 

@@ -59,8 +59,26 @@ impl Format {
 
 /// The Princeton Segmentation Benchmark's categories, 20 consecutive model ids each from 1.
 pub const PSB_CATEGORIES: [&str; 20] = [
-    "Human", "Cup", "Glasses", "Airplane", "Ant", "Chair", "Octopus", "Table", "Teddy", "Hand", "Plier", "Fish",
-    "Bird", "Spring", "Armadillo", "Bust", "Mech", "Bearing", "Vase", "FourLeg",
+    "Human",
+    "Cup",
+    "Glasses",
+    "Airplane",
+    "Ant",
+    "Chair",
+    "Octopus",
+    "Table",
+    "Teddy",
+    "Hand",
+    "Plier",
+    "Fish",
+    "Bird",
+    "Spring",
+    "Armadillo",
+    "Bust",
+    "Mech",
+    "Bearing",
+    "Vase",
+    "FourLeg",
 ];
 
 /// The PSB category of a model id (1–20 Human, 21–40 Cup, …, 381–400 FourLeg).
@@ -93,13 +111,29 @@ enum LabelFile {
 
 #[derive(Debug, Clone)]
 enum Loader {
-    Mesh { file: PathBuf, labels: Vec<LabelFile> },
-    ShapenetV0 { pts: PathBuf, seg: Option<PathBuf> },
-    ShapenetNormal { txt: PathBuf },
-    ComplementMe { data: Arc<ComplementMe>, md5: String },
-    Components { files: Vec<PathBuf> },
+    Mesh {
+        file: PathBuf,
+        labels: Vec<LabelFile>,
+    },
+    ShapenetV0 {
+        pts: PathBuf,
+        seg: Option<PathBuf>,
+    },
+    ShapenetNormal {
+        txt: PathBuf,
+    },
+    ComplementMe {
+        data: Arc<ComplementMe>,
+        md5: String,
+    },
+    Components {
+        files: Vec<PathBuf>,
+    },
     /// Found, but unusable; loading reports why (so `--on-error skip` can go on).
-    Invalid { path: PathBuf, reason: String },
+    Invalid {
+        path: PathBuf,
+        reason: String,
+    },
 }
 
 /// One shape of a collection, found but not yet read.
@@ -161,7 +195,10 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
         list_dir(input)?.into_iter().filter(|d| d.join("shapes").is_dir()).collect()
     };
     if sets.is_empty() {
-        return Err(IngestError::layout(input, "no COSEG set here (expected shapes/ and gt/, or folders holding them)"));
+        return Err(IngestError::layout(
+            input,
+            "no COSEG set here (expected shapes/ and gt/, or folders holding them)",
+        ));
     }
     let mut out = Vec::new();
     for set in sets {
@@ -225,7 +262,9 @@ fn discover_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
         let seg_dir = input.join("seg").join(&id);
         let loader = match category {
             None => Loader::Invalid { path: file.clone(), reason: format!("'{id}' is not a PSB model id (1–400)") },
-            Some(_) if !seg_dir.is_dir() => Loader::Invalid { path: seg_dir.clone(), reason: "no segmentations".into() },
+            Some(_) if !seg_dir.is_dir() => {
+                Loader::Invalid { path: seg_dir.clone(), reason: "no segmentations".into() }
+            }
             Some(_) => {
                 let mut segs: Vec<(u64, PathBuf)> = list_dir(&seg_dir)?
                     .into_iter()
@@ -288,7 +327,12 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
         } else {
             for txt in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "txt") {
                 let loader = Loader::ShapenetNormal { txt: txt.clone() };
-                out.push(SourceShape { category: name.clone(), shape_id: stem(&txt), uri: txt.display().to_string(), loader });
+                out.push(SourceShape {
+                    category: name.clone(),
+                    shape_id: stem(&txt),
+                    uri: txt.display().to_string(),
+                    loader,
+                });
             }
         }
     }
@@ -303,7 +347,10 @@ fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> 
         list_dir(input)?.into_iter().filter(|d| is_set(d)).collect()
     };
     if dirs.is_empty() {
-        return Err(IngestError::layout(input, format!("no ComplementMe components here (no {})", complementme::POINT_CLOUDS)));
+        return Err(IngestError::layout(
+            input,
+            format!("no ComplementMe components here (no {})", complementme::POINT_CLOUDS),
+        ));
     }
     let mut out = Vec::new();
     for dir in dirs {
@@ -386,7 +433,12 @@ impl SourceShape {
                         }),
                         LabelFile::LabelsTxt { file } => {
                             let (labels, names) = labels_txt::read_labels_txt(file, count)?;
-                            Ok(ElementSegmentation { id: "gt".into(), kind: SegmentationKind::GroundTruth, labels, names: Some(names) })
+                            Ok(ElementSegmentation {
+                                id: "gt".into(),
+                                kind: SegmentationKind::GroundTruth,
+                                labels,
+                                names: Some(names),
+                            })
                         }
                     })
                     .collect::<Result<_, IngestError>>()?;
@@ -409,14 +461,24 @@ impl SourceShape {
                 let (cloud, labels) = points::read_normal_txt(txt)?;
                 Ok(LoadedShape {
                     shape: Shape::Cloud(cloud),
-                    segmentations: vec![ElementSegmentation { id: "gt".into(), kind: SegmentationKind::GroundTruth, labels, names: None }],
+                    segmentations: vec![ElementSegmentation {
+                        id: "gt".into(),
+                        kind: SegmentationKind::GroundTruth,
+                        labels,
+                        names: None,
+                    }],
                 })
             }
             Loader::ComplementMe { data, md5 } => {
                 let (cloud, labels) = data.shape_cloud(md5, oversampling_count(points_hint))?;
                 Ok(LoadedShape {
                     shape: Shape::Cloud(cloud),
-                    segmentations: vec![ElementSegmentation { id: "components".into(), kind: SegmentationKind::Component, labels, names: None }],
+                    segmentations: vec![ElementSegmentation {
+                        id: "components".into(),
+                        kind: SegmentationKind::Component,
+                        labels,
+                        names: None,
+                    }],
                 })
             }
             Loader::Components { files } => {
@@ -424,7 +486,13 @@ impl SourceShape {
                 for file in files {
                     match formats::read_shape(file)? {
                         Shape::Mesh(m) => parts.push(m),
-                        Shape::Cloud(_) => return Err(IngestError::parse(file, None, "a component must be a mesh, this is a point cloud")),
+                        Shape::Cloud(_) => {
+                            return Err(IngestError::parse(
+                                file,
+                                None,
+                                "a component must be a mesh, this is a point cloud",
+                            ));
+                        }
                     }
                 }
                 let (mesh, face_part) = TriangleMesh::merge(&parts);

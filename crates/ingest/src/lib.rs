@@ -111,7 +111,11 @@ pub fn ingest(
         if sources.is_empty() {
             return Err(IngestError::layout(
                 input,
-                format!("no shapes of {} here (categories found: {})", options.categories.join(", "), available.join(", ")),
+                format!(
+                    "no shapes of {} here (categories found: {})",
+                    options.categories.join(", "),
+                    available.join(", ")
+                ),
             ));
         }
     }
@@ -150,7 +154,10 @@ pub fn ingest(
     }
     if summary.shapes == 0 {
         writer.abort()?;
-        return Err(IngestError::layout(input, format!("every one of the {} shapes was skipped", summary.skipped.len())));
+        return Err(IngestError::layout(
+            input,
+            format!("every one of the {} shapes was skipped", summary.skipped.len()),
+        ));
     }
     let manifest = Manifest {
         skipped: summary.skipped.clone(),

@@ -28,9 +28,7 @@ pub fn content_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
 
 /// Parses one token, with a message naming what it should have been.
 pub fn number<T: std::str::FromStr>(file: &Path, line: usize, token: &str, what: &str) -> Result<T, IngestError> {
-    token
-        .parse()
-        .map_err(|_| IngestError::parse(file, Some(line), format!("expected {what}, found '{token}'")))
+    token.parse().map_err(|_| IngestError::parse(file, Some(line), format!("expected {what}, found '{token}'")))
 }
 
 /// Parses a coordinate and rejects NaN and infinities.
@@ -43,7 +41,11 @@ pub fn coordinate(file: &Path, line: usize, token: &str) -> Result<f32, IngestEr
 }
 
 /// Parses the first three tokens of a line as a point.
-pub fn point3<'a>(file: &Path, line: usize, mut tokens: impl Iterator<Item = &'a str>) -> Result<[f32; 3], IngestError> {
+pub fn point3<'a>(
+    file: &Path,
+    line: usize,
+    mut tokens: impl Iterator<Item = &'a str>,
+) -> Result<[f32; 3], IngestError> {
     let mut p = [0.0f32; 3];
     for (k, c) in p.iter_mut().enumerate() {
         let token = tokens

@@ -1,5 +1,6 @@
 //! No input makes a reader panic: random bytes, and valid files with random damage
 //! (truncation, byte flips, inserted junk), go through every parser.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 use std::path::Path;
 
 use coseg_ingest::formats::{complementme, labels_txt, obj, off, ply, points, seg};

@@ -79,9 +79,7 @@ fn to_parquet(batch: &arrow::array::RecordBatch, url: &str) -> Result<Bytes, Sto
 fn from_parquet(bytes: Bytes, url: &str) -> Result<Vec<arrow::array::RecordBatch>, StoreError> {
     let parquet_err = |source| StoreError::Parquet { url: url.to_string(), source };
     let reader = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(parquet_err)?.build().map_err(parquet_err)?;
-    reader
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|source| StoreError::Arrow { url: url.to_string(), source })
+    reader.collect::<Result<Vec<_>, _>>().map_err(|source| StoreError::Arrow { url: url.to_string(), source })
 }
 
 #[derive(Debug, Default)]
@@ -106,20 +104,18 @@ impl DatasetWriter {
     /// one writer per dataset at a time.
     pub fn create(root: &Location) -> Result<Self, StoreError> {
         root.delete_all(STAGING)?;
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos())
-            .unwrap_or(0);
+        let nanos =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
         let staging = format!("{STAGING}/{}-{nanos}", std::process::id());
         Ok(Self { root: root.clone(), staging, categories: BTreeMap::new(), committed: false })
     }
 
     fn buffer(&mut self, category: &str) -> (String, &mut CategoryBuffer) {
         let key = category_key(category);
-        let buffer = self.categories.entry(key.clone()).or_insert_with(|| CategoryBuffer {
-            name: category.to_string(),
-            ..Default::default()
-        });
+        let buffer = self
+            .categories
+            .entry(key.clone())
+            .or_insert_with(|| CategoryBuffer { name: category.to_string(), ..Default::default() });
         (key, buffer)
     }
 
@@ -149,7 +145,7 @@ impl DatasetWriter {
         }
         let rel = format!("shapes/{key}/part-{:05}.parquet", buffer.entry.shape_parts.len());
         let staged = self.root.child(&self.staging);
-        let bytes = to_parquet(&shapes_to_batch(&buffer.shapes)?, &staged.child(&rel).url().to_string())?;
+        let bytes = to_parquet(&shapes_to_batch(&buffer.shapes)?, staged.child(&rel).url())?;
         staged.put(&rel, bytes)?;
         buffer.entry.shapes += buffer.shapes.len();
         buffer.entry.shape_parts.push(rel);
@@ -164,7 +160,7 @@ impl DatasetWriter {
         }
         let rel = format!("segmentations/{key}/part-{:05}.parquet", buffer.entry.segmentation_parts.len());
         let staged = self.root.child(&self.staging);
-        let bytes = to_parquet(&segmentations_to_batch(&buffer.segmentations)?, &staged.child(&rel).url().to_string())?;
+        let bytes = to_parquet(&segmentations_to_batch(&buffer.segmentations)?, staged.child(&rel).url())?;
         staged.put(&rel, bytes)?;
         buffer.entry.segmentations += buffer.segmentations.len();
         buffer.entry.segmentation_parts.push(rel);
@@ -273,7 +269,8 @@ impl Dataset {
     ) -> Result<(), StoreError> {
         for rel in parts {
             let url = self.root.child(rel).url().to_string();
-            let bytes = self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
+            let bytes =
+                self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
             for batch in from_parquet(bytes, &url)? {
                 each(decode(&batch, &url)?)?;
             }

@@ -31,7 +31,7 @@ mod error;
 mod location;
 mod tables;
 
-pub use dataset::{Dataset, DatasetWriter, Manifest, ManifestCategory, SkippedInput, MANIFEST};
+pub use dataset::{Dataset, DatasetWriter, MANIFEST, Manifest, ManifestCategory, SkippedInput};
 pub use error::StoreError;
 pub use location::Location;
 pub use tables::{SegmentationKind, SegmentationRecord, ShapeRecord, segmentations_to_batch, shapes_to_batch};

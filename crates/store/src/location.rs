@@ -149,9 +149,8 @@ impl Location {
     /// Keys (relative to this location, sorted) of every object under `rel`.
     pub fn list(&self, rel: &str) -> Result<Vec<String>, StoreError> {
         let key = self.key(rel);
-        let metas: Vec<object_store::ObjectMeta> = runtime()?
-            .block_on(self.store.list(Some(&key)).try_collect())
-            .map_err(|e| self.os_error(rel, e))?;
+        let metas: Vec<object_store::ObjectMeta> =
+            runtime()?.block_on(self.store.list(Some(&key)).try_collect()).map_err(|e| self.os_error(rel, e))?;
         let base = self.prefix.as_ref();
         let mut keys: Vec<String> = metas
             .into_iter()

@@ -4,8 +4,8 @@
 use std::sync::Arc;
 
 use arrow::array::{
-    Array, ArrayRef, AsArray, FixedSizeListBuilder, Float32Builder, Float64Builder, Int32Builder,
-    ListBuilder, RecordBatch, StringBuilder, UInt32Builder,
+    Array, ArrayRef, AsArray, FixedSizeListBuilder, Float32Builder, Float64Builder, Int32Builder, ListBuilder,
+    RecordBatch, StringBuilder, UInt32Builder,
 };
 use arrow::datatypes::{Float32Type, Float64Type, Int32Type, UInt32Type};
 
@@ -75,9 +75,7 @@ impl SegmentationKind {
     }
 
     pub fn parse(text: &str) -> Option<Self> {
-        [Self::GroundTruth, Self::Human, Self::Component, Self::Predicted]
-            .into_iter()
-            .find(|k| k.as_str() == text)
+        [Self::GroundTruth, Self::Human, Self::Component, Self::Predicted].into_iter().find(|k| k.as_str() == text)
     }
 
     /// Whether labels agree across shapes (only then can they be co-segmentation truth).
@@ -125,7 +123,7 @@ fn batch(columns: Vec<(&str, ArrayRef)>, optional: &[&str], url: &str) -> Result
     RecordBatch::try_from_iter_with_nullable(
         columns.into_iter().map(|(name, array)| (name, array, optional.contains(&name))),
     )
-        .map_err(|source| crate::StoreError::Arrow { url: url.to_string(), source })
+    .map_err(|source| crate::StoreError::Arrow { url: url.to_string(), source })
 }
 
 /// The `shapes` table as one Arrow batch.
@@ -330,7 +328,8 @@ pub(crate) fn shapes_from_batch(batch: &RecordBatch, url: &str) -> Result<Vec<Sh
     let scale = c.f64s("scale")?;
     let sampling = c.required_strings("sampling")?;
     let center_col = c.column("center")?;
-    let center_fsl = center_col.as_fixed_size_list_opt().ok_or_else(|| c.err(0, "'center' is not a fixed-size list".into()))?;
+    let center_fsl =
+        center_col.as_fixed_size_list_opt().ok_or_else(|| c.err(0, "'center' is not a fixed-size list".into()))?;
     let center_values = center_fsl
         .values()
         .as_primitive_opt::<Float64Type>()

@@ -63,11 +63,7 @@ pub struct SynthReport {
 /// Writes the collections. Files are written atomically and deterministically, so running
 /// it again with the same options rewrites identical files.
 pub fn generate(out: &Path, options: &SynthOptions) -> Result<SynthReport, SynthError> {
-    let mut report = SynthReport {
-        shapes: 0,
-        coseg_dir: out.join("coseg"),
-        components_dir: out.join("components"),
-    };
+    let mut report = SynthReport { shapes: 0, coseg_dir: out.join("coseg"), components_dir: out.join("components") };
     for &category in &options.categories {
         let name = category.name();
         for i in 0..options.shapes {
@@ -82,8 +78,7 @@ pub fn generate(out: &Path, options: &SynthOptions) -> Result<SynthReport, Synth
             if shape_dir.is_dir() {
                 // A rerun may group the pieces differently only if the generator changed;
                 // never leave components of an older run beside the new ones.
-                std::fs::remove_dir_all(&shape_dir)
-                    .map_err(|e| coseg_ingest::IngestError::io(&shape_dir, e))?;
+                std::fs::remove_dir_all(&shape_dir).map_err(|e| coseg_ingest::IngestError::io(&shape_dir, e))?;
             }
             for (k, (vertices, faces)) in shape.inconsistent_components(&mut rng).into_iter().enumerate() {
                 write_off(&shape_dir.join(format!("component-{k:02}.off")), &vertices, &faces)?;

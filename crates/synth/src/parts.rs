@@ -71,8 +71,12 @@ fn cuboid(center: [f32; 3], half: [f32; 3], tilt_x: f32) -> Mesh {
         }
     }
     let faces = vec![
-        vec![0, 1, 3, 2], vec![4, 6, 7, 5], vec![0, 4, 5, 1],
-        vec![2, 3, 7, 6], vec![0, 2, 6, 4], vec![1, 5, 7, 3],
+        vec![0, 1, 3, 2],
+        vec![4, 6, 7, 5],
+        vec![0, 4, 5, 1],
+        vec![2, 3, 7, 6],
+        vec![0, 2, 6, 4],
+        vec![1, 5, 7, 3],
     ];
     (vertices, faces)
 }
@@ -84,7 +88,8 @@ fn frustum(a: [f32; 3], b: [f32; 3], ra: f32, rb: f32, segments: usize) -> Mesh 
     let len = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt().max(1e-6);
     let w = axis.map(|x| x / len);
     let helper = if w[1].abs() < 0.9 { [0.0, 1.0, 0.0] } else { [1.0, 0.0, 0.0] };
-    let cross = |p: [f32; 3], q: [f32; 3]| [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]];
+    let cross =
+        |p: [f32; 3], q: [f32; 3]| [p[1] * q[2] - p[2] * q[1], p[2] * q[0] - p[0] * q[2], p[0] * q[1] - p[1] * q[0]];
     let u = {
         let t = cross(helper, w);
         let n = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
@@ -222,7 +227,11 @@ fn chair(rng: &mut SeededRng) -> SynthShape {
     let seat = Part { label: 2, pieces: vec![cuboid([0.0, height, 0.0], [hw, thick, hd], 0.0)] };
     let legs = Part {
         label: 3,
-        pieces: if rng.chance(0.7) { legs_at_corners(rng, hw, hd, height - thick) } else { pedestal(rng, height - thick) },
+        pieces: if rng.chance(0.7) {
+            legs_at_corners(rng, hw, hd, height - thick)
+        } else {
+            pedestal(rng, height - thick)
+        },
     };
     let back_height = r(rng, 0.7, 1.3);
     let tilt = r(rng, -0.3, 0.0);
@@ -357,7 +366,13 @@ fn lamp(rng: &mut SeededRng) -> SynthShape {
     let (r_low, r_high) = (r(rng, 0.2, 0.4), r(rng, 0.08, 0.2));
     let shade = Part {
         label: 3,
-        pieces: vec![frustum([top[0], top[1] - shade_h * 0.6, top[2]], [top[0], top[1] + shade_h * 0.4, top[2]], r_low, r_high, 20)],
+        pieces: vec![frustum(
+            [top[0], top[1] - shade_h * 0.6, top[2]],
+            [top[0], top[1] + shade_h * 0.4, top[2]],
+            r_low,
+            r_high,
+            20,
+        )],
     };
     SynthShape { category: Category::Lamp, parts: vec![base, pole, shade], adjacent: vec![(0, 1), (1, 2)] }
 }

@@ -105,14 +105,15 @@ pub fn run(args: IngestArgs, progress: &crate::progress::Progress) -> anyhow::Re
         categories: args.categories,
     };
     let bar = progress.bar(0, "ingest");
-    let summary = coseg_ingest::ingest(args.format.into(), Path::new(&input), &out, &options, &mut |event| match event {
-        IngestProgress::Found(n) => bar.set_length(n as u64),
-        IngestProgress::Shape { shape_id, .. } => {
-            bar.set_message(shape_id);
-            bar.inc(1);
-        }
-    })
-    .with_context(|| format!("ingest of {} failed; {} was left as it was", args.input, args.out))?;
+    let summary =
+        coseg_ingest::ingest(args.format.into(), Path::new(&input), &out, &options, &mut |event| match event {
+            IngestProgress::Found(n) => bar.set_length(n as u64),
+            IngestProgress::Shape { shape_id, .. } => {
+                bar.set_message(shape_id);
+                bar.inc(1);
+            }
+        })
+        .with_context(|| format!("ingest of {} failed; {} was left as it was", args.input, args.out))?;
     bar.finish_and_clear();
     println!(
         "ingest: {} shapes × {} points, {} segmentations → {}",

@@ -49,7 +49,11 @@ fn read_npy_f32(file: &Path) -> Result<(Vec<u64>, Vec<f32>), IngestError> {
     };
     let expected: u64 = shape.iter().product();
     if data.len() as u64 != expected {
-        return Err(IngestError::parse(file, None, format!("holds {} values, its shape {shape:?} needs {expected}", data.len())));
+        return Err(IngestError::parse(
+            file,
+            None,
+            format!("holds {} values, its shape {shape:?} needs {expected}", data.len()),
+        ));
     }
     if let Some(i) = data.iter().position(|x| !x.is_finite()) {
         return Err(IngestError::parse(file, None, format!("value {i} is not finite")));
@@ -68,11 +72,16 @@ impl ComplementMe {
         let positions_file = dir.join(POSITIONS);
         let (pshape, pdata) = read_npy_f32(&positions_file)?;
         if pshape != [components as u64, 4] {
-            return Err(IngestError::parse(&positions_file, None, format!("expected shape [{components}, 4], found {pshape:?}")));
+            return Err(IngestError::parse(
+                &positions_file,
+                None,
+                format!("expected shape [{components}, 4], found {pshape:?}"),
+            ));
         }
         let positions = pdata.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
         let labels_file = dir.join(LABELS);
-        let mut reader = csv::Reader::from_path(&labels_file).map_err(|e| IngestError::parse(&labels_file, None, e.to_string()))?;
+        let mut reader =
+            csv::Reader::from_path(&labels_file).map_err(|e| IngestError::parse(&labels_file, None, e.to_string()))?;
         let headers = reader.headers().map_err(|e| IngestError::parse(&labels_file, Some(1), e.to_string()))?.clone();
         let column = |name: &str| {
             headers
@@ -88,9 +97,9 @@ impl ComplementMe {
             let record = record.map_err(|e| IngestError::parse(&labels_file, Some(line), e.to_string()))?;
             let md5 = record.get(md5_col).unwrap_or("").trim().to_string();
             let idx_text = record.get(idx_col).unwrap_or("").trim();
-            let idx: i32 = idx_text
-                .parse()
-                .map_err(|_| IngestError::parse(&labels_file, Some(line), format!("idx '{idx_text}' is not an integer")))?;
+            let idx: i32 = idx_text.parse().map_err(|_| {
+                IngestError::parse(&labels_file, Some(line), format!("idx '{idx_text}' is not an integer"))
+            })?;
             if md5.is_empty() {
                 return Err(IngestError::parse(&labels_file, Some(line), "empty md5"));
             }
@@ -98,7 +107,11 @@ impl ComplementMe {
             rows += 1;
         }
         if rows != components {
-            return Err(IngestError::parse(&labels_file, None, format!("has {rows} components, {POINT_CLOUDS} has {components}")));
+            return Err(IngestError::parse(
+                &labels_file,
+                None,
+                format!("has {rows} components, {POINT_CLOUDS} has {components}"),
+            ));
         }
         for parts in shapes.values_mut() {
             parts.sort();
@@ -135,7 +148,8 @@ impl ComplementMe {
                 labels.push(idx);
             }
         }
-        let cloud = PointCloud::new(points, None).map_err(|e| IngestError::geometry(&self.dir.join(POINT_CLOUDS), e))?;
+        let cloud =
+            PointCloud::new(points, None).map_err(|e| IngestError::geometry(&self.dir.join(POINT_CLOUDS), e))?;
         Ok((cloud, labels))
     }
 }
@@ -210,7 +224,8 @@ mod tests {
     #[test]
     fn write_then_read_recovers_components_and_positions() {
         let dir = tempfile::tempdir().unwrap();
-        let square = |x: f32| (0..16).map(|i| [x + (i % 4) as f32 * 0.1, (i / 4) as f32 * 0.1, 0.0]).collect::<Vec<_>>();
+        let square =
+            |x: f32| (0..16).map(|i| [x + (i % 4) as f32 * 0.1, (i / 4) as f32 * 0.1, 0.0]).collect::<Vec<_>>();
         let components = vec![
             ComponentInput { md5: "aaa".into(), idx: 0, points: square(0.0), area: 1.0 },
             ComponentInput { md5: "aaa".into(), idx: 1, points: square(5.0), area: 3.0 },

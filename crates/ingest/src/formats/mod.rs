@@ -19,7 +19,9 @@ pub fn read_shape(file: &Path) -> Result<Shape, IngestError> {
         "off" => off::read_off(file).map(Shape::Mesh),
         "obj" => obj::read_obj(file).map(Shape::Mesh),
         "ply" => ply::read_ply(file),
-        other => Err(IngestError::parse(file, None, format!("unknown shape format '.{other}' (use .off, .obj or .ply)"))),
+        other => {
+            Err(IngestError::parse(file, None, format!("unknown shape format '.{other}' (use .off, .obj or .ply)")))
+        }
     }
 }
 

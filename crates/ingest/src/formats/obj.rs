@@ -31,10 +31,8 @@ pub fn read_obj(file: &Path) -> Result<TriangleMesh, IngestError> {
         let mut at = 0usize;
         for arity in arities {
             let end = at + arity;
-            let corners = m
-                .indices
-                .get(at..end)
-                .ok_or_else(|| IngestError::parse(file, None, "face indices end early"))?;
+            let corners =
+                m.indices.get(at..end).ok_or_else(|| IngestError::parse(file, None, "face indices end early"))?;
             faces.push(corners.to_vec());
             at = end;
         }

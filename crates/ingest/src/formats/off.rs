@@ -15,7 +15,8 @@ pub fn read_off(file: &Path) -> Result<TriangleMesh, IngestError> {
 
 pub fn parse_off(file: &Path, text: &str) -> Result<TriangleMesh, IngestError> {
     let mut lines = content_lines(text);
-    let (header_line, header) = lines.next().ok_or_else(|| IngestError::parse(file, None, "empty file: no OFF header"))?;
+    let (header_line, header) =
+        lines.next().ok_or_else(|| IngestError::parse(file, None, "empty file: no OFF header"))?;
     let mut tokens = header.split_whitespace();
     let magic = tokens.next().unwrap_or("");
     if !magic.ends_with("OFF") {
@@ -54,13 +55,17 @@ pub fn parse_off(file: &Path, text: &str) -> Result<TriangleMesh, IngestError> {
         let mut tokens = line.split_whitespace();
         let corners: usize = number(file, l, tokens.next().unwrap_or(""), "a face's corner count")?;
         if corners < 3 {
-            return Err(IngestError::parse(file, Some(l), format!("a face needs at least 3 corners, this one has {corners}")));
+            return Err(IngestError::parse(
+                file,
+                Some(l),
+                format!("a face needs at least 3 corners, this one has {corners}"),
+            ));
         }
         let mut face = Vec::with_capacity(corners.min(64));
         for k in 0..corners {
-            let token = tokens.next().ok_or_else(|| {
-                IngestError::parse(file, Some(l), format!("face lists {k} of its {corners} corners"))
-            })?;
+            let token = tokens
+                .next()
+                .ok_or_else(|| IngestError::parse(file, Some(l), format!("face lists {k} of its {corners} corners")))?;
             let index: u32 = number(file, l, token, "a vertex index")?;
             if index as usize >= vertex_count {
                 return Err(IngestError::parse(
@@ -98,11 +103,8 @@ pub fn write_off(file: &Path, vertices: &[[f32; 3]], faces: &[Vec<u32>]) -> Resu
 pub fn write_atomically(file: &Path, bytes: &[u8]) -> Result<(), IngestError> {
     let dir = file.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| IngestError::io(dir, e))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        file.file_name().and_then(|n| n.to_str()).unwrap_or("out"),
-        std::process::id()
-    ));
+    let tmp =
+        dir.join(format!(".{}.tmp-{}", file.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
     let mut f = std::fs::File::create(&tmp).map_err(|e| IngestError::io(&tmp, e))?;
     f.write_all(bytes).map_err(|e| IngestError::io(&tmp, e))?;
     f.sync_all().map_err(|e| IngestError::io(&tmp, e))?;

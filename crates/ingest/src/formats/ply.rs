@@ -17,10 +17,8 @@ pub fn read_ply(file: &Path) -> Result<Shape, IngestError> {
     let ply = Parser::<DefaultElement>::new()
         .read_ply(&mut bytes.as_slice())
         .map_err(|e| IngestError::parse(file, None, format!("invalid PLY: {e}")))?;
-    let vertices = ply
-        .payload
-        .get("vertex")
-        .ok_or_else(|| IngestError::parse(file, None, "PLY has no 'vertex' element"))?;
+    let vertices =
+        ply.payload.get("vertex").ok_or_else(|| IngestError::parse(file, None, "PLY has no 'vertex' element"))?;
     let mut points = Vec::with_capacity(vertices.len());
     let mut normals = Vec::with_capacity(vertices.len());
     for (i, v) in vertices.iter().enumerate() {

@@ -25,7 +25,11 @@ pub fn read_normal_txt(file: &Path) -> Result<(PointCloud, Vec<i32>), IngestErro
     for (line, content) in content_lines(&text) {
         let tokens: Vec<&str> = content.split_whitespace().collect();
         if tokens.len() != 7 {
-            return Err(IngestError::parse(file, Some(line), format!("expected 'x y z nx ny nz label', found {} values", tokens.len())));
+            return Err(IngestError::parse(
+                file,
+                Some(line),
+                format!("expected 'x y z nx ny nz label', found {} values", tokens.len()),
+            ));
         }
         points.push(point3(file, line, tokens[..3].iter().copied())?);
         let mut n = [0.0f32; 3];
