@@ -190,3 +190,43 @@ fn unknown_category_and_missing_input_are_clear_errors() {
     let out = coseg(&["synth", "--out", raw.to_str().unwrap(), "--categories", "sofa"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown category 'sofa'"));
 }
+
+#[test]
+fn ingest_killed_midway_leaves_nothing_and_reruns_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "chair", "--shapes", "150"]);
+    let out = dir.path().join("out");
+    let input = raw.join("coseg/chair");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_coseg"))
+        .args(["ingest", "--format", "coseg", input.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .spawn()
+        .unwrap();
+    // Kill once the first part (128 shapes) is staged, before the commit.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let staged = out.join("_staging");
+    loop {
+        let has_part = walk(&staged).iter().any(|p| p.extension().is_some_and(|e| e == "parquet"));
+        if has_part || std::time::Instant::now() > deadline {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!out.join("_manifest.json").exists(), "killed before commit: no manifest");
+    assert!(!out.join("shapes").exists(), "killed before commit: no committed part");
+    let summary = ok(&["ingest", "--format", "coseg", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(summary.contains("150 shapes"), "{summary}");
+    assert!(walk(&staged).is_empty(), "the rerun clears the killed run's staging");
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    entries
+        .flat_map(|e| {
+            let p = e.unwrap().path();
+            if p.is_dir() { walk(&p) } else { vec![p] }
+        })
+        .collect()
+}
