@@ -1,6 +1,9 @@
 //! The `coseg` binary end to end: help without any environment set up, synth → ingest →
 //! pyarrow, and bad input that must fail cleanly or be skipped and recorded.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
+
+mod common;
+use common::walk;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -219,14 +222,4 @@ fn ingest_killed_midway_leaves_nothing_and_reruns_cleanly() {
     let summary = ok(&["ingest", "--format", "coseg", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(summary.contains("150 shapes"), "{summary}");
     assert!(walk(&staged).is_empty(), "the rerun clears the killed run's staging");
-}
-
-fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
-    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
-    entries
-        .flat_map(|e| {
-            let p = e.unwrap().path();
-            if p.is_dir() { walk(&p) } else { vec![p] }
-        })
-        .collect()
 }

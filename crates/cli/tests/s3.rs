@@ -1,5 +1,8 @@
 //! Ingest to and from a real S3 server (s3s-fs) on loopback, started by the test.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
+
+mod common;
+use common::walk;
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -168,14 +171,4 @@ fn ingest_writes_to_and_reads_from_s3() {
     assert!(String::from_utf8_lossy(&failed.stderr).contains("1.off:3"));
     let left = walk(&server.root.path().join("bucket/bad"));
     assert!(left.is_empty(), "objects left after a failed ingest: {left:?}");
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
-    entries
-        .flat_map(|e| {
-            let p = e.unwrap().path();
-            if p.is_dir() { walk(&p) } else { vec![p] }
-        })
-        .collect()
 }

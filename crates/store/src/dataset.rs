@@ -82,6 +82,26 @@ fn from_parquet(bytes: Bytes, url: &str) -> Result<Vec<arrow::array::RecordBatch
     reader.collect::<Result<Vec<_>, _>>().map_err(|source| StoreError::Arrow { url: url.to_string(), source })
 }
 
+/// Writes `rows` as the next part of `table` for a category into the staging area and
+/// records the part's key; nothing is written for no rows.
+fn stage_part<T>(
+    staged: &Location,
+    table: &str,
+    key: &str,
+    rows: &[T],
+    to_batch: fn(&[T]) -> Result<arrow::array::RecordBatch, StoreError>,
+    parts: &mut Vec<String>,
+) -> Result<(), StoreError> {
+    if rows.is_empty() {
+        return Ok(());
+    }
+    let rel = format!("{table}/{key}/part-{:05}.parquet", parts.len());
+    let bytes = to_parquet(&to_batch(rows)?, staged.child(&rel).url())?;
+    staged.put(&rel, bytes)?;
+    parts.push(rel);
+    Ok(())
+}
+
 #[derive(Debug, Default)]
 struct CategoryBuffer {
     name: String,
@@ -140,31 +160,20 @@ impl DatasetWriter {
 
     fn flush_shapes(&mut self, key: &str) -> Result<(), StoreError> {
         let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
-        if buffer.shapes.is_empty() {
-            return Ok(());
-        }
-        let rel = format!("shapes/{key}/part-{:05}.parquet", buffer.entry.shape_parts.len());
-        let staged = self.root.child(&self.staging);
-        let bytes = to_parquet(&shapes_to_batch(&buffer.shapes)?, staged.child(&rel).url())?;
-        staged.put(&rel, bytes)?;
-        buffer.entry.shapes += buffer.shapes.len();
-        buffer.entry.shape_parts.push(rel);
-        buffer.shapes.clear();
+        let rows = std::mem::take(&mut buffer.shapes);
+        let entry = &mut buffer.entry;
+        stage_part(&self.root.child(&self.staging), "shapes", key, &rows, shapes_to_batch, &mut entry.shape_parts)?;
+        entry.shapes += rows.len();
         Ok(())
     }
 
     fn flush_segmentations(&mut self, key: &str) -> Result<(), StoreError> {
         let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
-        if buffer.segmentations.is_empty() {
-            return Ok(());
-        }
-        let rel = format!("segmentations/{key}/part-{:05}.parquet", buffer.entry.segmentation_parts.len());
-        let staged = self.root.child(&self.staging);
-        let bytes = to_parquet(&segmentations_to_batch(&buffer.segmentations)?, staged.child(&rel).url())?;
-        staged.put(&rel, bytes)?;
-        buffer.entry.segmentations += buffer.segmentations.len();
-        buffer.entry.segmentation_parts.push(rel);
-        buffer.segmentations.clear();
+        let rows = std::mem::take(&mut buffer.segmentations);
+        let entry = &mut buffer.entry;
+        let parts = &mut entry.segmentation_parts;
+        stage_part(&self.root.child(&self.staging), "segmentations", key, &rows, segmentations_to_batch, parts)?;
+        entry.segmentations += rows.len();
         Ok(())
     }
 
