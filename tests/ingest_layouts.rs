@@ -46,6 +46,13 @@ fn shapenet_part_v0_layout() {
             assert_eq!(label, if src < 150 { 1 } else { 2 });
         }
     }
+    assert_eq!(shapes[0].split.as_deref(), Some("test")); // a1 is in shuffled_test_file_list.json
+    assert_eq!(shapes[1].split, None);
+    let test_only = IngestOptions { split: Some("test".into()), ..options(128) };
+    let out_test = Location::parse("memory://layout-v0/test").unwrap();
+    let summary = ingest(Format::ShapenetPart, root, &out_test, &test_only, &mut |_| {}).unwrap();
+    assert_eq!(summary.shapes, 1);
+
     // A label file one line short is an error naming it.
     std::fs::write(synset.join("points_label/b2.seg"), "1\n".repeat(299)).unwrap();
     let err = ingest(Format::ShapenetPart, root, &out, &options(128), &mut |_| {}).unwrap_err().to_string();

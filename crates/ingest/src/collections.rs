@@ -143,6 +143,8 @@ pub struct SourceShape {
     pub shape_id: String,
     /// The shape's main file.
     pub uri: String,
+    /// The benchmark split (`train`, `val`, `test`) where the collection defines one.
+    pub split: Option<String>,
     loader: Loader,
 }
 
@@ -217,7 +219,13 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
             } else {
                 Loader::Invalid { path: gt, reason: "ground-truth file is missing".into() }
             };
-            out.push(SourceShape { category: category.clone(), shape_id: id, uri: file.display().to_string(), loader });
+            out.push(SourceShape {
+                category: category.clone(),
+                shape_id: id,
+                uri: file.display().to_string(),
+                loader,
+                split: None,
+            });
         }
     }
     Ok(out)
@@ -244,7 +252,13 @@ fn discover_labeled_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
             } else {
                 Loader::Invalid { path: labels, reason: "labels file is missing".into() }
             };
-            out.push(SourceShape { category: category.clone(), shape_id: id, uri: file.display().to_string(), loader });
+            out.push(SourceShape {
+                category: category.clone(),
+                shape_id: id,
+                uri: file.display().to_string(),
+                loader,
+                split: None,
+            });
         }
     }
     Ok(out)
@@ -287,6 +301,7 @@ fn discover_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
             shape_id: id,
             uri: file.display().to_string(),
             loader,
+            split: None,
         });
     }
     Ok(out)
@@ -311,6 +326,7 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     if !index.is_file() {
         return Err(IngestError::layout(input, "no ShapeNet part collection here (no synsetoffset2category.txt)"));
     }
+    let splits = read_shapenet_splits(&input.join("train_test_split"))?;
     let mut out = Vec::new();
     for (name, synset) in read_synset_names(&index)? {
         let dir = input.join(&synset);
@@ -322,7 +338,13 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 let id = stem(&pts);
                 let seg = dir.join("points_label").join(format!("{id}.seg"));
                 let loader = Loader::ShapenetV0 { pts: pts.clone(), seg: seg.is_file().then_some(seg) };
-                out.push(SourceShape { category: name.clone(), shape_id: id, uri: pts.display().to_string(), loader });
+                out.push(SourceShape {
+                    category: name.clone(),
+                    shape_id: id,
+                    uri: pts.display().to_string(),
+                    loader,
+                    split: None,
+                });
             }
         } else {
             for txt in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "txt") {
@@ -332,11 +354,45 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                     shape_id: stem(&txt),
                     uri: txt.display().to_string(),
                     loader,
+                    split: None,
                 });
             }
         }
+        for shape in out.iter_mut().filter(|s| s.category == name) {
+            shape.split = splits.get(&(synset.clone(), shape.shape_id.clone())).cloned();
+        }
     }
     Ok(out)
+}
+
+/// `train_test_split/shuffled_<split>_file_list.json`: JSON lists of
+/// `"shape_data/<synset>/<id>"`. Returns (synset, id) → split; empty when there is no folder.
+pub fn read_shapenet_splits(dir: &Path) -> Result<std::collections::HashMap<(String, String), String>, IngestError> {
+    let mut splits = std::collections::HashMap::new();
+    if !dir.is_dir() {
+        return Ok(splits);
+    }
+    for file in list_dir(dir)?.into_iter().filter(|f| extension(f) == "json") {
+        let name = stem(&file);
+        let Some(split) = name.strip_prefix("shuffled_").and_then(|n| n.strip_suffix("_file_list")) else {
+            continue;
+        };
+        let text = crate::text::read_text(&file)?;
+        let entries: Vec<String> = serde_json::from_str(&text).map_err(|e| {
+            IngestError::parse(
+                &file,
+                Some(e.line()),
+                format!("expected a JSON list of \"shape_data/<synset>/<id>\": {e}"),
+            )
+        })?;
+        for entry in entries {
+            let mut parts = entry.rsplit('/');
+            if let (Some(id), Some(synset)) = (parts.next(), parts.next()) {
+                splits.insert((synset.to_string(), id.to_string()), split.to_string());
+            }
+        }
+    }
+    Ok(splits)
 }
 
 fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
@@ -362,6 +418,7 @@ fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> 
                 shape_id: md5.to_string(),
                 uri: format!("{}#{md5}", dir.join(complementme::POINT_CLOUDS).display()),
                 loader: Loader::ComplementMe { data: data.clone(), md5: md5.to_string() },
+                split: None,
             });
         }
     }
@@ -381,6 +438,7 @@ fn discover_components(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
             shape_id: folder_name(&dir),
             uri: dir.display().to_string(),
             loader: Loader::Components { files },
+            split: None,
         });
     }
     if out.is_empty() {
@@ -399,6 +457,7 @@ fn discover_meshes(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 shape_id: stem(&file),
                 uri: file.display().to_string(),
                 loader: Loader::Mesh { file, labels: Vec::new() },
+                split: None,
             });
         }
         Ok(())

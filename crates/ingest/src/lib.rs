@@ -60,11 +60,13 @@ pub struct IngestOptions {
     pub on_error: OnError,
     /// Only these categories (matched case-insensitively); all when empty.
     pub categories: Vec<String>,
+    /// Only shapes of this benchmark split (ShapeNet part's `train_test_split`).
+    pub split: Option<String>,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        Self { points: 2048, seed: 0, on_error: OnError::Fail, categories: Vec::new() }
+        Self { points: 2048, seed: 0, on_error: OnError::Fail, categories: Vec::new(), split: None }
     }
 }
 
@@ -119,6 +121,16 @@ pub fn ingest(
             ));
         }
     }
+    if let Some(split) = &options.split {
+        let before = sources.len();
+        sources.retain(|s| s.split.as_deref().is_some_and(|x| x.eq_ignore_ascii_case(split)));
+        if sources.is_empty() {
+            return Err(IngestError::layout(
+                input,
+                format!("none of the {before} shapes is in split '{split}' (splits come from train_test_split/)"),
+            ));
+        }
+    }
     if sources.is_empty() {
         return Err(IngestError::layout(input, format!("no {} shapes found", format.name())));
     }
@@ -167,6 +179,7 @@ pub fn ingest(
             "input": input.display().to_string(),
             "points": options.points,
             "seed": options.seed,
+            "split": options.split,
         }),
         ..Default::default()
     };
@@ -195,6 +208,7 @@ pub fn sample_source(
         center: sampled.normalization.center,
         scale: sampled.normalization.scale,
         sampling: format!("area+fps n={} seed={}", options.points, options.seed),
+        split: source.split.clone(),
     };
     let segmentations = loaded
         .segmentations

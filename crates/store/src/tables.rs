@@ -30,6 +30,8 @@ pub struct ShapeRecord {
     pub scale: f64,
     /// How the points were made, e.g. `area+fps n=2048 seed=0`.
     pub sampling: String,
+    /// The benchmark split (`train`, `val`, `test`), where the collection defines one.
+    pub split: Option<String>,
 }
 
 impl ShapeRecord {
@@ -47,6 +49,7 @@ impl ShapeRecord {
             center: [0.0; 3],
             scale: 1.0,
             sampling: "example".into(),
+            split: None,
         }
     }
 }
@@ -140,6 +143,7 @@ pub fn shapes_to_batch(rows: &[ShapeRecord]) -> Result<RecordBatch, crate::Store
     let mut center = FixedSizeListBuilder::new(Float64Builder::new(), 3);
     let mut scale = Float64Builder::new();
     let mut sampling = StringBuilder::new();
+    let mut split = StringBuilder::new();
     for r in rows {
         category.append_value(&r.category);
         shape_id.append_value(&r.shape_id);
@@ -158,6 +162,7 @@ pub fn shapes_to_batch(rows: &[ShapeRecord]) -> Result<RecordBatch, crate::Store
         center.append(true);
         scale.append_value(r.scale);
         sampling.append_value(&r.sampling);
+        split.append_option(r.split.as_deref());
     }
     batch(
         vec![
@@ -173,8 +178,9 @@ pub fn shapes_to_batch(rows: &[ShapeRecord]) -> Result<RecordBatch, crate::Store
             ("center", Arc::new(center.finish())),
             ("scale", Arc::new(scale.finish())),
             ("sampling", Arc::new(sampling.finish())),
+            ("split", Arc::new(split.finish())),
         ],
-        &["normals"],
+        &["normals", "split"],
         "shapes",
     )
 }
@@ -327,6 +333,7 @@ pub(crate) fn shapes_from_batch(batch: &RecordBatch, url: &str) -> Result<Vec<Sh
     let source_index = c.list_values("source_index", u32_list)?;
     let scale = c.f64s("scale")?;
     let sampling = c.required_strings("sampling")?;
+    let split = c.strings("split")?;
     let center_col = c.column("center")?;
     let center_fsl =
         center_col.as_fixed_size_list_opt().ok_or_else(|| c.err(0, "'center' is not a fixed-size list".into()))?;
@@ -355,6 +362,7 @@ pub(crate) fn shapes_from_batch(batch: &RecordBatch, url: &str) -> Result<Vec<Sh
             center: [cv[base], cv[base + 1], cv[base + 2]],
             scale: scale[i],
             sampling: sampling[i].clone(),
+            split: split[i].clone(),
         });
     }
     Ok(rows)

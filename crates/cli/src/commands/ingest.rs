@@ -58,6 +58,9 @@ pub struct IngestArgs {
     /// Only these categories (case-insensitive), comma-separated.
     #[arg(long, value_delimiter = ',')]
     categories: Vec<String>,
+    /// Only shapes of this split (`train`, `val`, `test`; ShapeNet part's train_test_split/).
+    #[arg(long)]
+    split: Option<String>,
 }
 
 /// Readers work on files; an input on an object store is mirrored to a temporary folder
@@ -103,6 +106,7 @@ pub fn run(args: IngestArgs, progress: &crate::progress::Progress) -> anyhow::Re
             OnErrorArg::Skip => OnError::Skip,
         },
         categories: args.categories,
+        split: args.split,
     };
     let bar = progress.bar(0, "ingest");
     let summary =
