@@ -25,6 +25,7 @@
 mod error;
 mod fps;
 mod mesh;
+mod neighbors;
 mod normalize;
 mod rng;
 mod sample;
@@ -32,6 +33,7 @@ mod sample;
 pub use error::GeometryError;
 pub use fps::farthest_point_sampling;
 pub use mesh::{PointCloud, Shape, SourceElement, TriangleMesh};
+pub use neighbors::{SpatialGrid, ball_query, interpolation_weights, knn};
 pub use normalize::Normalization;
 pub use rng::{SeededRng, derive_seed};
 pub use sample::{SampledShape, SurfacePoints, oversampling_count, sample_shape, sample_surface};
