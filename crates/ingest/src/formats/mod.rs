@@ -17,7 +17,7 @@ use crate::IngestError;
 pub fn read_shape(file: &Path) -> Result<Shape, IngestError> {
     match extension(file).as_str() {
         "off" => off::read_off(file).map(Shape::Mesh),
-        "obj" => obj::read_obj(file).map(Shape::Mesh),
+        "obj" => obj::read_obj(file),
         "ply" => ply::read_ply(file),
         other => {
             Err(IngestError::parse(file, None, format!("unknown shape format '.{other}' (use .off, .obj or .ply)")))
