@@ -36,6 +36,13 @@ enum Bench {
         #[arg(long, value_delimiter = ',', default_value = "250,500,1000")]
         shapes: Vec<usize>,
     },
+    /// Time to compute one shape's grouping plan (FPS, ball queries, interpolation) for a preset.
+    Grouping {
+        #[arg(long, default_value = "configs/prior-authors.toml")]
+        preset: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        repeat: usize,
+    },
     /// (internal) Ingest one folder and print the peak resident memory.
     IngestOnce { input: PathBuf, out: PathBuf },
 }
@@ -99,6 +106,17 @@ fn main() -> anyhow::Result<()> {
                 let kib: u64 = String::from_utf8_lossy(&output.stdout).trim().parse()?;
                 println!("| {n} | {:.1} | {} |", start.elapsed().as_secs_f64(), kib / 1024);
             }
+        }
+        Bench::Grouping { preset, repeat } => {
+            let config = coseg_prior::PriorConfig::from_file(&preset)?;
+            let mesh = coseg_bench::sphere_mesh(30_000);
+            let points = sample_shape(&Shape::Mesh(mesh), config.points, 1)?.points;
+            let start = Instant::now();
+            for _ in 0..repeat {
+                coseg_prior::GroupingPlan::compute(&points, &config)?;
+            }
+            let per = start.elapsed().as_secs_f64() / repeat as f64;
+            println!("grouping ({}): {:.1} ms per shape of {} points", config.name, per * 1e3, config.points);
         }
         Bench::IngestOnce { input, out } => {
             ingest_once(&input, &out)?;

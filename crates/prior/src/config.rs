@@ -1,0 +1,263 @@
+//! Prior presets. Every size of the network is read from the preset file; none is a
+//! constant in code.
+use serde::Deserialize;
+
+use crate::PriorError;
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorConfig {
+    pub name: String,
+    /// Points per shape the network is built for.
+    pub points: usize,
+    /// The encoder that sees the noisy part indicator.
+    pub msg: MsgConfig,
+    /// The encoder that sees the whole shape.
+    pub shape_encoder: ShapeEncoder,
+    pub head: HeadConfig,
+    pub training: TrainingConfig,
+}
+
+/// Multi-scale grouping: one set abstraction with several radii around the same centroids,
+/// then propagation back to every point.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MsgConfig {
+    pub centroids: usize,
+    pub scales: Vec<Scale>,
+    /// Widths of the feature-propagation MLP; the last is the per-point feature size.
+    pub propagation: Vec<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scale {
+    pub radius: f32,
+    pub samples: usize,
+    pub mlp: Vec<usize>,
+}
+
+/// One set-abstraction level; without `centroids` it groups all points into one.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaLevel {
+    pub centroids: Option<usize>,
+    #[serde(default)]
+    pub radius: f32,
+    #[serde(default)]
+    pub samples: usize,
+    pub mlp: Vec<usize>,
+    /// MRG only: the PointNet over the raw points of the same region.
+    pub raw_mlp: Option<Vec<usize>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ShapeEncoder {
+    /// Single-scale grouping (the authors' code).
+    Ssg { levels: Vec<SaLevel>, propagation: Vec<Vec<usize>>, out: usize },
+    /// Multi-resolution grouping (the paper).
+    Mrg { levels: Vec<SaLevel>, propagation: Vec<Vec<usize>>, out: usize },
+}
+
+impl ShapeEncoder {
+    pub fn levels(&self) -> &[SaLevel] {
+        match self {
+            ShapeEncoder::Ssg { levels, .. } | ShapeEncoder::Mrg { levels, .. } => levels,
+        }
+    }
+
+    pub fn propagation(&self) -> &[Vec<usize>] {
+        match self {
+            ShapeEncoder::Ssg { propagation, .. } | ShapeEncoder::Mrg { propagation, .. } => propagation,
+        }
+    }
+
+    pub fn is_mrg(&self) -> bool {
+        matches!(self, ShapeEncoder::Mrg { .. })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadConfig {
+    /// Hidden widths between the concatenated features and the 2-way output.
+    pub layers: Vec<usize>,
+    pub dropout: f64,
+}
+
+/// How the clean indicator is corrupted during training.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Noise {
+    /// The paper: flip a fraction in [min, max] of the indicator (background in, foreground
+    /// out, including points near the boundary).
+    Flip { min: f64, max: f64 },
+    /// The authors' code: soft jitter of at most `max` towards the other class.
+    Jitter { max: f64 },
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingConfig {
+    pub noise: Noise,
+    /// NLL weights of [background, foreground].
+    pub class_weights: [f64; 2],
+    pub learning_rate: f64,
+    pub batch: usize,
+    pub epochs: usize,
+    pub seed: u64,
+}
+
+impl PriorConfig {
+    pub fn from_file(path: &std::path::Path) -> Result<Self, PriorError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PriorError::Io { file: file.clone(), source })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    /// Parses and validates a preset; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, PriorError> {
+        let config: PriorConfig =
+            toml::from_str(text).map_err(|e| PriorError::Config { file: file.to_string(), message: e.to_string() })?;
+        config.validate().map_err(|message| PriorError::Config { file: file.to_string(), message })?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let nonempty = |what: &str, v: &[usize]| {
+            if v.is_empty() || v.contains(&0) {
+                Err(format!("{what} must be a non-empty list of positive widths"))
+            } else {
+                Ok(())
+            }
+        };
+        if self.points == 0 {
+            return Err("points must be positive".into());
+        }
+        if self.msg.centroids == 0 || self.msg.centroids > self.points {
+            return Err(format!("msg.centroids must be in 1..={}", self.points));
+        }
+        if self.msg.scales.is_empty() {
+            return Err("msg.scales must list at least one scale".into());
+        }
+        for (i, s) in self.msg.scales.iter().enumerate() {
+            if s.radius <= 0.0 || !s.radius.is_finite() || s.samples == 0 {
+                return Err(format!("msg.scales[{i}] needs radius > 0 and samples > 0"));
+            }
+            nonempty(&format!("msg.scales[{i}].mlp"), &s.mlp)?;
+        }
+        nonempty("msg.propagation", &self.msg.propagation)?;
+        let levels = self.shape_encoder.levels();
+        if levels.is_empty() {
+            return Err("shape_encoder.levels must list at least one level".into());
+        }
+        let mut available = self.points;
+        for (i, level) in levels.iter().enumerate() {
+            nonempty(&format!("shape_encoder.levels[{i}].mlp"), &level.mlp)?;
+            match level.centroids {
+                Some(m) => {
+                    if m == 0 || m > available {
+                        return Err(format!("shape_encoder.levels[{i}].centroids must be in 1..={available}"));
+                    }
+                    if level.radius <= 0.0 || !level.radius.is_finite() || level.samples == 0 {
+                        return Err(format!("shape_encoder.levels[{i}] needs radius > 0 and samples > 0"));
+                    }
+                    available = m;
+                }
+                None if i + 1 != levels.len() => {
+                    return Err(format!("shape_encoder.levels[{i}] groups all points; only the last level may"));
+                }
+                None => {}
+            }
+            match (&level.raw_mlp, self.shape_encoder.is_mrg()) {
+                (Some(raw), true) => nonempty(&format!("shape_encoder.levels[{i}].raw_mlp"), raw)?,
+                (None, true) => return Err(format!("shape_encoder.levels[{i}] needs raw_mlp (kind = \"mrg\")")),
+                (Some(_), false) => {
+                    return Err(format!("shape_encoder.levels[{i}].raw_mlp is for kind = \"mrg\" only"));
+                }
+                (None, false) => {}
+            }
+        }
+        if self.shape_encoder.propagation().len() != levels.len() {
+            return Err(format!(
+                "shape_encoder.propagation needs one MLP per level ({}), found {}",
+                levels.len(),
+                self.shape_encoder.propagation().len()
+            ));
+        }
+        for (i, p) in self.shape_encoder.propagation().iter().enumerate() {
+            nonempty(&format!("shape_encoder.propagation[{i}]"), p)?;
+        }
+        nonempty("head.layers", &self.head.layers)?;
+        if !(0.0..1.0).contains(&self.head.dropout) {
+            return Err("head.dropout must be in [0, 1)".into());
+        }
+        let t = &self.training;
+        match t.noise {
+            Noise::Flip { min, max } if !(0.0 <= min && min <= max && max < 1.0) => {
+                return Err("training.noise flip needs 0 <= min <= max < 1".into());
+            }
+            Noise::Jitter { max } if !(0.0..1.0).contains(&max) => {
+                return Err("training.noise jitter needs 0 <= max < 1".into());
+            }
+            _ => {}
+        }
+        if t.batch == 0 || t.epochs == 0 || t.learning_rate <= 0.0 || t.class_weights.iter().any(|w| *w <= 0.0) {
+            return Err("training needs batch, epochs, learning_rate and class_weights all positive".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn presets() -> Vec<(String, String)> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut out: Vec<(String, String)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with("prior-"))
+            .map(|p| (p.display().to_string(), std::fs::read_to_string(&p).unwrap()))
+            .collect();
+        out.sort();
+        out
+    }
+
+    #[test]
+    fn every_shipped_preset_is_valid_and_the_authors_sizes_are_read_from_it() {
+        let presets = presets();
+        assert_eq!(presets.len(), 3, "prior-authors, prior-fast, prior-paper");
+        for (file, text) in &presets {
+            PriorConfig::from_toml_str(text, file).unwrap();
+        }
+        let authors = PriorConfig::from_toml_str(&presets[0].1, &presets[0].0).unwrap();
+        assert_eq!(authors.name, "prior-authors");
+        assert_eq!(authors.msg.scales.iter().map(|s| s.radius).collect::<Vec<_>>(), vec![0.05, 0.1, 0.2]);
+        assert_eq!(authors.shape_encoder.levels()[2].mlp, vec![256, 256, 1024]);
+        assert_eq!(authors.training.noise, Noise::Jitter { max: 0.05 });
+        let paper = PriorConfig::from_toml_str(&presets[2].1, &presets[2].0).unwrap();
+        assert!(paper.shape_encoder.is_mrg());
+    }
+
+    #[test]
+    fn invalid_presets_name_the_file_and_field() {
+        let (file, text) = presets().remove(0);
+        let cases = [
+            (
+                text.replace("centroids = 512\npropagation", "centroids = 4096\npropagation"),
+                "msg.centroids must be in 1..=2048",
+            ),
+            (text.replace("{ mlp = [256, 256, 1024] }", "{ mlp = [] }"), "shape_encoder.levels[2].mlp"),
+            (text.replace("kind = \"ssg\"", "kind = \"mrg\""), "needs raw_mlp"),
+            (text.replace("dropout = 0.1", "dropout = 1.5"), "head.dropout"),
+            (text.replace("batch = 16", "batch = 16\nbogus = 1"), "unknown field"),
+        ];
+        for (bad, expected) in cases {
+            let err = PriorConfig::from_toml_str(&bad, &file).unwrap_err().to_string();
+            assert!(err.starts_with(&file) && err.contains(expected), "{err}");
+        }
+    }
+}
