@@ -1,5 +1,5 @@
-//! The libtorch side of coseg: the runtime every network shares (thread budget, device) and,
-//! as the prior and co-segmentation networks arrive, the PointNet++ building blocks.
+//! The libtorch side of coseg: the runtime every network shares (thread budget, device) and
+//! the PointNet++ building blocks (`pointnet`), which gather with precomputed indices.
 //!
 //! ```
 //! let runtime = coseg_nn::Runtime::cpu(1);
@@ -8,7 +8,11 @@
 //! # Ok::<(), coseg_nn::NnError>(())
 //! ```
 
+pub mod pointnet;
+
 use tch::{Device, Kind, Tensor};
+
+pub use tch;
 
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {

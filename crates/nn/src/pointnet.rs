@@ -1,0 +1,221 @@
+//! PointNet++ building blocks that take their grouping as index tensors computed once per
+//! shape (see `coseg_prior::GroupingPlan`), so a forward pass only gathers, convolves and
+//! pools: no sampling or neighbour search in the training loop.
+//!
+//! Layouts: positions `[B, 3, N]`, features `[B, C, N]`, neighbour indices `[B, M·S]`
+//! (int64, row-major over centroids then samples), interpolation indices and weights
+//! `[B, N·k]`.
+use tch::nn;
+use tch::{Kind, Tensor};
+
+/// Gathers `features[b, :, idx[b, j]]` into `[B, C, M, S]`.
+pub fn gather_groups(features: &Tensor, idx: &Tensor, centroids: i64, samples: i64) -> Tensor {
+    let (b, c, _) = features.size3().unwrap_or((1, 1, 1));
+    let expanded = idx.unsqueeze(1).expand([b, c, centroids * samples], false);
+    features.gather(2, &expanded, false).view([b, c, centroids, samples])
+}
+
+/// 1×1 convolutions with batch norm and ReLU, over `[B, C, M, S]`.
+#[derive(Debug)]
+pub struct SharedMlp {
+    layers: Vec<(nn::Conv2D, nn::BatchNorm)>,
+    pub out: i64,
+}
+
+impl SharedMlp {
+    pub fn new(vs: &nn::Path, input: i64, widths: &[usize]) -> Self {
+        let mut layers = Vec::with_capacity(widths.len());
+        let mut c = input;
+        for (i, &w) in widths.iter().enumerate() {
+            let w = w as i64;
+            let conv = nn::conv2d(vs / format!("conv{i}"), c, w, 1, Default::default());
+            let bn = nn::batch_norm2d(vs / format!("bn{i}"), w, Default::default());
+            layers.push((conv, bn));
+            c = w;
+        }
+        Self { layers, out: c }
+    }
+
+    pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        self.layers.iter().fold(x.shallow_clone(), |x, (conv, bn)| x.apply(conv).apply_t(bn, train).relu())
+    }
+}
+
+/// One scale of a set abstraction: group, encode relative positions and features, max-pool.
+#[derive(Debug)]
+pub struct GroupScale {
+    pub samples: i64,
+    mlp: SharedMlp,
+}
+
+/// Set abstraction with one scale (SSG) or several around the same centroids (MSG).
+#[derive(Debug)]
+pub struct SetAbstraction {
+    scales: Vec<GroupScale>,
+    /// Feature channels of the input (0 = positions only).
+    pub input: i64,
+    pub out: i64,
+}
+
+impl SetAbstraction {
+    /// `scales`: (samples, MLP widths) per scale; each scale's MLP sees 3 + `input` channels.
+    pub fn new(vs: &nn::Path, input: i64, scales: &[(usize, Vec<usize>)]) -> Self {
+        let scales: Vec<GroupScale> = scales
+            .iter()
+            .enumerate()
+            .map(|(i, (samples, widths))| GroupScale {
+                samples: *samples as i64,
+                mlp: SharedMlp::new(&(vs / format!("scale{i}")), 3 + input, widths),
+            })
+            .collect();
+        let out = scales.iter().map(|s| s.mlp.out).sum();
+        Self { scales, input, out }
+    }
+
+    /// `xyz`: the previous level's positions `[B, 3, N]`; `features`: `[B, C, N]` or none;
+    /// `centroids`: `[B, 3, M]`; `neighbors[s]`: `[B, M·S_s]`. Returns `[B, out, M]`.
+    pub fn forward_t(
+        &self,
+        xyz: &Tensor,
+        features: Option<&Tensor>,
+        centroids: &Tensor,
+        neighbors: &[Tensor],
+        train: bool,
+    ) -> Tensor {
+        let m = centroids.size()[2];
+        let pooled: Vec<Tensor> = self
+            .scales
+            .iter()
+            .zip(neighbors)
+            .map(|(scale, idx)| {
+                let rel = gather_groups(xyz, idx, m, scale.samples) - centroids.unsqueeze(-1);
+                let grouped = match features {
+                    Some(f) => Tensor::cat(&[rel, gather_groups(f, idx, m, scale.samples)], 1),
+                    None => rel,
+                };
+                scale.mlp.forward_t(&grouped, train).amax([3], false)
+            })
+            .collect();
+        Tensor::cat(&pooled, 1)
+    }
+}
+
+/// Set abstraction over all points at once: `[B, 3 + C, N]` → `[B, out, 1]`.
+#[derive(Debug)]
+pub struct GroupAll {
+    mlp: SharedMlp,
+    pub out: i64,
+}
+
+impl GroupAll {
+    pub fn new(vs: &nn::Path, input: i64, widths: &[usize]) -> Self {
+        let mlp = SharedMlp::new(vs, 3 + input, widths);
+        let out = mlp.out;
+        Self { mlp, out }
+    }
+
+    pub fn forward_t(&self, xyz: &Tensor, features: Option<&Tensor>, train: bool) -> Tensor {
+        let x = match features {
+            Some(f) => Tensor::cat(&[xyz.shallow_clone(), f.shallow_clone()], 1),
+            None => xyz.shallow_clone(),
+        };
+        self.mlp.forward_t(&x.unsqueeze(-1), train).amax([2], true).squeeze_dim(-1)
+    }
+}
+
+/// Feature propagation: interpolates coarse features onto finer points (inverse distance,
+/// k neighbours) or broadcasts a single group-all feature, concatenates the finer level's
+/// own features when given, and applies a shared MLP.
+#[derive(Debug)]
+pub struct FeaturePropagation {
+    mlp: SharedMlp,
+    pub out: i64,
+}
+
+/// How coarse features reach the fine points.
+#[derive(Debug)]
+pub enum Interpolation<'a> {
+    /// `[B, N·k]` indices and weights.
+    Weighted { indices: &'a Tensor, weights: &'a Tensor, k: i64 },
+    /// The coarse level has one point (group all): copy it to every fine point.
+    Broadcast,
+}
+
+impl FeaturePropagation {
+    pub fn new(vs: &nn::Path, input: i64, widths: &[usize]) -> Self {
+        let mlp = SharedMlp::new(vs, input, widths);
+        let out = mlp.out;
+        Self { mlp, out }
+    }
+
+    /// `coarse`: `[B, C2, M]`; `fine_count`: N; `skip`: `[B, C1, N]`. Returns `[B, out, N]`.
+    pub fn forward_t(
+        &self,
+        coarse: &Tensor,
+        interpolation: Interpolation<'_>,
+        fine_count: i64,
+        skip: Option<&Tensor>,
+        train: bool,
+    ) -> Tensor {
+        let (b, c, _) = coarse.size3().unwrap_or((1, 1, 1));
+        let interpolated = match interpolation {
+            Interpolation::Weighted { indices, weights, k } => (gather_groups(coarse, indices, fine_count, k)
+                * weights.view([b, 1, fine_count, k]))
+            .sum_dim_intlist(&[3i64][..], false, Kind::Float),
+            Interpolation::Broadcast => coarse.expand([b, c, fine_count], false),
+        };
+        let x = match skip {
+            Some(s) => Tensor::cat(&[interpolated, s.shallow_clone()], 1),
+            None => interpolated,
+        };
+        self.mlp.forward_t(&x.unsqueeze(-1), train).squeeze_dim(-1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gather_groups_picks_the_indexed_columns() {
+        // B = 1, C = 2, N = 4: feature (c, n) = 10c + n.
+        let f = Tensor::from_slice(&[0.0f32, 1.0, 2.0, 3.0, 10.0, 11.0, 12.0, 13.0]).view([1, 2, 4]);
+        let idx = Tensor::from_slice(&[3i64, 0, 2, 2]).view([1, 4]);
+        let g = gather_groups(&f, &idx, 2, 2);
+        assert_eq!(g.size(), vec![1, 2, 2, 2]);
+        let values: Vec<f32> = Vec::try_from(g.flatten(0, -1)).unwrap();
+        assert_eq!(values, vec![3.0, 0.0, 2.0, 2.0, 13.0, 10.0, 12.0, 12.0]);
+    }
+
+    #[test]
+    fn blocks_have_the_configured_shapes_and_train() {
+        tch::manual_seed(0);
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let root = vs.root();
+        let (b, n, m) = (2i64, 64i64, 16i64);
+        let xyz = Tensor::randn([b, 3, n], (Kind::Float, tch::Device::Cpu));
+        let centroids = xyz.narrow(2, 0, m);
+        let idx8 = Tensor::randint(n, [b, m * 8], (Kind::Int64, tch::Device::Cpu));
+        let idx4 = Tensor::randint(n, [b, m * 4], (Kind::Int64, tch::Device::Cpu));
+        let msg = SetAbstraction::new(&(&root / "msg"), 1, &[(4, vec![8, 16]), (8, vec![8, 32])]);
+        let indicator = Tensor::ones([b, 1, n], (Kind::Float, tch::Device::Cpu));
+        let out = msg.forward_t(&xyz, Some(&indicator), &centroids, &[idx4, idx8], true);
+        assert_eq!(out.size(), vec![b, 48, m]);
+        let all = GroupAll::new(&(&root / "all"), 48, &[32]);
+        let global = all.forward_t(&centroids, Some(&out), true);
+        assert_eq!(global.size(), vec![b, 32, 1]);
+        let fp_all = FeaturePropagation::new(&(&root / "fp0"), 32 + 48, &[24]);
+        let up = fp_all.forward_t(&global, Interpolation::Broadcast, m, Some(&out), true);
+        assert_eq!(up.size(), vec![b, 24, m]);
+        let idx3 = Tensor::randint(m, [b, n * 3], (Kind::Int64, tch::Device::Cpu));
+        let w3 = Tensor::full([b, n * 3], 1.0 / 3.0, (Kind::Float, tch::Device::Cpu));
+        let fp = FeaturePropagation::new(&(&root / "fp1"), 24, &[16]);
+        let dense = fp.forward_t(&up, Interpolation::Weighted { indices: &idx3, weights: &w3, k: 3 }, n, None, true);
+        assert_eq!(dense.size(), vec![b, 16, n]);
+        // Gradients reach every block's parameters.
+        let mut opt = nn::OptimizerConfig::build(nn::Adam::default(), &vs, 1e-3).unwrap();
+        let loss = dense.mean(Kind::Float);
+        opt.backward_step(&loss);
+        assert!(vs.trainable_variables().iter().all(|v| v.grad().defined()));
+    }
+}
