@@ -20,9 +20,12 @@
 
 mod config;
 mod grouping;
+mod network;
+pub mod noise;
 
 pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation};
+pub use network::{PartPrior, PlanBatch, PriorOutput, seed_torch};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PriorError {

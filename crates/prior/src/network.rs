@@ -1,0 +1,379 @@
+//! The part prior network (AdaCoSeg Fig. 3), built from a preset. The MSG encoder sees the
+//! shape and the noisy indicator. Its per-point features, averaged over the foreground, are
+//! the part's descriptor, which is concatenated with every point's whole-shape feature (SSG
+//! or MRG) and classified as foreground or background.
+use coseg_nn::pointnet::{FeaturePropagation, GroupAll, Interpolation, SetAbstraction, SharedMlp};
+use coseg_nn::tch::{self, Device, Kind, Tensor, nn};
+
+use crate::{GroupingPlan, PriorConfig, ShapeEncoder};
+
+/// The grouping plans of a batch of shapes as tensors, built once per batch composition.
+#[derive(Debug)]
+pub struct PlanBatch {
+    pub xyz: Tensor,
+    msg_centroids: Tensor,
+    msg_neighbors: Vec<Tensor>,
+    msg_interpolation: (Tensor, Tensor, i64),
+    /// Per shape-encoder level: centroid positions, neighbours, raw neighbours (MRG).
+    levels: Vec<(Option<Tensor>, Option<Tensor>, Option<Tensor>)>,
+    /// Per level: interpolation of level i+1 onto level i, `None` = broadcast.
+    propagation: Vec<Option<(Tensor, Tensor, i64)>>,
+    pub batch: i64,
+    pub points: i64,
+}
+
+fn indices(rows: Vec<&[u32]>, device: Device) -> Tensor {
+    let b = rows.len() as i64;
+    let flat: Vec<i64> = rows.iter().flat_map(|r| r.iter().map(|&i| i64::from(i))).collect();
+    Tensor::from_slice(&flat).view([b, -1]).to_device(device)
+}
+
+fn positions(rows: Vec<&[[f32; 3]]>, device: Device) -> Tensor {
+    let b = rows.len() as i64;
+    let flat: Vec<f32> = rows.iter().flat_map(|r| r.iter().flatten().copied()).collect();
+    // [B, N, 3] → [B, 3, N]
+    Tensor::from_slice(&flat).view([b, -1, 3]).transpose(1, 2).contiguous().to_device(device)
+}
+
+fn weights(rows: Vec<&[f32]>, device: Device) -> Tensor {
+    let b = rows.len() as i64;
+    let flat: Vec<f32> = rows.iter().flat_map(|r| r.iter().copied()).collect();
+    Tensor::from_slice(&flat).view([b, -1]).to_device(device)
+}
+
+impl PlanBatch {
+    /// Stacks the plans (and points) of shapes made with the same preset.
+    pub fn new(points: &[&[[f32; 3]]], plans: &[&GroupingPlan], device: Device) -> Self {
+        let msg_neighbors = (0..plans[0].msg.neighbors.len())
+            .map(|s| indices(plans.iter().map(|p| &p.msg.neighbors[s][..]).collect(), device))
+            .collect();
+        let k = plans[0].msg_propagation.k as i64;
+        let msg_interpolation = (
+            indices(plans.iter().map(|p| &p.msg_propagation.indices[..]).collect(), device),
+            weights(plans.iter().map(|p| &p.msg_propagation.weights[..]).collect(), device),
+            k,
+        );
+        let levels = (0..plans[0].shape_levels.len())
+            .map(|l| {
+                let first = &plans[0].shape_levels[l];
+                if first.positions.is_empty() {
+                    return (None, None, None);
+                }
+                (
+                    Some(positions(plans.iter().map(|p| &p.shape_levels[l].positions[..]).collect(), device)),
+                    Some(indices(plans.iter().map(|p| &p.shape_levels[l].neighbors[0][..]).collect(), device)),
+                    first.raw_neighbors.as_ref().map(|_| {
+                        indices(
+                            plans.iter().map(|p| p.shape_levels[l].raw_neighbors.as_deref().unwrap_or(&[])).collect(),
+                            device,
+                        )
+                    }),
+                )
+            })
+            .collect();
+        let propagation = (0..plans[0].shape_propagation.len())
+            .map(|l| {
+                plans[0].shape_propagation[l].as_ref().map(|first| {
+                    let rows: Vec<(&[u32], &[f32])> = plans
+                        .iter()
+                        .filter_map(|p| p.shape_propagation[l].as_ref().map(|x| (&x.indices[..], &x.weights[..])))
+                        .collect();
+                    (
+                        indices(rows.iter().map(|r| r.0).collect(), device),
+                        weights(rows.iter().map(|r| r.1).collect(), device),
+                        first.k as i64,
+                    )
+                })
+            })
+            .collect();
+        Self {
+            xyz: positions(points.to_vec(), device),
+            msg_centroids: positions(plans.iter().map(|p| &p.msg.positions[..]).collect(), device),
+            msg_neighbors,
+            msg_interpolation,
+            levels,
+            propagation,
+            batch: plans.len() as i64,
+            points: points[0].len() as i64,
+        }
+    }
+}
+
+#[derive(Debug)]
+enum LevelBlock {
+    Sa { recursive: SetAbstraction, raw: Option<SetAbstraction> },
+    All { recursive: GroupAll, raw: Option<GroupAll> },
+}
+
+/// What one forward pass gives.
+#[derive(Debug)]
+pub struct PriorOutput {
+    /// `[B, 2, N]` log-probabilities of background / foreground.
+    pub log_probs: Tensor,
+    /// `[B, C, N]` the MSG per-point features (co-segmentation pools part descriptors from them).
+    pub msg_features: Tensor,
+}
+
+/// The part prior network, every size from a `PriorConfig`.
+#[derive(Debug)]
+pub struct PartPrior {
+    msg: SetAbstraction,
+    msg_fp: FeaturePropagation,
+    levels: Vec<LevelBlock>,
+    fps: Vec<FeaturePropagation>,
+    shape_out: SharedMlp,
+    head: SharedMlp,
+    dropout: f64,
+    classifier: nn::Conv2D,
+}
+
+impl PartPrior {
+    pub fn new(vs: &nn::Path, config: &PriorConfig) -> Self {
+        let scales: Vec<(usize, Vec<usize>)> = config.msg.scales.iter().map(|s| (s.samples, s.mlp.clone())).collect();
+        // The MSG encoder's one feature channel is the (noisy) indicator.
+        let msg = SetAbstraction::new(&(vs / "msg"), 1, &scales);
+        let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
+        let mrg = config.shape_encoder.is_mrg();
+        let mut levels = Vec::new();
+        let mut channels = Vec::new(); // output channels per level
+        let mut input = 0i64;
+        for (i, level) in config.shape_encoder.levels().iter().enumerate() {
+            let path = vs / format!("shape_sa{i}");
+            let raw_widths = level.raw_mlp.as_deref().filter(|_| mrg);
+            let (block, out) = match level.centroids {
+                Some(_) => {
+                    let recursive =
+                        SetAbstraction::new(&(&path / "recursive"), input, &[(level.samples, level.mlp.clone())]);
+                    let raw =
+                        raw_widths.map(|w| SetAbstraction::new(&(&path / "raw"), 0, &[(level.samples, w.to_vec())]));
+                    let out = recursive.out + raw.as_ref().map_or(0, |r| r.out);
+                    (LevelBlock::Sa { recursive, raw }, out)
+                }
+                None => {
+                    let recursive = GroupAll::new(&(&path / "recursive"), input, &level.mlp);
+                    let raw = raw_widths.map(|w| GroupAll::new(&(&path / "raw"), 0, w));
+                    let out = recursive.out + raw.as_ref().map_or(0, |r| r.out);
+                    (LevelBlock::All { recursive, raw }, out)
+                }
+            };
+            levels.push(block);
+            channels.push(out);
+            input = out;
+        }
+        // Propagation from the coarsest level back to the points: FP j takes level L-1-j's
+        // (propagated) features plus the skip features of the level below it.
+        let mut fps = Vec::new();
+        let mut coarse = *channels.last().unwrap_or(&0);
+        let count = channels.len();
+        for (j, widths) in config.shape_encoder.propagation().iter().enumerate() {
+            let target = count - 1 - j; // level whose features are the skip (0 = the points)
+            let skip = if target == 0 { 0 } else { channels[target - 1] };
+            let fp = FeaturePropagation::new(&(vs / format!("shape_fp{j}")), coarse + skip, widths);
+            coarse = fp.out;
+            fps.push(fp);
+        }
+        let shape_width = match &config.shape_encoder {
+            ShapeEncoder::Ssg { out, .. } | ShapeEncoder::Mrg { out, .. } => *out,
+        };
+        let shape_out = SharedMlp::new(&(vs / "shape_out"), coarse, &[shape_width]);
+        let head = SharedMlp::new(&(vs / "head"), shape_out.out + msg_fp.out, &config.head.layers);
+        let classifier = nn::conv2d(vs / "classifier", head.out, 2, 1, Default::default());
+        Self { msg, msg_fp, levels, fps, shape_out, head, dropout: config.head.dropout, classifier }
+    }
+
+    /// `indicator`: `[B, N]` in [0, 1] (soft or binary).
+    pub fn forward_t(&self, plans: &PlanBatch, indicator: &Tensor, train: bool) -> PriorOutput {
+        let (b, n) = (plans.batch, plans.points);
+        let mask = indicator.view([b, 1, n]).to_kind(Kind::Float);
+        let msg = self.msg.forward_t(&plans.xyz, Some(&mask), &plans.msg_centroids, &plans.msg_neighbors, train);
+        let (idx, w, k) = &plans.msg_interpolation;
+        let msg_features =
+            self.msg_fp.forward_t(&msg, Interpolation::Weighted { indices: idx, weights: w, k: *k }, n, None, train);
+        // Foreground average of the MSG features: the part's descriptor, tiled over points.
+        let weight_sum = mask.sum_dim_intlist(&[2i64][..], true, Kind::Float).clamp_min(1e-6);
+        let descriptor = (&msg_features * &mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
+        let shape = self.shape_features(plans, train);
+        let x = Tensor::cat(&[shape, descriptor.expand([b, msg_features.size()[1], n], false)], 1);
+        let hidden = self.head.forward_t(&x.unsqueeze(-1), train).dropout(self.dropout, train);
+        let log_probs = hidden.apply(&self.classifier).squeeze_dim(-1).log_softmax(1, Kind::Float);
+        PriorOutput { log_probs, msg_features }
+    }
+
+    fn shape_features(&self, plans: &PlanBatch, train: bool) -> Tensor {
+        let mut xyz = vec![plans.xyz.shallow_clone()];
+        let mut features: Vec<Option<Tensor>> = vec![None];
+        for (block, (centroids, neighbors, raw)) in self.levels.iter().zip(&plans.levels) {
+            let prev_xyz = xyz.last().map(Tensor::shallow_clone).unwrap_or_else(|| plans.xyz.shallow_clone());
+            let prev_f = features.last().and_then(|f| f.as_ref().map(Tensor::shallow_clone));
+            let out = match (block, centroids, neighbors) {
+                (LevelBlock::Sa { recursive, raw: raw_block }, Some(c), Some(nb)) => {
+                    let mut out = recursive.forward_t(&prev_xyz, prev_f.as_ref(), c, std::slice::from_ref(nb), train);
+                    if let (Some(rb), Some(ri)) = (raw_block, raw) {
+                        let raw_out = rb.forward_t(&plans.xyz, None, c, std::slice::from_ref(ri), train);
+                        out = Tensor::cat(&[out, raw_out], 1);
+                    }
+                    xyz.push(c.shallow_clone());
+                    out
+                }
+                (LevelBlock::All { recursive, raw: raw_block }, _, _) => {
+                    let mut out = recursive.forward_t(&prev_xyz, prev_f.as_ref(), train);
+                    if let Some(rb) = raw_block {
+                        out = Tensor::cat(&[out, rb.forward_t(&plans.xyz, None, train)], 1);
+                    }
+                    out
+                }
+                // A plan made for another preset: the preset check in `GroupingPlan` prevents it.
+                _ => Tensor::zeros([plans.batch, 1, 1], (Kind::Float, plans.xyz.device())),
+            };
+            features.push(Some(out));
+        }
+        // Back from the coarsest level to the points.
+        let count = self.levels.len();
+        let mut coarse =
+            features[count].as_ref().map(Tensor::shallow_clone).unwrap_or_else(|| plans.xyz.shallow_clone());
+        for (j, fp) in self.fps.iter().enumerate() {
+            let target = count - 1 - j;
+            let fine_count = if target == 0 { plans.points } else { xyz[target].size()[2] };
+            let skip = if target == 0 { None } else { features[target].as_ref() };
+            let interpolation = match &plans.propagation[target] {
+                Some((idx, w, k)) => Interpolation::Weighted { indices: idx, weights: w, k: *k },
+                None => Interpolation::Broadcast,
+            };
+            coarse = fp.forward_t(&coarse, interpolation, fine_count, skip, train);
+        }
+        self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1)
+    }
+}
+
+/// Seeds libtorch's generator; training and co-segmentation call this with the preset seed.
+pub fn seed_torch(seed: u64) {
+    tch::manual_seed(seed as i64);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::noise::{corrupt, iou};
+    use coseg_geometry::SeededRng;
+
+    fn preset(name: &str) -> PriorConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
+        PriorConfig::from_file(&path).unwrap()
+    }
+
+    /// Points on a unit sphere; the "part" is the cap y > 0.4.
+    fn sphere(n: usize, seed: u64) -> (Vec<[f32; 3]>, Vec<bool>) {
+        let mut rng = SeededRng::new(seed);
+        let points: Vec<[f32; 3]> = (0..n)
+            .map(|_| {
+                loop {
+                    let p = [0, 1, 2].map(|_| rng.range_f64(-1.0, 1.0) as f32);
+                    let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+                    if r > 0.1 && r <= 1.0 {
+                        break p.map(|c| c / r);
+                    }
+                }
+            })
+            .collect();
+        let part = points.iter().map(|p| p[1] > 0.4).collect();
+        (points, part)
+    }
+
+    #[test]
+    fn every_preset_builds_and_gives_per_point_outputs() {
+        for name in ["prior-authors", "prior-paper", "prior-fast"] {
+            let config = preset(name);
+            let vs = nn::VarStore::new(Device::Cpu);
+            let prior = PartPrior::new(&vs.root(), &config);
+            let shapes: Vec<(Vec<[f32; 3]>, Vec<bool>)> = (0..2).map(|s| sphere(config.points, s)).collect();
+            let plans: Vec<GroupingPlan> =
+                shapes.iter().map(|(p, _)| GroupingPlan::compute(p, &config).unwrap()).collect();
+            let batch = PlanBatch::new(
+                &shapes.iter().map(|(p, _)| &p[..]).collect::<Vec<_>>(),
+                &plans.iter().collect::<Vec<_>>(),
+                Device::Cpu,
+            );
+            let indicator = Tensor::ones([2, config.points as i64], (Kind::Float, Device::Cpu));
+            let out = prior.forward_t(&batch, &indicator, false);
+            assert_eq!(out.log_probs.size(), vec![2, 2, config.points as i64], "{name}");
+            assert_eq!(out.msg_features.size()[1], *config.msg.propagation.last().unwrap() as i64, "{name}");
+        }
+    }
+
+    /// A tiny preset so that a real training run fits in a unit test.
+    const TINY: &str = r#"
+        name = "tiny"
+        points = 256
+        [msg]
+        centroids = 64
+        propagation = [32]
+        scales = [{ radius = 0.3, samples = 8, mlp = [16, 32] }, { radius = 0.6, samples = 16, mlp = [16, 32] }]
+        [shape_encoder]
+        kind = "ssg"
+        levels = [{ centroids = 64, radius = 0.4, samples = 16, mlp = [32, 32] }, { mlp = [64] }]
+        propagation = [[64], [32]]
+        out = 32
+        [head]
+        layers = [32, 16]
+        dropout = 0.0
+        [training]
+        noise = { kind = "flip", min = 0.2, max = 0.3 }
+        class_weights = [0.3, 0.7]
+        learning_rate = 3e-3
+        batch = 4
+        epochs = 1
+        seed = 0
+    "#;
+
+    #[test]
+    fn training_denoises_a_part() {
+        seed_torch(0);
+        let config = PriorConfig::from_toml_str(TINY, "tiny.toml").unwrap();
+        let vs = nn::VarStore::new(Device::Cpu);
+        let prior = PartPrior::new(&vs.root(), &config);
+        let shapes: Vec<(Vec<[f32; 3]>, Vec<bool>)> = (0..4).map(|s| sphere(config.points, 10 + s)).collect();
+        let plans: Vec<GroupingPlan> = shapes.iter().map(|(p, _)| GroupingPlan::compute(p, &config).unwrap()).collect();
+        let batch = PlanBatch::new(
+            &shapes.iter().map(|(p, _)| &p[..]).collect::<Vec<_>>(),
+            &plans.iter().collect::<Vec<_>>(),
+            Device::Cpu,
+        );
+        let n = config.points as i64;
+        let clean =
+            Tensor::from_slice(&shapes.iter().flat_map(|(_, c)| c.iter().map(|&b| i64::from(b))).collect::<Vec<_>>())
+                .view([4, n]);
+        let class_weights = Tensor::from_slice(&config.training.class_weights.map(|w| w as f32));
+        let mut opt = nn::OptimizerConfig::build(nn::Adam::default(), &vs, 3e-3).unwrap();
+        let mut rng = SeededRng::new(5);
+        let noisy_batch = |rng: &mut SeededRng| {
+            let flat: Vec<f32> = shapes.iter().flat_map(|(_, c)| corrupt(c, &config.training.noise, rng)).collect();
+            Tensor::from_slice(&flat).view([4, n])
+        };
+        let mut first = None;
+        let mut last = 0.0;
+        for _ in 0..150 {
+            let out = prior.forward_t(&batch, &noisy_batch(&mut rng), true);
+            let loss = out.log_probs.nll_loss_nd::<Tensor>(
+                &clean,
+                Some(class_weights.shallow_clone()),
+                tch::Reduction::Mean,
+                -100,
+            );
+            opt.backward_step(&loss);
+            last = loss.double_value(&[]);
+            first.get_or_insert(last);
+        }
+        let first = first.unwrap();
+        assert!(last < 0.5 * first, "loss {first} → {last}");
+        // On a fresh noisy indicator the prior's output is closer to the clean part.
+        let noisy = noisy_batch(&mut rng);
+        let out = prior.forward_t(&batch, &noisy, false);
+        let predicted: Vec<i64> = Vec::try_from(out.log_probs.argmax(1, false).flatten(0, -1)).unwrap();
+        let noisy_v: Vec<f32> = Vec::try_from(noisy.flatten(0, -1)).unwrap();
+        let clean_v: Vec<bool> = shapes.iter().flat_map(|(_, c)| c.clone()).collect();
+        let noisy_iou = iou(&noisy_v.iter().map(|&x| x > 0.5).collect::<Vec<_>>(), &clean_v);
+        let denoised_iou = iou(&predicted.iter().map(|&x| x == 1).collect::<Vec<_>>(), &clean_v);
+        eprintln!("loss {first:.3} → {last:.3}; noisy IoU {noisy_iou:.3}, denoised {denoised_iou:.3}");
+        assert!(denoised_iou > noisy_iou + 0.05, "noisy IoU {noisy_iou:.3}, denoised {denoised_iou:.3}");
+    }
+}
