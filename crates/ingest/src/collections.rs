@@ -209,23 +209,9 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
             if !formats::is_shape_file(&file) {
                 continue;
             }
-            let id = stem(&file);
-            let gt = set.join("gt").join(format!("{id}.seg"));
-            let loader = if gt.is_file() {
-                Loader::Mesh {
-                    file: file.clone(),
-                    labels: vec![LabelFile::Seg { file: gt, id: "gt".into(), kind: SegmentationKind::GroundTruth }],
-                }
-            } else {
-                Loader::Invalid { path: gt, reason: "ground-truth file is missing".into() }
-            };
-            out.push(SourceShape {
-                category: category.clone(),
-                shape_id: id,
-                uri: file.display().to_string(),
-                loader,
-                split: None,
-            });
+            let gt = set.join("gt").join(format!("{}.seg", stem(&file)));
+            let label = LabelFile::Seg { file: gt.clone(), id: "gt".into(), kind: SegmentationKind::GroundTruth };
+            out.push(SourceShape::labelled_mesh(&category, file, gt, label, "ground-truth file is missing"));
         }
     }
     Ok(out)
@@ -245,20 +231,9 @@ fn discover_labeled_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     for dir in dirs {
         let category = folder_name(&dir);
         for file in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "off") {
-            let id = stem(&file);
-            let labels = dir.join(format!("{id}_labels.txt"));
-            let loader = if labels.is_file() {
-                Loader::Mesh { file: file.clone(), labels: vec![LabelFile::LabelsTxt { file: labels }] }
-            } else {
-                Loader::Invalid { path: labels, reason: "labels file is missing".into() }
-            };
-            out.push(SourceShape {
-                category: category.clone(),
-                shape_id: id,
-                uri: file.display().to_string(),
-                loader,
-                split: None,
-            });
+            let labels = dir.join(format!("{}_labels.txt", stem(&file)));
+            let label = LabelFile::LabelsTxt { file: labels.clone() };
+            out.push(SourceShape::labelled_mesh(&category, file, labels, label, "labels file is missing"));
         }
     }
     Ok(out)
@@ -296,13 +271,7 @@ fn discover_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 Loader::Mesh { file: file.clone(), labels }
             }
         };
-        out.push(SourceShape {
-            category: category.unwrap_or("unknown").to_string(),
-            shape_id: id,
-            uri: file.display().to_string(),
-            loader,
-            split: None,
-        });
+        out.push(SourceShape::new(category.unwrap_or("unknown"), id, file.display().to_string(), loader));
     }
     Ok(out)
 }
@@ -338,24 +307,12 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 let id = stem(&pts);
                 let seg = dir.join("points_label").join(format!("{id}.seg"));
                 let loader = Loader::ShapenetV0 { pts: pts.clone(), seg: seg.is_file().then_some(seg) };
-                out.push(SourceShape {
-                    category: name.clone(),
-                    shape_id: id,
-                    uri: pts.display().to_string(),
-                    loader,
-                    split: None,
-                });
+                out.push(SourceShape::new(&name, id, pts.display().to_string(), loader));
             }
         } else {
             for txt in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "txt") {
                 let loader = Loader::ShapenetNormal { txt: txt.clone() };
-                out.push(SourceShape {
-                    category: name.clone(),
-                    shape_id: stem(&txt),
-                    uri: txt.display().to_string(),
-                    loader,
-                    split: None,
-                });
+                out.push(SourceShape::new(&name, stem(&txt), txt.display().to_string(), loader));
             }
         }
         for shape in out.iter_mut().filter(|s| s.category == name) {
@@ -413,13 +370,12 @@ fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> 
         let data = Arc::new(ComplementMe::open(&dir)?);
         let category = folder_name(&dir);
         for md5 in data.shape_ids() {
-            out.push(SourceShape {
-                category: category.clone(),
-                shape_id: md5.to_string(),
-                uri: format!("{}#{md5}", dir.join(complementme::POINT_CLOUDS).display()),
-                loader: Loader::ComplementMe { data: data.clone(), md5: md5.to_string() },
-                split: None,
-            });
+            out.push(SourceShape::new(
+                &category,
+                md5.to_string(),
+                format!("{}#{md5}", dir.join(complementme::POINT_CLOUDS).display()),
+                Loader::ComplementMe { data: data.clone(), md5: md5.to_string() },
+            ));
         }
     }
     Ok(out)
@@ -433,13 +389,12 @@ fn discover_components(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
         if files.is_empty() {
             continue;
         }
-        out.push(SourceShape {
-            category: category.clone(),
-            shape_id: folder_name(&dir),
-            uri: dir.display().to_string(),
-            loader: Loader::Components { files },
-            split: None,
-        });
+        out.push(SourceShape::new(
+            &category,
+            folder_name(&dir),
+            dir.display().to_string(),
+            Loader::Components { files },
+        ));
     }
     if out.is_empty() {
         return Err(IngestError::layout(input, "no component folders here (expected <shape>/<component>.off|obj|ply)"));
@@ -452,13 +407,12 @@ fn discover_meshes(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let mut add_folder = |dir: &Path| -> Result<(), IngestError> {
         let category = folder_name(dir);
         for file in list_dir(dir)?.into_iter().filter(|f| f.is_file() && formats::is_shape_file(f)) {
-            out.push(SourceShape {
-                category: category.clone(),
-                shape_id: stem(&file),
-                uri: file.display().to_string(),
-                loader: Loader::Mesh { file, labels: Vec::new() },
-                split: None,
-            });
+            out.push(SourceShape::new(
+                &category,
+                stem(&file),
+                file.display().to_string(),
+                Loader::Mesh { file, labels: Vec::new() },
+            ));
         }
         Ok(())
     };
@@ -473,6 +427,21 @@ fn discover_meshes(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
 }
 
 impl SourceShape {
+    fn new(category: &str, shape_id: String, uri: String, loader: Loader) -> Self {
+        Self { category: category.to_string(), shape_id, uri, split: None, loader }
+    }
+
+    /// A mesh whose one label file sits beside it; a missing label file makes the shape
+    /// invalid (reported when it is loaded), not the whole collection.
+    fn labelled_mesh(category: &str, file: PathBuf, label_path: PathBuf, label: LabelFile, missing: &str) -> Self {
+        let loader = if label_path.is_file() {
+            Loader::Mesh { file: file.clone(), labels: vec![label] }
+        } else {
+            Loader::Invalid { path: label_path, reason: missing.to_string() }
+        };
+        Self::new(category, stem(&file), file.display().to_string(), loader)
+    }
+
     /// Reads the shape and its segmentations, checking every label count.
     pub fn load(&self, points_hint: usize) -> Result<LoadedShape, IngestError> {
         match &self.loader {
