@@ -123,3 +123,19 @@ fn ingest_is_deterministic_for_a_seed() {
     let read = |l: &Location| Dataset::open(l).unwrap().read_shapes("tele-aliens").unwrap();
     assert_eq!(read(&a), read(&b));
 }
+
+#[test]
+fn psb_chair_human_segmentations_become_prior_training_parts() {
+    let Some(root) = shared_data("psb") else { return };
+    let out = Location::parse("memory://real-psb-prior/out").unwrap();
+    let opts = IngestOptions { points: 256, categories: vec!["chair".into()], ..IngestOptions::default() };
+    ingest(Format::Psb, &root, &out, &opts, &mut |_| {}).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let held_out: Vec<String> = (111..=120).map(|i| i.to_string()).collect();
+    let set = coseg_prior::TrainingSet::from_dataset(&ds, "Chair", 8, &held_out).unwrap();
+    assert_eq!(set.shapes.len(), 10);
+    // Several people segmented each chair into several parts.
+    assert!(set.samples.len() > 10 * 10, "{} parts", set.samples.len());
+    assert!(set.samples.iter().all(|s| s.indicator.iter().filter(|&&b| b).count() >= 8));
+    assert!(set.samples.iter().all(|s| s.segmentation_id.starts_with("human-")));
+}

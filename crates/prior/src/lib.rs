@@ -22,10 +22,12 @@ mod config;
 mod grouping;
 mod network;
 pub mod noise;
+mod samples;
 
 pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation};
 pub use network::{PartPrior, PlanBatch, PriorOutput, seed_torch};
+pub use samples::{PartSample, TrainingSet};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PriorError {
@@ -37,6 +39,10 @@ pub enum PriorError {
         #[source]
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Store(#[from] coseg_store::StoreError),
+    #[error("category '{category}' has no human or component segmentations to train a prior on")]
+    NoSegmentations { category: String },
     #[error("the shape has {have} points; preset '{preset}' needs exactly {need}")]
     PointCount { preset: String, have: usize, need: usize },
 }
