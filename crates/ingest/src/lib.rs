@@ -154,7 +154,11 @@ pub fn ingest(
                 }
                 Err(e) if options.on_error == OnError::Skip => {
                     tracing::warn!("skipping {}: {e}", source.uri);
-                    summary.skipped.push(SkippedInput { input: source.uri.clone(), reason: e.to_string() });
+                    summary.skipped.push(SkippedInput {
+                        category: source.category.clone(),
+                        input: source.uri.clone(),
+                        reason: e.to_string(),
+                    });
                     progress(IngestProgress::Shape { shape_id: source.shape_id.clone(), ok: false });
                 }
                 Err(e) => {

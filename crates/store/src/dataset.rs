@@ -35,10 +35,12 @@ pub struct Manifest {
     pub version: u32,
     /// Keyed by the category's folder name (lower case).
     pub categories: BTreeMap<String, ManifestCategory>,
-    /// Inputs that were skipped (`--on-error skip`), with the reason.
+    /// Inputs that were skipped (`--on-error skip`), with the reason, for every category
+    /// written so far.
     #[serde(default)]
     pub skipped: Vec<SkippedInput>,
-    /// How the data was produced (ingest format, input, points, seed…).
+    /// How the latest write was produced (ingest format, input, points, seed…); each
+    /// category also keeps its own.
     #[serde(default)]
     pub produced_by: serde_json::Value,
 }
@@ -52,10 +54,16 @@ pub struct ManifestCategory {
     pub points: usize,
     pub shape_parts: Vec<String>,
     pub segmentation_parts: Vec<String>,
+    /// How this category's data was produced.
+    #[serde(default)]
+    pub produced_by: serde_json::Value,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkippedInput {
+    /// The category the input would have belonged to.
+    #[serde(default)]
+    pub category: String,
     pub input: String,
     pub reason: String,
 }
@@ -199,11 +207,18 @@ impl DatasetWriter {
             }
             let mut entry = buffer.entry.clone();
             entry.name = buffer.name.clone();
+            entry.produced_by = manifest.produced_by.clone();
             merged.categories.insert(key.clone(), entry);
         }
+        // The skip records of rewritten categories are replaced; the others' are kept.
+        let rewritten = |category: &str| {
+            let key = category_key(category);
+            self.categories.contains_key(&key) || manifest.skipped.iter().any(|s| category_key(&s.category) == key)
+        };
+        merged.skipped.retain(|s| !rewritten(&s.category));
+        merged.skipped.append(&mut manifest.skipped);
         merged.format = "coseg-dataset".into();
         merged.version = 1;
-        merged.skipped = std::mem::take(&mut manifest.skipped);
         merged.produced_by = std::mem::take(&mut manifest.produced_by);
         let json = serde_json::to_vec_pretty(&merged)
             .map_err(|source| StoreError::Manifest { url: self.root.url().to_string(), source })?;
@@ -383,13 +398,25 @@ mod tests {
     #[test]
     fn other_categories_survive_a_second_ingest() {
         let root = Location::parse("memory://merge-test/out").unwrap();
-        for cat in ["chair", "table"] {
-            let mut w = DatasetWriter::create(&root).unwrap();
-            w.add_shape(ShapeRecord::example(cat, "x")).unwrap();
-            w.commit(Manifest::default()).unwrap();
+        let skip =
+            |cat: &str| SkippedInput { category: cat.into(), input: format!("{cat}/bad.off"), reason: "bad".into() };
+        for _rerun in 0..2 {
+            for cat in ["chair", "table"] {
+                let mut w = DatasetWriter::create(&root).unwrap();
+                w.add_shape(ShapeRecord::example(cat, "x")).unwrap();
+                let manifest = Manifest {
+                    skipped: vec![skip(cat)],
+                    produced_by: serde_json::json!({ "input": cat }),
+                    ..Default::default()
+                };
+                w.commit(manifest).unwrap();
+            }
         }
         let ds = Dataset::open(&root).unwrap();
         assert_eq!(ds.categories(), vec!["chair".to_string(), "table".to_string()]);
+        // Each category keeps its own skip records and provenance, once, however often rerun.
+        assert_eq!(ds.manifest().skipped, vec![skip("chair"), skip("table")]);
+        assert_eq!(ds.category("chair").unwrap().produced_by["input"], "chair");
         assert!(matches!(ds.category("sofa"), Err(StoreError::UnknownCategory { .. })));
     }
 
