@@ -9,12 +9,13 @@
 //! A whole shape is its components' points moved back to their centres and resampled in
 //! proportion to area; each point's label is its component's `idx`.
 use std::collections::BTreeMap;
-use std::io::{BufReader, Write};
+use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use coseg_geometry::PointCloud;
 
 use crate::IngestError;
+use crate::formats::write_atomically;
 
 pub const POINT_CLOUDS: &str = "component_all_centered_point_clouds.npy";
 pub const POSITIONS: &str = "component_all_positions.npy";
@@ -194,10 +195,10 @@ pub fn write_complementme(dir: &Path, components: &[ComponentInput]) -> Result<(
     for c in components {
         csv.push_str(&format!("{},{}\n", c.md5, c.idx));
     }
-    crate::formats::off::write_atomically(&dir.join(LABELS), csv.as_bytes())?;
+    write_atomically(&dir.join(LABELS), csv.as_bytes())?;
     let mut md5s: Vec<&str> = components.iter().map(|c| c.md5.as_str()).collect();
     md5s.dedup();
-    crate::formats::off::write_atomically(&dir.join("component_all_md5s.txt"), (md5s.join("\n") + "\n").as_bytes())
+    write_atomically(&dir.join("component_all_md5s.txt"), (md5s.join("\n") + "\n").as_bytes())
 }
 
 fn write_npy(file: &Path, shape: &[u64], data: &[f32]) -> Result<(), IngestError> {
@@ -213,8 +214,7 @@ fn write_npy(file: &Path, shape: &[u64], data: &[f32]) -> Result<(), IngestError
         writer.extend(data.iter().copied()).map_err(|e| IngestError::io(file, e))?;
         writer.finish().map_err(|e| IngestError::io(file, e))?;
     }
-    let mut f = std::fs::File::create(file).map_err(|e| IngestError::io(file, e))?;
-    f.write_all(&bytes).map_err(|e| IngestError::io(file, e))
+    write_atomically(file, &bytes)
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@ pub mod ply;
 pub mod points;
 pub mod seg;
 
+use std::io::Write;
 use std::path::Path;
 
 use coseg_geometry::Shape;
@@ -32,4 +33,16 @@ pub fn is_shape_file(file: &Path) -> bool {
 
 pub(crate) fn extension(file: &Path) -> String {
     file.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+}
+
+/// Writes through a temporary sibling and a rename, so a reader never sees half a file.
+pub fn write_atomically(file: &Path, bytes: &[u8]) -> Result<(), IngestError> {
+    let dir = file.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| IngestError::io(dir, e))?;
+    let tmp =
+        dir.join(format!(".{}.tmp-{}", file.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
+    let mut f = std::fs::File::create(&tmp).map_err(|e| IngestError::io(&tmp, e))?;
+    f.write_all(bytes).map_err(|e| IngestError::io(&tmp, e))?;
+    f.sync_all().map_err(|e| IngestError::io(&tmp, e))?;
+    std::fs::rename(&tmp, file).map_err(|e| IngestError::io(file, e))
 }

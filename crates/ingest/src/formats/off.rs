@@ -1,12 +1,12 @@
 //! OFF meshes (Princeton/COSEG style), read robustly: `#` comments, blank lines, counts on
 //! the header line or the next, `COFF`/`NOFF`-style headers, polygons of any size (fan
 //! triangulated, original face ids kept), and extra colour columns after vertices or faces.
-use std::io::Write;
 use std::path::Path;
 
 use coseg_geometry::TriangleMesh;
 
 use crate::IngestError;
+use crate::formats::write_atomically;
 use crate::text::{content_lines, number, point3, read_text};
 
 pub fn read_off(file: &Path) -> Result<TriangleMesh, IngestError> {
@@ -97,18 +97,6 @@ pub fn write_off(file: &Path, vertices: &[[f32; 3]], faces: &[Vec<u32>]) -> Resu
         out.push('\n');
     }
     write_atomically(file, out.as_bytes())
-}
-
-/// Writes through a temporary sibling and a rename, so a reader never sees half a file.
-pub fn write_atomically(file: &Path, bytes: &[u8]) -> Result<(), IngestError> {
-    let dir = file.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| IngestError::io(dir, e))?;
-    let tmp =
-        dir.join(format!(".{}.tmp-{}", file.file_name().and_then(|n| n.to_str()).unwrap_or("out"), std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| IngestError::io(&tmp, e))?;
-    f.write_all(bytes).map_err(|e| IngestError::io(&tmp, e))?;
-    f.sync_all().map_err(|e| IngestError::io(&tmp, e))?;
-    std::fs::rename(&tmp, file).map_err(|e| IngestError::io(file, e))
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::IngestError;
-use crate::formats::off::write_atomically;
+use crate::formats::write_atomically;
 use crate::text::{content_lines, number, read_text};
 
 /// Reads labels and checks there is exactly one per element (`what` names the elements).
