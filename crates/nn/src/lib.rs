@@ -10,6 +10,9 @@
 
 pub mod pointnet;
 
+mod init;
+pub use init::seeded_init;
+
 use tch::{Device, Kind, Tensor};
 
 pub use tch;

@@ -87,7 +87,7 @@ pub struct HeadConfig {
 }
 
 /// How the clean indicator is corrupted during training.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Noise {
     /// The paper: flip a fraction in [min, max] of the indicator (background in, foreground

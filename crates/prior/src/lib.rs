@@ -1,8 +1,8 @@
 //! The part prior of AdaCoSeg: a PointNet++ network that takes a shape and a noisy
 //! indicator of one part and returns the clean part. This crate holds its presets
-//! (`configs/prior-*.toml`) and the per-shape grouping plan, which every training step and
-//! co-segmentation step reuses, because a shape's points never change. The network and its
-//! training arrive on top of these.
+//! (`configs/prior-*.toml`), the per-shape grouping plan (computed once, because a shape's
+//! points never change, and reused by every training and co-segmentation step), the
+//! network, its training with resumable checkpoints, and its evaluation.
 //!
 //! ```
 //! use coseg_prior::{GroupingPlan, PriorConfig};
@@ -18,16 +18,22 @@
 //! # Ok::<(), coseg_prior::PriorError>(())
 //! ```
 
+mod checkpoint;
 mod config;
+mod eval;
 mod grouping;
 mod network;
 pub mod noise;
 mod samples;
+mod train;
 
+pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata};
 pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
+pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation};
 pub use network::{PartPrior, PlanBatch, PriorOutput, seed_torch};
 pub use samples::{PartSample, TrainingSet};
+pub use train::{MIN_PART_FRACTION, TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PriorError {
@@ -45,4 +51,26 @@ pub enum PriorError {
     NoSegmentations { category: String },
     #[error("the shape has {have} points; preset '{preset}' needs exactly {need}")]
     PointCount { preset: String, have: usize, need: usize },
+    #[error("{data}: shape '{shape}': {source}")]
+    Shape {
+        data: String,
+        shape: String,
+        #[source]
+        source: Box<PriorError>,
+    },
+    #[error("{file}: {message}")]
+    Checkpoint { file: String, message: String },
+    #[error("{file}: no prior checkpoint there (train one with `coseg prior train`)")]
+    NoCheckpoint { file: String },
+    #[error(
+        "{file}: the loss became NaN or infinite at epoch {epoch}, step {step}; \
+         the checkpoint of the last good epoch ({kept} completed) was kept"
+    )]
+    Diverged { file: String, epoch: usize, step: usize, kept: usize },
+    #[error("the prior was trained on category '{prior}', the shapes are '{data}'")]
+    CategoryMismatch { prior: String, data: String },
+    #[error("{data}: category '{category}' has no segmented shapes the prior did not train on")]
+    NothingToEvaluate { data: String, category: String },
+    #[error("libtorch: {0}")]
+    Torch(#[from] coseg_nn::tch::TchError),
 }

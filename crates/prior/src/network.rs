@@ -301,29 +301,7 @@ mod tests {
     }
 
     /// A tiny preset so that a real training run fits in a unit test.
-    const TINY: &str = r#"
-        name = "tiny"
-        points = 256
-        [msg]
-        centroids = 64
-        propagation = [32]
-        scales = [{ radius = 0.3, samples = 8, mlp = [16, 32] }, { radius = 0.6, samples = 16, mlp = [16, 32] }]
-        [shape_encoder]
-        kind = "ssg"
-        levels = [{ centroids = 64, radius = 0.4, samples = 16, mlp = [32, 32] }, { mlp = [64] }]
-        propagation = [[64], [32]]
-        out = 32
-        [head]
-        layers = [32, 16]
-        dropout = 0.0
-        [training]
-        noise = { kind = "flip", min = 0.2, max = 0.3 }
-        class_weights = [0.3, 0.7]
-        learning_rate = 3e-3
-        batch = 4
-        epochs = 1
-        seed = 0
-    "#;
+    const TINY: &str = include_str!("../tests/fixtures/prior-tiny.toml");
 
     #[test]
     fn training_denoises_a_part() {

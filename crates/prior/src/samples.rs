@@ -26,16 +26,16 @@ pub struct TrainingSet {
 
 impl TrainingSet {
     /// All parts with at least `min_points` points (tiny parts carry no shape information),
-    /// from the category's human and component segmentations. Shapes whose id is in
-    /// `exclude` (held out for evaluation) are left out.
+    /// from the category's human and component segmentations of the shapes `keep` accepts
+    /// (training leaves the held-out shapes out, evaluation keeps only them).
     pub fn from_dataset(
         dataset: &Dataset,
         category: &str,
         min_points: usize,
-        exclude: &[String],
+        keep: &dyn Fn(&str) -> bool,
     ) -> Result<Self, PriorError> {
         let mut shapes: Vec<ShapeRecord> = dataset.read_shapes(category)?;
-        shapes.retain(|s| !exclude.contains(&s.shape_id));
+        shapes.retain(|s| keep(&s.shape_id));
         let index: std::collections::HashMap<String, usize> =
             shapes.iter().enumerate().map(|(i, s)| (s.shape_id.clone(), i)).collect();
         let mut samples = Vec::new();
@@ -96,13 +96,13 @@ mod tests {
         w.add_segmentation(seg("b", "components", SegmentationKind::Component, vec![3, 3, 3, 3, 3, 3])).unwrap();
         w.commit(Manifest::default()).unwrap();
         let ds = Dataset::open(&root).unwrap();
-        let set = TrainingSet::from_dataset(&ds, "Chair", 2, &[]).unwrap();
+        let set = TrainingSet::from_dataset(&ds, "Chair", 2, &|_| true).unwrap();
         // human-0 gives parts 0 and 1 (part 2 is below min_points); gt is never used; b's
         // single component covers the whole shape.
         let labels: Vec<(&str, i32)> = set.samples.iter().map(|s| (s.segmentation_id.as_str(), s.label)).collect();
         assert_eq!(labels, vec![("human-0", 0), ("human-0", 1)]);
         assert_eq!(set.samples[1].indicator, vec![false, false, true, true, true, false]);
-        let held_out = TrainingSet::from_dataset(&ds, "chair", 2, &["a".to_string()]).unwrap_err();
+        let held_out = TrainingSet::from_dataset(&ds, "chair", 2, &|id| id != "a").unwrap_err();
         assert!(held_out.to_string().contains("no human or component segmentations"), "{held_out}");
     }
 }

@@ -1,0 +1,323 @@
+//! Training the prior: epochs over every part of every inconsistent segmentation, each
+//! corrupted afresh by the preset's noise, class-weighted NLL, Adam. A checkpoint is written
+//! after every epoch; a rerun resumes from the last one and ends where an uninterrupted run
+//! would, because every epoch's randomness is derived from (seed, epoch) alone and the
+//! optimiser's moments are part of the checkpoint.
+use std::collections::HashMap;
+use std::time::Instant;
+
+use coseg_geometry::{SeededRng, derive_seed};
+use coseg_nn::tch::{self, Device, Tensor, nn};
+use coseg_store::{Dataset, Location};
+use rayon::prelude::*;
+
+use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
+use crate::noise::corrupt;
+use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, seed_torch};
+
+/// Parts smaller than this fraction of a shape's points are not trained on: a few points
+/// carry no shape of a part.
+pub const MIN_PART_FRACTION: f64 = 0.01;
+
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub category: String,
+    /// Fraction of the category's shapes kept out of training for evaluation.
+    pub holdout: f64,
+    /// Overrides the preset's epoch count.
+    pub epochs: Option<usize>,
+}
+
+/// What the training loop reports as it goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainEvent {
+    /// Training starts (or resumes) at `epoch` of `epochs`, with `steps` batches per epoch.
+    Start {
+        epoch: usize,
+        epochs: usize,
+        steps: usize,
+        samples: usize,
+    },
+    Step {
+        epoch: usize,
+        step: usize,
+        loss: f64,
+    },
+    Epoch {
+        epoch: usize,
+        loss: f64,
+        seconds: f64,
+    },
+}
+
+/// Adam as `torch.optim.Adam` computes it, with moments we can checkpoint (tch's optimiser
+/// keeps them out of reach, and a resumed run must continue the same trajectory).
+struct Adam {
+    learning_rate: f64,
+    steps: i64,
+    /// (name, variable, first moment, second moment) of every trainable variable, by name.
+    state: Vec<(String, Tensor, Tensor, Tensor)>,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPSILON: f64 = 1e-8;
+
+impl Adam {
+    fn new(vs: &nn::VarStore, learning_rate: f64) -> Self {
+        let mut state: Vec<(String, Tensor, Tensor, Tensor)> = vs
+            .variables()
+            .into_iter()
+            .filter(|(_, v)| v.requires_grad())
+            .map(|(name, v)| {
+                let (m, s) = (v.zeros_like(), v.zeros_like());
+                (name, v, m, s)
+            })
+            .collect();
+        state.sort_by(|a, b| a.0.cmp(&b.0));
+        Self { learning_rate, steps: 0, state }
+    }
+
+    fn zero_grad(&mut self) {
+        for (_, v, _, _) in &self.state {
+            let mut g = v.grad();
+            if g.defined() {
+                let _ = g.detach_();
+                let _ = g.zero_();
+            }
+        }
+    }
+
+    fn step(&mut self) {
+        self.steps += 1;
+        let t = self.steps as f64;
+        let (c1, c2) = (1.0 - BETA1.powf(t), 1.0 - BETA2.powf(t));
+        tch::no_grad(|| {
+            for (_, v, m, s) in &mut self.state {
+                let g = v.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.g_mul_scalar_(BETA1).g_add_(&(&g * (1.0 - BETA1)));
+                let _ = s.g_mul_scalar_(BETA2).g_add_(&(&g * &g * (1.0 - BETA2)));
+                let update = (&*m / c1) / ((&*s / c2).sqrt() + EPSILON) * self.learning_rate;
+                let _ = v.g_sub_(&update);
+            }
+        });
+    }
+
+    fn save(&self, tensors: &mut HashMap<String, Tensor>) {
+        for (name, _, m, s) in &self.state {
+            tensors.insert(format!("adam/m/{name}"), m.copy());
+            tensors.insert(format!("adam/v/{name}"), s.copy());
+        }
+    }
+
+    fn restore(&mut self, checkpoint: &Checkpoint, file: &str) -> Result<(), PriorError> {
+        self.steps = checkpoint.metadata.adam_steps;
+        tch::no_grad(|| {
+            for (name, _, m, s) in &mut self.state {
+                for (prefix, target) in [("adam/m/", &mut *m), ("adam/v/", &mut *s)] {
+                    let stored =
+                        checkpoint.tensors.get(&format!("{prefix}{name}")).ok_or_else(|| PriorError::Checkpoint {
+                            file: file.into(),
+                            message: format!("no optimiser state for '{name}'"),
+                        })?;
+                    target.f_copy_(stored)?;
+                }
+            }
+            Ok(())
+        })
+    }
+}
+
+/// The outcome of `train`.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    pub metadata: TrainingMetadata,
+    /// Epochs this call ran (0 when the checkpoint was already complete).
+    pub epochs_run: usize,
+    pub resumed_from: usize,
+}
+
+/// The held-out shapes of a category: a seeded choice, so that training and evaluation agree
+/// and reruns choose the same.
+pub fn held_out_shapes(mut ids: Vec<String>, fraction: f64, seed: u64) -> Vec<String> {
+    ids.sort();
+    if fraction <= 0.0 || ids.len() < 2 {
+        return Vec::new();
+    }
+    let count = ((fraction * ids.len() as f64).round() as usize).clamp(1, ids.len() - 1);
+    SeededRng::new(derive_seed(seed, "held-out")).shuffle(&mut ids);
+    let mut held: Vec<String> = ids.into_iter().take(count).collect();
+    held.sort();
+    held
+}
+
+/// Per-shape grouping plans, computed once, in parallel; a shape with the wrong point count
+/// is an error naming it.
+pub(crate) fn plans_for(
+    set: &TrainingSet,
+    config: &PriorConfig,
+    dataset: &Location,
+) -> Result<Vec<GroupingPlan>, PriorError> {
+    set.shapes
+        .par_iter()
+        .map(|s| {
+            GroupingPlan::compute(&s.points, config).map_err(|e| PriorError::Shape {
+                data: dataset.url().to_string(),
+                shape: s.shape_id.clone(),
+                source: Box::new(e),
+            })
+        })
+        .collect()
+}
+
+/// One batch's inputs: plans, noisy indicators `[B, N]` and clean labels `[B, N]`.
+pub(crate) fn batch_tensors(
+    set: &TrainingSet,
+    plans: &[GroupingPlan],
+    chunk: &[usize],
+    noisy: &[Vec<f32>],
+    device: Device,
+) -> (PlanBatch, Tensor, Tensor) {
+    let samples: Vec<&crate::PartSample> = chunk.iter().map(|&i| &set.samples[i]).collect();
+    let points: Vec<&[[f32; 3]]> = samples.iter().map(|s| &set.shapes[s.shape].points[..]).collect();
+    let batch_plans: Vec<&GroupingPlan> = samples.iter().map(|s| &plans[s.shape]).collect();
+    let batch = PlanBatch::new(&points, &batch_plans, device);
+    let (b, n) = (batch.batch, batch.points);
+    let flat_noisy: Vec<f32> = noisy.iter().flatten().copied().collect();
+    let flat_clean: Vec<i64> = samples.iter().flat_map(|s| s.indicator.iter().map(|&c| i64::from(c))).collect();
+    let indicator = Tensor::from_slice(&flat_noisy).view([b, n]).to_device(device);
+    let clean = Tensor::from_slice(&flat_clean).view([b, n]).to_device(device);
+    (batch, indicator, clean)
+}
+
+/// Trains (or resumes training of) the prior of `options.category` from `dataset`, writing
+/// the checkpoint to `out` after every epoch. A checkpoint of another preset or of other
+/// training data under `out` is an error and is left as it is.
+pub fn train(
+    config: &PriorConfig,
+    preset_text: &str,
+    dataset: &Dataset,
+    out: &Location,
+    options: &TrainOptions,
+    on_event: &mut dyn FnMut(&TrainEvent),
+) -> Result<TrainSummary, PriorError> {
+    let file = out.child(CHECKPOINT_FILE).url().to_string();
+    let existing = Checkpoint::read(out)?;
+    let t = &config.training;
+    let epochs = options.epochs.unwrap_or(t.epochs);
+    let category = dataset.category(&options.category)?.name.clone();
+
+    let all_ids: Vec<String> = dataset.read_shapes(&category)?.into_iter().map(|s| s.shape_id).collect();
+    let held_out = held_out_shapes(all_ids, options.holdout, t.seed);
+    let min_points = ((config.points as f64 * MIN_PART_FRACTION).ceil() as usize).max(1);
+    let set = TrainingSet::from_dataset(dataset, &category, min_points, &|id| !held_out.iter().any(|h| h == id))?;
+    let shapes: Vec<String> = set.shapes.iter().map(|s| s.shape_id.clone()).collect();
+
+    if let Some(previous) = &existing {
+        if previous.config != *config {
+            return Err(PriorError::Checkpoint {
+                file,
+                message: format!(
+                    "holds a prior of preset '{}', not '{}'; nothing was overwritten (choose another --out)",
+                    previous.config.name, config.name
+                ),
+            });
+        }
+        let m = &previous.metadata;
+        if m.category != category || m.shapes != shapes || m.samples != set.samples.len() {
+            return Err(PriorError::Checkpoint {
+                file,
+                message: format!(
+                    "holds a prior trained on other data ({} shapes of '{}'); nothing was overwritten (choose another --out)",
+                    m.shapes.len(),
+                    m.category
+                ),
+            });
+        }
+    }
+
+    let plans = plans_for(&set, config, dataset.location())?;
+    let device = Device::Cpu;
+    let vs = nn::VarStore::new(device);
+    let network = PartPrior::new(&vs.root(), config);
+    coseg_nn::seeded_init(&vs, t.seed);
+    let mut adam = Adam::new(&vs, t.learning_rate);
+    let mut metadata = TrainingMetadata {
+        category: category.clone(),
+        data: dataset.location().url().to_string(),
+        shapes,
+        held_out,
+        samples: set.samples.len(),
+        epochs_target: epochs,
+        epochs_completed: 0,
+        epoch_losses: Vec::new(),
+        epoch_seconds: Vec::new(),
+        adam_steps: 0,
+        coseg_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    if let Some(previous) = &existing {
+        previous.load_weights(&vs, &file)?;
+        adam.restore(previous, &file)?;
+        metadata.epochs_completed = previous.metadata.epochs_completed;
+        metadata.epoch_losses = previous.metadata.epoch_losses.clone();
+        metadata.epoch_seconds = previous.metadata.epoch_seconds.clone();
+        metadata.adam_steps = previous.metadata.adam_steps;
+    }
+    let resumed_from = metadata.epochs_completed;
+    let steps = set.samples.len().div_ceil(t.batch);
+    on_event(&TrainEvent::Start { epoch: resumed_from, epochs, steps, samples: set.samples.len() });
+    let class_weights = Tensor::from_slice(&t.class_weights.map(|w| w as f32)).to_device(device);
+
+    for epoch in resumed_from..epochs {
+        let started = Instant::now();
+        // Dropout draws from libtorch's process-wide generator: deterministic as long as one
+        // training runs per process (the CLI's case).
+        seed_torch(derive_seed(t.seed, &format!("dropout-{epoch}")));
+        let mut rng = SeededRng::new(derive_seed(t.seed, &format!("epoch-{epoch}")));
+        let mut order: Vec<usize> = (0..set.samples.len()).collect();
+        rng.shuffle(&mut order);
+        let mut total = 0.0;
+        for (step, chunk) in order.chunks(t.batch).enumerate() {
+            let noisy: Vec<Vec<f32>> =
+                chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
+            let (batch, indicator, clean) = batch_tensors(&set, &plans, chunk, &noisy, device);
+            let out = network.forward_t(&batch, &indicator, true);
+            let loss = out.log_probs.nll_loss_nd::<Tensor>(
+                &clean,
+                Some(class_weights.shallow_clone()),
+                tch::Reduction::Mean,
+                -100,
+            );
+            let value = loss.f_double_value(&[])?;
+            if !value.is_finite() {
+                return Err(PriorError::Diverged { file, epoch, step, kept: metadata.epochs_completed });
+            }
+            adam.zero_grad();
+            loss.backward();
+            adam.step();
+            total += value;
+            on_event(&TrainEvent::Step { epoch, step, loss: value });
+        }
+        let loss = total / steps as f64;
+        let seconds = started.elapsed().as_secs_f64();
+        metadata.epochs_completed = epoch + 1;
+        metadata.epoch_losses.push(loss);
+        metadata.epoch_seconds.push(seconds);
+        metadata.adam_steps = adam.steps;
+        let mut tensors = Checkpoint::weights_of(&vs);
+        adam.save(&mut tensors);
+        let checkpoint = Checkpoint {
+            preset_text: preset_text.to_string(),
+            config: config.clone(),
+            metadata: metadata.clone(),
+            tensors,
+        };
+        checkpoint.write(out)?;
+        tracing::info!(epoch, loss, seconds, "prior epoch done");
+        on_event(&TrainEvent::Epoch { epoch, loss, seconds });
+    }
+    Ok(TrainSummary { epochs_run: epochs.saturating_sub(resumed_from), resumed_from, metadata })
+}
