@@ -29,3 +29,51 @@ pub fn sphere_mesh(faces: usize) -> TriangleMesh {
         Err(e) => unreachable!("sphere construction: {e}"),
     }
 }
+
+/// Times prior training steps as `coseg prior train` runs them (batch assembly, noise,
+/// forward, backward, Adam, and the per-epoch checkpoint), on a batch of `batch` parts of
+/// sphere shapes: `steps` epochs of one step each after one warm-up epoch. Returns the median
+/// milliseconds per step and the milliseconds to compute one shape's grouping plan.
+pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyhow::Result<(f64, f64)> {
+    use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+    let text = std::fs::read_to_string(preset)?;
+    let mut config = coseg_prior::PriorConfig::from_toml_str(&text, &preset.display().to_string())?;
+    config.training.batch = batch;
+    coseg_nn::Runtime::cpu(coseg_nn::Runtime::threads_per_worker(1));
+    let root = Location::parse("memory://bench-prior-step/data")?;
+    let mut writer = DatasetWriter::create(&root)?;
+    let mesh = coseg_geometry::Shape::Mesh(sphere_mesh(20_000));
+    // Two parts (cap and rest) per shape: batch / 2 shapes give one batch per epoch.
+    let shapes = batch.div_ceil(2);
+    let mut plan_seconds = 0.0;
+    for i in 0..shapes {
+        let points = coseg_geometry::sample_shape(&mesh, config.points, i as u64)?.points;
+        let started = std::time::Instant::now();
+        coseg_prior::GroupingPlan::compute(&points, &config)?;
+        plan_seconds += started.elapsed().as_secs_f64();
+        let labels: Vec<i32> = points.iter().map(|p| i32::from(p[1] > 0.3)).collect();
+        let mut record = ShapeRecord::example("sphere", &format!("s{i}"));
+        record.element_count = config.points as u32;
+        record.source_index = vec![0; config.points];
+        record.points = points;
+        writer.add_shape(record)?;
+        writer.add_segmentation(SegmentationRecord {
+            category: "sphere".into(),
+            shape_id: format!("s{i}"),
+            segmentation_id: "human-0".into(),
+            kind: SegmentationKind::Human,
+            point_labels: labels,
+            element_labels: None,
+            label_names: None,
+            provenance: None,
+        })?;
+    }
+    writer.commit(Manifest::default())?;
+    let dataset = Dataset::open(&root)?;
+    let out = Location::parse("memory://bench-prior-step/prior")?;
+    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(steps + 1) };
+    let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
+    let mut times: Vec<f64> = summary.metadata.epoch_seconds[1..].to_vec();
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2] * 1e3, plan_seconds / shapes as f64 * 1e3))
+}

@@ -43,6 +43,22 @@ enum Bench {
         #[arg(long, default_value_t = 10)]
         repeat: usize,
     },
+    /// One prior training step (forward + backward + Adam) of a batch, per preset: time,
+    /// samples per second and peak memory (each preset in its own process).
+    PriorStep {
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "configs/prior-fast.toml,configs/prior-authors.toml,configs/prior-paper.toml"
+        )]
+        presets: Vec<PathBuf>,
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
+    },
+    /// (internal) Time prior steps of one preset and print `ms_per_step peak_kib plan_ms`.
+    PriorStepOnce { preset: PathBuf, batch: usize, steps: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
     IngestOnce { input: PathBuf, out: PathBuf },
 }
@@ -117,6 +133,35 @@ fn main() -> anyhow::Result<()> {
             }
             let per = start.elapsed().as_secs_f64() / repeat as f64;
             println!("grouping ({}): {:.1} ms per shape of {} points", config.name, per * 1e3, config.points);
+        }
+        Bench::PriorStep { presets, batch, steps } => {
+            let exe = std::env::current_exe()?;
+            println!(
+                "| preset | batch | fwd+bwd+Adam ms/step | samples/s | grouping ms/shape (once) | peak RSS MiB |\n|---|---|---|---|---|---|"
+            );
+            for preset in presets {
+                let output = Command::new(&exe)
+                    .arg("prior-step-once")
+                    .arg(&preset)
+                    .args([batch.to_string(), steps.to_string()])
+                    .output()?;
+                if !output.status.success() {
+                    bail!("{}: {}", preset.display(), String::from_utf8_lossy(&output.stderr));
+                }
+                let text = String::from_utf8_lossy(&output.stdout);
+                let f: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()?;
+                let [ms, kib, plan_ms] = f[..] else { bail!("unexpected output {text}") };
+                println!(
+                    "| {} | {batch} | {ms:.0} | {:.1} | {plan_ms:.1} | {:.0} |",
+                    preset.display(),
+                    batch as f64 / (ms / 1e3),
+                    kib / 1024.0
+                );
+            }
+        }
+        Bench::PriorStepOnce { preset, batch, steps } => {
+            let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, steps)?;
+            println!("{ms} {} {plan_ms}", peak_rss_kib()?);
         }
         Bench::IngestOnce { input, out } => {
             ingest_once(&input, &out)?;

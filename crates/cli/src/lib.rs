@@ -25,6 +25,8 @@ struct Cli {
 enum Command {
     /// Read a shape collection in its own layout into Parquet tables.
     Ingest(commands::ingest::IngestArgs),
+    /// Train or evaluate a category's part prior.
+    Prior(commands::prior::PriorArgs),
     /// Generate part-labelled synthetic collections (built-in demo data).
     Synth(commands::synth::SynthArgs),
     /// Check that libtorch loads and computes, and show its settings.
@@ -40,6 +42,7 @@ pub fn run() -> ExitCode {
     let progress = progress::Progress::new(cli.quiet);
     let result = match cli.command {
         Command::Ingest(args) => commands::ingest::run(args, &progress),
+        Command::Prior(args) => commands::prior::run(args, &progress),
         Command::Synth(args) => commands::synth::run(args, &progress),
         Command::Env(args) => commands::env::run(args),
     };

@@ -3,25 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test code: a failed step is a failed test
 
 mod common;
-use common::walk;
+use common::{coseg, ok, walk};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn coseg(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coseg"))
-        .args(args)
-        // The binary must find libtorch by itself (rpath), in a shell with nothing set.
-        .env_remove("LD_LIBRARY_PATH")
-        .env_remove("LIBTORCH")
-        .output()
-        .expect("coseg binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = coseg(args);
-    assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use std::process::Command;
 
 fn python_with_pyarrow() -> bool {
     let found =

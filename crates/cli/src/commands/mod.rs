@@ -1,3 +1,4 @@
 pub mod env;
 pub mod ingest;
+pub mod prior;
 pub mod synth;
