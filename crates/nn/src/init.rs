@@ -42,7 +42,7 @@ fn fill_uniform(target: &Tensor, bound: f64, seed: u64) {
     let mut rng = SeededRng::new(seed);
     let values: Vec<f32> = (0..target.numel()).map(|_| rng.range_f64(-bound, bound) as f32).collect();
     let source = Tensor::from_slice(&values).view(target.size().as_slice()).to_kind(target.kind());
-    let _ = target.shallow_clone().copy_(&source);
+    target.shallow_clone().copy_(&source);
 }
 
 #[cfg(test)]

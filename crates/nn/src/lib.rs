@@ -11,7 +11,9 @@
 pub mod pointnet;
 
 mod init;
+mod optim;
 pub use init::seeded_init;
+pub use optim::Adam;
 
 use tch::{Device, Kind, Tensor};
 

@@ -31,7 +31,7 @@ pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata
 pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation};
-pub use network::{PartPrior, PlanBatch, PriorOutput, seed_torch};
+pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet, seed_torch};
 pub use samples::{PartSample, TrainingSet};
 pub use train::{MIN_PART_FRACTION, TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 

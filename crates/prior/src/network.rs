@@ -119,20 +119,25 @@ pub struct PriorOutput {
 pub struct PartPrior {
     msg: SetAbstraction,
     msg_fp: FeaturePropagation,
-    levels: Vec<LevelBlock>,
-    fps: Vec<FeaturePropagation>,
-    shape_out: SharedMlp,
+    shape: ShapeEncoderNet,
     head: SharedMlp,
     dropout: f64,
     classifier: nn::Conv2D,
 }
 
-impl PartPrior {
+/// The whole-shape encoder (SSG or MRG PointNet++ down to a group-all level and back to
+/// every point): the prior's second encoder, and the co-segmentation classifier's backbone.
+#[derive(Debug)]
+pub struct ShapeEncoderNet {
+    levels: Vec<LevelBlock>,
+    fps: Vec<FeaturePropagation>,
+    shape_out: SharedMlp,
+    /// Per-point feature width.
+    pub out: i64,
+}
+
+impl ShapeEncoderNet {
     pub fn new(vs: &nn::Path, config: &PriorConfig) -> Self {
-        let scales: Vec<(usize, Vec<usize>)> = config.msg.scales.iter().map(|s| (s.samples, s.mlp.clone())).collect();
-        // The MSG encoder's one feature channel is the (noisy) indicator.
-        let msg = SetAbstraction::new(&(vs / "msg"), 1, &scales);
-        let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
         let mrg = config.shape_encoder.is_mrg();
         let mut levels = Vec::new();
         let mut channels = Vec::new(); // output channels per level
@@ -176,30 +181,11 @@ impl PartPrior {
             ShapeEncoder::Ssg { out, .. } | ShapeEncoder::Mrg { out, .. } => *out,
         };
         let shape_out = SharedMlp::new(&(vs / "shape_out"), coarse, &[shape_width]);
-        let head = SharedMlp::new(&(vs / "head"), shape_out.out + msg_fp.out, &config.head.layers);
-        let classifier = nn::conv2d(vs / "classifier", head.out, 2, 1, Default::default());
-        Self { msg, msg_fp, levels, fps, shape_out, head, dropout: config.head.dropout, classifier }
+        Self { levels, fps, out: shape_out.out, shape_out }
     }
 
-    /// `indicator`: `[B, N]` in [0, 1] (soft or binary).
-    pub fn forward_t(&self, plans: &PlanBatch, indicator: &Tensor, train: bool) -> PriorOutput {
-        let (b, n) = (plans.batch, plans.points);
-        let mask = indicator.view([b, 1, n]).to_kind(Kind::Float);
-        let msg = self.msg.forward_t(&plans.xyz, Some(&mask), &plans.msg_centroids, &plans.msg_neighbors, train);
-        let (idx, w, k) = &plans.msg_interpolation;
-        let msg_features =
-            self.msg_fp.forward_t(&msg, Interpolation::Weighted { indices: idx, weights: w, k: *k }, n, None, train);
-        // Foreground average of the MSG features: the part's descriptor, tiled over points.
-        let weight_sum = mask.sum_dim_intlist(&[2i64][..], true, Kind::Float).clamp_min(1e-6);
-        let descriptor = (&msg_features * &mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
-        let shape = self.shape_features(plans, train);
-        let x = Tensor::cat(&[shape, descriptor.expand([b, msg_features.size()[1], n], false)], 1);
-        let hidden = self.head.forward_t(&x.unsqueeze(-1), train).dropout(self.dropout, train);
-        let log_probs = hidden.apply(&self.classifier).squeeze_dim(-1).log_softmax(1, Kind::Float);
-        PriorOutput { log_probs, msg_features }
-    }
-
-    fn shape_features(&self, plans: &PlanBatch, train: bool) -> Tensor {
+    /// `[B, out, N]` per-point features of the batch's shapes.
+    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Tensor {
         let mut xyz = vec![plans.xyz.shallow_clone()];
         let mut features: Vec<Option<Tensor>> = vec![None];
         for (block, (centroids, neighbors, raw)) in self.levels.iter().zip(&plans.levels) {
@@ -242,6 +228,54 @@ impl PartPrior {
             coarse = fp.forward_t(&coarse, interpolation, fine_count, skip, train);
         }
         self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1)
+    }
+}
+
+impl PartPrior {
+    pub fn new(vs: &nn::Path, config: &PriorConfig) -> Self {
+        let scales: Vec<(usize, Vec<usize>)> = config.msg.scales.iter().map(|s| (s.samples, s.mlp.clone())).collect();
+        // The MSG encoder's one feature channel is the (noisy) indicator.
+        let msg = SetAbstraction::new(&(vs / "msg"), 1, &scales);
+        let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
+        let shape = ShapeEncoderNet::new(vs, config);
+        let head = SharedMlp::new(&(vs / "head"), shape.out + msg_fp.out, &config.head.layers);
+        let classifier = nn::conv2d(vs / "classifier", head.out, 2, 1, Default::default());
+        Self { msg, msg_fp, shape, head, dropout: config.head.dropout, classifier }
+    }
+
+    /// The whole-shape features `[B, C, N]`: they depend on the shape alone, so a frozen
+    /// prior computes them once per shape and passes them to `forward_with_shape`.
+    pub fn shape_features(&self, plans: &PlanBatch, train: bool) -> Tensor {
+        self.shape.forward_t(plans, train)
+    }
+
+    /// `indicator`: `[B, N]` in [0, 1] (soft or binary).
+    pub fn forward_t(&self, plans: &PlanBatch, indicator: &Tensor, train: bool) -> PriorOutput {
+        let shape = self.shape.forward_t(plans, train);
+        self.forward_with_shape(plans, indicator, &shape, train)
+    }
+
+    /// As `forward_t`, with the whole-shape features `[B, C, N]` given.
+    pub fn forward_with_shape(
+        &self,
+        plans: &PlanBatch,
+        indicator: &Tensor,
+        shape: &Tensor,
+        train: bool,
+    ) -> PriorOutput {
+        let (b, n) = (plans.batch, plans.points);
+        let mask = indicator.view([b, 1, n]).to_kind(Kind::Float);
+        let msg = self.msg.forward_t(&plans.xyz, Some(&mask), &plans.msg_centroids, &plans.msg_neighbors, train);
+        let (idx, w, k) = &plans.msg_interpolation;
+        let msg_features =
+            self.msg_fp.forward_t(&msg, Interpolation::Weighted { indices: idx, weights: w, k: *k }, n, None, train);
+        // Foreground average of the MSG features: the part's descriptor, tiled over points.
+        let weight_sum = mask.sum_dim_intlist(&[2i64][..], true, Kind::Float).clamp_min(1e-6);
+        let descriptor = (&msg_features * &mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
+        let x = Tensor::cat(&[shape.shallow_clone(), descriptor.expand([b, msg_features.size()[1], n], false)], 1);
+        let hidden = self.head.forward_t(&x.unsqueeze(-1), train).dropout(self.dropout, train);
+        let log_probs = hidden.apply(&self.classifier).squeeze_dim(-1).log_softmax(1, Kind::Float);
+        PriorOutput { log_probs, msg_features }
     }
 }
 

@@ -3,10 +3,10 @@
 //! after every epoch; a rerun resumes from the last one and ends where an uninterrupted run
 //! would, because every epoch's randomness is derived from (seed, epoch) alone and the
 //! optimiser's moments are part of the checkpoint.
-use std::collections::HashMap;
 use std::time::Instant;
 
 use coseg_geometry::{SeededRng, derive_seed};
+use coseg_nn::Adam;
 use coseg_nn::tch::{self, Device, Tensor, nn};
 use coseg_store::{Dataset, Location};
 use rayon::prelude::*;
@@ -48,87 +48,6 @@ pub enum TrainEvent {
         loss: f64,
         seconds: f64,
     },
-}
-
-/// Adam as `torch.optim.Adam` computes it, with moments we can checkpoint (tch's optimiser
-/// keeps them out of reach, and a resumed run must continue the same trajectory).
-struct Adam {
-    learning_rate: f64,
-    steps: i64,
-    /// (name, variable, first moment, second moment) of every trainable variable, by name.
-    state: Vec<(String, Tensor, Tensor, Tensor)>,
-}
-
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
-const EPSILON: f64 = 1e-8;
-
-impl Adam {
-    fn new(vs: &nn::VarStore, learning_rate: f64) -> Self {
-        let mut state: Vec<(String, Tensor, Tensor, Tensor)> = vs
-            .variables()
-            .into_iter()
-            .filter(|(_, v)| v.requires_grad())
-            .map(|(name, v)| {
-                let (m, s) = (v.zeros_like(), v.zeros_like());
-                (name, v, m, s)
-            })
-            .collect();
-        state.sort_by(|a, b| a.0.cmp(&b.0));
-        Self { learning_rate, steps: 0, state }
-    }
-
-    fn zero_grad(&mut self) {
-        for (_, v, _, _) in &self.state {
-            let mut g = v.grad();
-            if g.defined() {
-                let _ = g.detach_();
-                let _ = g.zero_();
-            }
-        }
-    }
-
-    fn step(&mut self) {
-        self.steps += 1;
-        let t = self.steps as f64;
-        let (c1, c2) = (1.0 - BETA1.powf(t), 1.0 - BETA2.powf(t));
-        tch::no_grad(|| {
-            for (_, v, m, s) in &mut self.state {
-                let g = v.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let _ = m.g_mul_scalar_(BETA1).g_add_(&(&g * (1.0 - BETA1)));
-                let _ = s.g_mul_scalar_(BETA2).g_add_(&(&g * &g * (1.0 - BETA2)));
-                let update = (&*m / c1) / ((&*s / c2).sqrt() + EPSILON) * self.learning_rate;
-                let _ = v.g_sub_(&update);
-            }
-        });
-    }
-
-    fn save(&self, tensors: &mut HashMap<String, Tensor>) {
-        for (name, _, m, s) in &self.state {
-            tensors.insert(format!("adam/m/{name}"), m.copy());
-            tensors.insert(format!("adam/v/{name}"), s.copy());
-        }
-    }
-
-    fn restore(&mut self, checkpoint: &Checkpoint, file: &str) -> Result<(), PriorError> {
-        self.steps = checkpoint.metadata.adam_steps;
-        tch::no_grad(|| {
-            for (name, _, m, s) in &mut self.state {
-                for (prefix, target) in [("adam/m/", &mut *m), ("adam/v/", &mut *s)] {
-                    let stored =
-                        checkpoint.tensors.get(&format!("{prefix}{name}")).ok_or_else(|| PriorError::Checkpoint {
-                            file: file.into(),
-                            message: format!("no optimiser state for '{name}'"),
-                        })?;
-                    target.f_copy_(stored)?;
-                }
-            }
-            Ok(())
-        })
-    }
 }
 
 /// The outcome of `train`.
@@ -260,7 +179,9 @@ pub fn train(
     };
     if let Some(previous) = &existing {
         previous.load_weights(&vs, &file)?;
-        adam.restore(previous, &file)?;
+        adam.restore(previous.metadata.adam_steps, |name| previous.tensors.get(&format!("adam/{name}"))).map_err(
+            |name| PriorError::Checkpoint { file: file.clone(), message: format!("no optimiser state for '{name}'") },
+        )?;
         metadata.epochs_completed = previous.metadata.epochs_completed;
         metadata.epoch_losses = previous.metadata.epoch_losses.clone();
         metadata.epoch_seconds = previous.metadata.epoch_seconds.clone();
@@ -306,9 +227,9 @@ pub fn train(
         metadata.epochs_completed = epoch + 1;
         metadata.epoch_losses.push(loss);
         metadata.epoch_seconds.push(seconds);
-        metadata.adam_steps = adam.steps;
+        metadata.adam_steps = adam.steps();
         let mut tensors = Checkpoint::weights_of(&vs);
-        adam.save(&mut tensors);
+        tensors.extend(adam.state().into_iter().map(|(name, t)| (format!("adam/{name}"), t)));
         let checkpoint = Checkpoint {
             preset_text: preset_text.to_string(),
             config: config.clone(),
