@@ -25,6 +25,10 @@ struct Cli {
 enum Command {
     /// Read a shape collection in its own layout into Parquet tables.
     Ingest(commands::ingest::IngestArgs),
+    /// Co-segment a set of shapes of one category with its trained prior.
+    Cosegment(commands::cosegment::CosegmentArgs),
+    /// Score predicted segmentations against ground truth (1 − Rand Index).
+    Eval(commands::eval::EvalArgs),
     /// Train or evaluate a category's part prior.
     Prior(commands::prior::PriorArgs),
     /// Generate part-labelled synthetic collections (built-in demo data).
@@ -42,6 +46,8 @@ pub fn run() -> ExitCode {
     let progress = progress::Progress::new(cli.quiet);
     let result = match cli.command {
         Command::Ingest(args) => commands::ingest::run(args, &progress),
+        Command::Cosegment(args) => commands::cosegment::run(args, &progress),
+        Command::Eval(args) => commands::eval::run(args),
         Command::Prior(args) => commands::prior::run(args, &progress),
         Command::Synth(args) => commands::synth::run(args, &progress),
         Command::Env(args) => commands::env::run(args),

@@ -107,9 +107,22 @@ pub struct TrainingConfig {
     pub batch: usize,
     pub epochs: usize,
     pub seed: u64,
+    /// Parts smaller than this fraction of a shape's points are not trained on (a screw, one
+    /// slat: not the parts co-segmentation looks for, and a few points carry no shape).
+    #[serde(default = "default_min_part")]
+    pub min_part: f64,
+}
+
+fn default_min_part() -> f64 {
+    0.01
 }
 
 impl PriorConfig {
+    /// The smallest part, in points, that training and evaluation use.
+    pub fn min_part_points(&self) -> usize {
+        ((self.points as f64 * self.training.min_part).ceil() as usize).max(1)
+    }
+
     pub fn from_file(path: &std::path::Path) -> Result<Self, PriorError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| PriorError::Io { file: file.clone(), source })?;
@@ -202,6 +215,9 @@ impl PriorConfig {
                 return Err("training.noise jitter needs 0 <= max < 1".into());
             }
             _ => {}
+        }
+        if !(0.0..0.5).contains(&t.min_part) {
+            return Err("training.min_part must be in [0, 0.5)".into());
         }
         if t.batch == 0 || t.epochs == 0 || t.learning_rate <= 0.0 || t.class_weights.iter().any(|w| *w <= 0.0) {
             return Err("training needs batch, epochs, learning_rate and class_weights all positive".into());

@@ -6,7 +6,7 @@ use coseg_store::Dataset;
 use serde::Serialize;
 
 use crate::noise::{corrupt, iou};
-use crate::train::{MIN_PART_FRACTION, batch_tensors, plans_for};
+use crate::train::{batch_tensors, plans_for};
 use crate::{Noise, PriorError, TrainedPrior, TrainingSet};
 
 /// The noise evaluation uses when the preset trains with soft jitter (a jittered indicator
@@ -62,7 +62,7 @@ pub fn evaluate(
         return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: category });
     }
     let trained = &prior.metadata.shapes;
-    let min_points = ((prior.config.points as f64 * MIN_PART_FRACTION).ceil() as usize).max(1);
+    let min_points = prior.config.min_part_points();
     let set = match TrainingSet::from_dataset(dataset, &category, min_points, &|id| !trained.iter().any(|t| t == id)) {
         Err(PriorError::NoSegmentations { .. }) => {
             return Err(PriorError::NothingToEvaluate { data: dataset.location().url().to_string(), category });

@@ -33,7 +33,7 @@ pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation};
 pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet, seed_torch};
 pub use samples::{PartSample, TrainingSet};
-pub use train::{MIN_PART_FRACTION, TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
+pub use train::{TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PriorError {

@@ -15,10 +15,6 @@ use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
 use crate::noise::corrupt;
 use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, seed_torch};
 
-/// Parts smaller than this fraction of a shape's points are not trained on: a few points
-/// carry no shape of a part.
-pub const MIN_PART_FRACTION: f64 = 0.01;
-
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
     pub category: String,
@@ -131,7 +127,7 @@ pub fn train(
 
     let all_ids: Vec<String> = dataset.read_shapes(&category)?.into_iter().map(|s| s.shape_id).collect();
     let held_out = held_out_shapes(all_ids, options.holdout, t.seed);
-    let min_points = ((config.points as f64 * MIN_PART_FRACTION).ceil() as usize).max(1);
+    let min_points = config.min_part_points();
     let set = TrainingSet::from_dataset(dataset, &category, min_points, &|id| !held_out.iter().any(|h| h == id))?;
     let shapes: Vec<String> = set.shapes.iter().map(|s| s.shape_id.clone()).collect();
 

@@ -1,4 +1,6 @@
+pub mod cosegment;
 pub mod env;
+pub mod eval;
 pub mod ingest;
 pub mod prior;
 pub mod synth;

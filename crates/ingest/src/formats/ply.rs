@@ -89,3 +89,63 @@ mod tests {
         }
     }
 }
+
+/// A distinct colour per label (a fixed palette, then golden-ratio hues), for viewing.
+pub fn label_colour(label: i32) -> [u8; 3] {
+    const PALETTE: [[u8; 3]; 8] = [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [214, 39, 40],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [188, 189, 34],
+    ];
+    if (0..PALETTE.len() as i32).contains(&label) {
+        return PALETTE[label as usize];
+    }
+    let h = (label.unsigned_abs() as f64 * 0.618_033_988_75).fract() * 6.0;
+    let x = (1.0 - ((h % 2.0) - 1.0).abs()) * 200.0;
+    let (r, g, b) = match h as u32 {
+        0 => (200.0, x, 0.0),
+        1 => (x, 200.0, 0.0),
+        2 => (0.0, 200.0, x),
+        3 => (0.0, x, 200.0),
+        4 => (x, 0.0, 200.0),
+        _ => (200.0, 0.0, x),
+    };
+    [r as u8 + 30, g as u8 + 30, b as u8 + 30]
+}
+
+/// An ASCII PLY point cloud coloured by label, with the label as a vertex property.
+pub fn coloured_points_ply(points: &[[f32; 3]], labels: &[i32]) -> String {
+    use std::fmt::Write;
+    let mut out = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property uchar red\nproperty uchar green\nproperty uchar blue\nproperty int label\nend_header\n",
+        points.len()
+    );
+    for (p, &l) in points.iter().zip(labels) {
+        let [r, g, b] = label_colour(l);
+        let _ = writeln!(out, "{} {} {} {r} {g} {b} {l}", p[0], p[1], p[2]);
+    }
+    out
+}
+
+#[cfg(test)]
+mod coloured_tests {
+    use super::*;
+
+    #[test]
+    fn coloured_point_clouds_read_back_as_point_clouds() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("c.ply");
+        let points = [[0.0, 0.0, 0.0], [1.0, 0.5, -1.0], [0.25, 1.0, 2.0]];
+        std::fs::write(&file, coloured_points_ply(&points, &[0, 1, 9])).unwrap();
+        let Shape::Cloud(cloud) = read_ply(&file).unwrap() else { panic!("a point cloud") };
+        assert_eq!(cloud.points, points.to_vec());
+        assert_ne!(label_colour(0), label_colour(1));
+        assert_ne!(label_colour(9), label_colour(10));
+    }
+}

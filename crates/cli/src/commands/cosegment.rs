@@ -1,0 +1,121 @@
+use std::path::PathBuf;
+
+use anyhow::Context;
+use coseg_cosegment::{Baseline, CosegConfig, CosegEvent, CosegOptions};
+use coseg_nn::Runtime;
+use coseg_prior::TrainedPrior;
+use coseg_store::{Dataset, Location};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BaselineArg {
+    /// Per-shape K-means on point coordinates.
+    KmeansXyz,
+    /// Per-shape K-means on the frozen prior's whole-shape features.
+    KmeansPrior,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct CosegmentArgs {
+    /// The category's trained prior (`coseg prior train --out`).
+    #[arg(long)]
+    prior: String,
+    /// The dataset holding the shapes.
+    #[arg(long)]
+    data: String,
+    #[arg(long)]
+    category: String,
+    /// Only these shapes (comma-separated ids); default: every shape of the category.
+    #[arg(long, value_delimiter = ',')]
+    shapes: Vec<String>,
+    /// Upper bound on the parts per shape (default: the preset's).
+    #[arg(long)]
+    k: Option<usize>,
+    /// The preset, e.g. configs/coseg-fast.toml.
+    #[arg(long)]
+    config: PathBuf,
+    /// Where the labels go (a dataset with `predicted` segmentations, cosegment.json, ply/).
+    #[arg(long)]
+    out: String,
+    /// Train this many epochs instead of the preset's.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Run a baseline instead of co-segmentation.
+    #[arg(long, value_enum)]
+    baseline: Option<BaselineArg>,
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
+    let runtime = Runtime::cpu(args.threads.unwrap_or_else(|| Runtime::threads_per_worker(1)));
+    let config_text = std::fs::read_to_string(&args.config)
+        .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
+    let config = CosegConfig::from_toml_str(&config_text, &args.config.display().to_string())?;
+    let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
+    let dataset = Dataset::open(&Location::parse(&args.data)?)?;
+    let out = Location::parse(&args.out)?;
+    let options =
+        CosegOptions { category: args.category.clone(), shapes: args.shapes.clone(), k: args.k, epochs: args.epochs };
+    let result = match args.baseline {
+        Some(kind) => {
+            let kind = match kind {
+                BaselineArg::KmeansXyz => Baseline::KmeansXyz,
+                BaselineArg::KmeansPrior => Baseline::KmeansPrior,
+            };
+            let k = args.k.unwrap_or(config.k);
+            coseg_cosegment::baseline(&prior, &dataset, &args.category, &args.shapes, k, kind, config.schedule.seed)?
+        }
+        None => {
+            let mut bar = progress.bar(0, "cosegment");
+            coseg_cosegment::cosegment(&prior, &dataset, &config, &options, &mut |event| match event {
+                CosegEvent::Start { steps, .. } => bar = progress.bar(*steps as u64, "cosegment"),
+                CosegEvent::Step { epoch, terms, .. } => {
+                    bar.set_message(format!(
+                        "epoch {} loss {:.3} (rank max {:.3} pair min {:.3} conf {:.3} gaps {:.3})",
+                        epoch + 1,
+                        terms.total,
+                        terms.max_rank,
+                        terms.min_pair_rank,
+                        terms.confidence,
+                        terms.completeness
+                    ));
+                    bar.inc(1);
+                }
+            })
+            .inspect(|_| bar.finish_and_clear())?
+        }
+    };
+    let provenance = serde_json::json!({
+        "stage": "cosegment",
+        "method": result.method,
+        "config": args.config.display().to_string(),
+        "config_text": config_text,
+        "k": result.k,
+        "seed": result.seed,
+        "prior": args.prior,
+        "data": args.data,
+        "category": result.category,
+    });
+    coseg_cosegment::write_result(&result, &out, &provenance)?;
+    let labels: Vec<String> =
+        result.label_stats.iter().map(|l| format!("{}: {} points in {} shapes", l.label, l.points, l.shapes)).collect();
+    let mut counts = result.parts_per_shape.clone();
+    counts.sort_unstable();
+    println!(
+        "cosegment: {} shapes of '{}' with {} in {:.0} s; {} labels used (K = {}): {}; parts per shape {}..{}; wrote {}",
+        result.shape_ids.len(),
+        result.category,
+        result.method,
+        result.seconds,
+        result.label_stats.len(),
+        result.k,
+        labels.join(", "),
+        counts.first().unwrap_or(&0),
+        counts.last().unwrap_or(&0),
+        out.url()
+    );
+    if let Some(why) = &result.stopped {
+        anyhow::bail!("co-segmentation stopped early: {why}; the last good labels were written to {}", out.url());
+    }
+    Ok(())
+}

@@ -1,0 +1,76 @@
+//! `coseg cosegment` and `coseg eval` end to end on synthetic chairs: a tiny prior trained on
+//! the inconsistent components, co-segmentation of the ground-truth layout's shapes,
+//! determinism, the outputs, the baselines, and the bad inputs the issue names.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+use common::{coseg, ok};
+
+const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../prior/tests/fixtures/prior-tiny.toml");
+const FAST: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/coseg-fast.toml");
+
+#[test]
+fn cosegment_synthetic_chairs_and_score_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |rel: &str| dir.path().join(rel).to_str().unwrap().to_string();
+    ok(&["synth", "--out", &p("synth"), "--categories", "chair,table", "--shapes", "6"]);
+    ok(&["ingest", "--format", "components", &p("synth/components/chair"), "--out", &p("parts"), "--points", "256"]);
+    ok(&["ingest", "--format", "coseg", &p("synth/coseg"), "--out", &p("data"), "--points", "256"]);
+    ok(&["prior", "train", "--data", &p("parts"), "--category", "chair", "--config", TINY, "--out", &p("prior"), "--epochs", "2"]);
+
+    let run = |out: &str, extra: &[&str]| {
+        let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--config", FAST];
+        ok(&[&args[..], &["--out", &p(out), "--epochs", "2"], extra].concat())
+    };
+    let text = run("pred", &["--k", "4"]);
+    assert!(text.contains("6 shapes of 'chair' with coseg-fast") && text.contains("(K = 4)"), "{text}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("pred/cosegment.json")).unwrap()).unwrap();
+    let result = &summary["result"];
+    assert_eq!(result["epoch_losses"].as_array().unwrap().len(), 2);
+    assert_eq!(result["parts_per_shape"].as_array().unwrap().len(), 6);
+    let used: u64 = result["label_stats"].as_array().unwrap().iter().map(|l| l["points"].as_u64().unwrap()).sum();
+    assert_eq!(used, 6 * 256, "every point has a label");
+    assert!(result["label_stats"].as_array().unwrap().len() <= 4);
+    assert_eq!(summary["provenance"]["seed"], 0);
+    let ply = std::fs::read_to_string(dir.path().join("pred/ply/chair/0.ply")).unwrap();
+    assert!(ply.starts_with("ply\nformat ascii 1.0\nelement vertex 256\n"), "{}", &ply[..80]);
+
+    // Deterministic for a fixed seed: the same labels, byte for byte.
+    run("again", &["--k", "4"]);
+    assert_eq!(
+        std::fs::read(dir.path().join("pred/ply/chair/3.ply")).unwrap(),
+        std::fs::read(dir.path().join("again/ply/chair/3.ply")).unwrap()
+    );
+
+    let json = ok(&["eval", "--pred", &p("pred"), "--truth", &p("data"), "--json"]);
+    let report: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let chair = &report["categories"]["chair"];
+    let ri_error = chair["ri_error"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&ri_error) && chair["shapes"] == 6, "{report}");
+    let table = ok(&["eval", "--pred", &p("pred"), "--truth", &p("data")]);
+    assert!(table.contains("| chair |") && table.contains("6 of 6"), "{table}");
+
+    // Baselines write the same kind of output.
+    ok(&["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--config", FAST, "--out", &p("km"), "--baseline", "kmeans-xyz"]);
+    let km = ok(&["eval", "--pred", &p("km"), "--truth", &p("data"), "--json"]);
+    assert!(km.contains("\"chair\""), "{km}");
+
+    // Bad input: K < 2, a set of one shape, shapes of another category, unknown shapes.
+    let fails = |extra: &[&str], expected: &str| {
+        let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--config", FAST, "--out", &p("bad")];
+        let out = coseg(&[&args[..], extra].concat());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(expected), "{extra:?}: {err}");
+        assert!(common::walk(&dir.path().join("bad")).is_empty(), "nothing written for {extra:?}");
+    };
+    fails(&["--category", "chair", "--k", "1"], "K must be at least 2");
+    fails(&["--category", "chair", "--shapes", "0"], "at least 2 shapes; category 'chair' gives 1");
+    fails(&["--category", "table"], "trained on category 'chair', the shapes are 'table'");
+    fails(&["--category", "chair", "--shapes", "0,nope"], "has no shapes [\"nope\"]");
+    // Predictions and truth that do not match: other point counts.
+    ok(&["ingest", "--format", "coseg", &p("synth/coseg"), "--out", &p("data512"), "--points", "300"]);
+    let out = coseg(&["eval", "--pred", &p("pred"), "--truth", &p("data512")]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("shape '0'") && err.contains("256 points, the ground truth 300"), "{err}");
+}

@@ -1,0 +1,154 @@
+//! Co-segmentation presets (`configs/coseg-*.toml`).
+use serde::Deserialize;
+
+use crate::CosegError;
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CosegConfig {
+    pub name: String,
+    /// Upper bound on the parts per shape; labels left empty are dropped.
+    pub k: usize,
+    pub classifier: ClassifierConfig,
+    pub loss: LossConfig,
+    pub schedule: Schedule,
+    #[serde(default)]
+    pub ablation: Ablation,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClassifierConfig {
+    /// Hidden widths between the backbone's per-point features and the K-way output.
+    pub head: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Rank {
+    /// σ2, the paper.
+    Sigma2,
+    /// σ2/σ1, the authors' code.
+    Ratio,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Recompose {
+    /// Divide each refined map by their sum over K (the authors).
+    L1,
+    /// Softmax over K of the refined maps' logits (the paper).
+    Softmax,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sharpen {
+    pub threshold: f64,
+    pub power: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    pub rank: Rank,
+    pub recompose: Recompose,
+    /// Weight w of `w · exp(−mean max_k P)`.
+    pub confidence: f64,
+    /// Weight of the mean over points of `1 − max_k r_k` (points no refined part claims).
+    pub completeness: f64,
+    pub sharpen: Option<Sharpen>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    /// Shapes per optimisation step, drawn from the set and reshuffled every epoch.
+    pub minibatch: usize,
+    pub epochs: usize,
+    pub learning_rate: f64,
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Descriptor {
+    /// The prior's MSG point features (paper and code).
+    #[default]
+    Msg,
+    /// The prior's whole-shape (MRG / SSG) point features (the ablation).
+    Shape,
+}
+
+/// The paper's ablation switches. "Prior trained without noise" is a prior preset with
+/// `noise = { kind = "flip", min = 0.0, max = 0.0 }`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ablation {
+    pub prior: bool,
+    pub contrastive: bool,
+    pub descriptor: Descriptor,
+}
+
+impl Default for Ablation {
+    fn default() -> Self {
+        Self { prior: true, contrastive: true, descriptor: Descriptor::Msg }
+    }
+}
+
+impl CosegConfig {
+    pub fn from_file(path: &std::path::Path) -> Result<Self, CosegError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| CosegError::Io { file: file.clone(), source })?;
+        Self::from_toml_str(&text, &file)
+    }
+
+    pub fn from_toml_str(text: &str, file: &str) -> Result<Self, CosegError> {
+        let config: Self =
+            toml::from_str(text).map_err(|e| CosegError::Config { file: file.into(), message: e.to_string() })?;
+        let bad = |message: &str| Err(CosegError::Config { file: file.into(), message: message.into() });
+        if config.k < 2 {
+            return bad("k must be at least 2");
+        }
+        if config.classifier.head.is_empty() || config.classifier.head.contains(&0) {
+            return bad("classifier.head must be a non-empty list of positive widths");
+        }
+        let s = &config.schedule;
+        if s.minibatch < 2 || s.epochs == 0 || s.learning_rate <= 0.0 {
+            return bad("schedule needs minibatch >= 2, epochs >= 1 and learning_rate > 0");
+        }
+        let l = &config.loss;
+        if l.confidence < 0.0 || l.completeness < 0.0 {
+            return bad("loss weights must be >= 0");
+        }
+        if let Some(sh) = l.sharpen
+            && !(sh.threshold >= 0.0 && sh.threshold < 1.0 && sh.power > 0.0)
+        {
+            return bad("loss.sharpen needs 0 <= threshold < 1 and power > 0");
+        }
+        Ok(config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_presets_parse_and_bad_ones_name_the_problem() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let authors = CosegConfig::from_file(&dir.join("coseg-authors.toml")).unwrap();
+        assert_eq!((authors.k, authors.schedule.minibatch, authors.schedule.epochs), (3, 6, 300));
+        assert_eq!(authors.loss.rank, Rank::Ratio);
+        assert_eq!(authors.loss.sharpen, Some(Sharpen { threshold: 0.26, power: 8.0 }));
+        let fast = CosegConfig::from_file(&dir.join("coseg-fast.toml")).unwrap();
+        assert!(fast.schedule.epochs < authors.schedule.epochs);
+        let text = std::fs::read_to_string(dir.join("coseg-fast.toml")).unwrap();
+        let err = CosegConfig::from_toml_str(&text.replace("k = 3", "k = 1"), "x.toml").unwrap_err().to_string();
+        assert_eq!(err, "x.toml: k must be at least 2");
+        let err = CosegConfig::from_toml_str(&text.replace("rank = \"ratio\"", "rank = \"sigma3\""), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("x.toml") && err.contains("sigma3"), "{err}");
+    }
+}

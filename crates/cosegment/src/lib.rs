@@ -1,0 +1,54 @@
+//! AdaCoSeg's online stage: given a set of unsegmented shapes of one category and the
+//! category's trained part prior, optimise a fresh K-way classifier until its parts are
+//! consistent across the set (the group consistency loss), and label every point.
+//!
+//! ```no_run
+//! use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
+//! use coseg_prior::TrainedPrior;
+//! use coseg_store::{Dataset, Location};
+//!
+//! let prior = TrainedPrior::load(&Location::parse("out/prior-chair")?, coseg_nn::tch::Device::Cpu)?;
+//! let data = Dataset::open(&Location::parse("out/dataset")?)?;
+//! let config = CosegConfig::from_file("configs/coseg-fast.toml".as_ref())?;
+//! let options = CosegOptions { category: "chair".into(), ..CosegOptions::default() };
+//! let result = cosegment(&prior, &data, &config, &options, &mut |_| {})?;
+//! println!("{} labels over {} shapes", result.label_stats.len(), result.shape_ids.len());
+//! write_result(&result, &Location::parse("out/coseg-chair")?, &serde_json::json!({"stage": "cosegment"}))?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod config;
+mod kmeans;
+mod model;
+mod run;
+
+pub use config::{Ablation, ClassifierConfig, CosegConfig, Descriptor, LossConfig, Rank, Recompose, Schedule, Sharpen};
+pub use kmeans::{Baseline, baseline, kmeans};
+pub use model::{LossTerms, PartClassifier};
+pub use run::{CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result};
+
+#[derive(Debug, thiserror::Error)]
+pub enum CosegError {
+    #[error("{file}: {message}")]
+    Config { file: String, message: String },
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("K must be at least 2, got {k}")]
+    BadK { k: usize },
+    #[error("co-segmentation needs at least 2 shapes; category '{category}' gives {shapes}")]
+    TooFewShapes { category: String, shapes: usize },
+    #[error("{data}: category '{category}' has no shapes {shapes:?}")]
+    UnknownShapes { data: String, category: String, shapes: Vec<String> },
+    #[error("cannot write the result: {message}")]
+    Output { message: String },
+    #[error(transparent)]
+    Prior(#[from] coseg_prior::PriorError),
+    #[error(transparent)]
+    Store(#[from] coseg_store::StoreError),
+    #[error("libtorch: {0}")]
+    Torch(#[from] coseg_nn::tch::TchError),
+}

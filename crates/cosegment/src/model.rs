@@ -1,0 +1,150 @@
+//! The co-segmentation network and its loss (AdaCoSeg §4): a K-way per-point classifier
+//! proposes parts, the frozen prior refines each, the refined maps are recomposed, and the
+//! group consistency loss asks every label's part descriptors to be low-rank across the
+//! shapes and every two labels' descriptors together to be high-rank.
+use coseg_nn::pointnet::SharedMlp;
+use coseg_nn::tch::{Kind, Tensor, nn};
+use coseg_prior::{PartPrior, PlanBatch, PriorConfig, ShapeEncoderNet};
+
+use crate::{CosegConfig, Descriptor, Rank, Recompose};
+
+/// The K-way classifier: the prior preset's whole-shape encoder as backbone (so it reuses the
+/// shapes' grouping plans), then a shared MLP head and a K-way output.
+#[derive(Debug)]
+pub struct PartClassifier {
+    backbone: ShapeEncoderNet,
+    head: SharedMlp,
+    out: nn::Conv2D,
+}
+
+impl PartClassifier {
+    pub fn new(vs: &nn::Path, prior: &PriorConfig, config: &CosegConfig) -> Self {
+        let backbone = ShapeEncoderNet::new(&(vs / "backbone"), prior);
+        let head = SharedMlp::new(&(vs / "head"), backbone.out, &config.classifier.head);
+        let out = nn::conv2d(vs / "out", head.out, config.k as i64, 1, Default::default());
+        Self { backbone, head, out }
+    }
+
+    /// `[B, K, N]` logits.
+    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Tensor {
+        let features = self.backbone.forward_t(plans, train);
+        self.head.forward_t(&features.unsqueeze(-1), train).apply(&self.out).squeeze_dim(-1)
+    }
+}
+
+/// The loss terms of one step, as numbers (for progress and logs).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LossTerms {
+    pub total: f64,
+    /// `1 + max_i r(M_i) − min_{i≠j} r(M_i ⊕ M_j)` (without the last term when the
+    /// contrastive ablation is off).
+    pub group: f64,
+    pub max_rank: f64,
+    pub min_pair_rank: f64,
+    pub confidence: f64,
+    pub completeness: f64,
+}
+
+/// What one forward pass of the whole model gives.
+pub struct Forward {
+    pub loss: Tensor,
+    pub terms: LossTerms,
+    /// `[B, K, N]` the final (recomposed) part maps.
+    pub parts: Tensor,
+}
+
+/// The frozen prior, and the whole-shape features of the shapes (computed once).
+pub struct FrozenPrior<'a> {
+    pub network: &'a PartPrior,
+    /// `[C, N]` per shape of the set, from `PartPrior::shape_features`.
+    pub shape_features: &'a [Tensor],
+}
+
+fn rank_of(m: &Tensor, rank: Rank) -> Tensor {
+    // `svd(some, compute_uv)`: gradients need the vectors (tch's linalg_svdvals passes a
+    // driver string the CPU backend rejects).
+    let (_, s, _) = m.svd(true, true);
+    let s1 = s.get(0);
+    let s2 = if s.size()[0] > 1 { s.get(1) } else { s1.zeros_like() };
+    match rank {
+        Rank::Sigma2 => s2,
+        Rank::Ratio => s2 / (s1 + 1e-8),
+    }
+}
+
+/// Sharpens probabilities as the authors do: zero below `threshold`, raise to `power`, and
+/// L1-normalise over K.
+fn sharpen(p: &Tensor, threshold: f64, power: f64) -> Tensor {
+    let kept = p * p.ge(threshold).to_kind(Kind::Float);
+    let powered = kept.pow_tensor_scalar(power) + 1e-6;
+    &powered / powered.sum_dim_intlist(&[1i64][..], true, Kind::Float)
+}
+
+/// One forward pass over a minibatch: `plans` of its B shapes, `repeated` the same plans with
+/// every shape repeated K times (rows `b·K + k`), `shapes` their indices into the set.
+pub fn forward(
+    classifier: &PartClassifier,
+    prior: &FrozenPrior<'_>,
+    plans: &PlanBatch,
+    repeated: &PlanBatch,
+    shapes: &[usize],
+    config: &CosegConfig,
+    train: bool,
+) -> Forward {
+    let (b, k, n) = (plans.batch, config.k as i64, plans.points);
+    let p = classifier.forward_t(plans, train).softmax(1, Kind::Float);
+    let proposals = match config.loss.sharpen {
+        Some(s) => sharpen(&p, s.threshold, s.power),
+        None => p.shallow_clone(),
+    };
+    // Every proposal map through the frozen prior, in one batch of B·K.
+    let shape_rows: Vec<Tensor> = shapes.iter().map(|&s| prior.shape_features[s].shallow_clone()).collect();
+    let shape_features =
+        Tensor::stack(&shape_rows, 0).unsqueeze(1).expand([b, k, -1, n], false).reshape([b * k, -1, n]);
+    let out = prior.network.forward_with_shape(repeated, &proposals.reshape([b * k, n]), &shape_features, false);
+    let refined = if config.ablation.prior {
+        out.log_probs.select(1, 1).exp().view([b, k, n])
+    } else {
+        proposals.shallow_clone()
+    };
+    let parts = match config.loss.recompose {
+        Recompose::L1 => &refined / (refined.sum_dim_intlist(&[1i64][..], true, Kind::Float) + 1e-8),
+        Recompose::Softmax => {
+            let r = refined.clamp(1e-6, 1.0 - 1e-6);
+            let odds: Tensor = &r / (1.0 - &r);
+            odds.log().softmax(1, Kind::Float)
+        }
+    };
+    // Part descriptors: per shape and label, the max over points of the part-weighted features.
+    let features = match config.ablation.descriptor {
+        Descriptor::Msg => out.msg_features,
+        Descriptor::Shape => shape_features,
+    };
+    let c = features.size()[1];
+    let descriptors = (features.view([b, k, c, n]) * parts.unsqueeze(2)).amax(&[3i64][..], false); // [B, K, C]
+    let labels: Vec<Tensor> = (0..k).map(|i| descriptors.select(1, i)).collect(); // each [B, C]
+    let ranks: Vec<Tensor> = labels.iter().map(|m| rank_of(m, config.loss.rank)).collect();
+    let max_rank = Tensor::stack(&ranks, 0).max();
+    let mut pair_ranks = Vec::new();
+    for i in 0..labels.len() {
+        for j in i + 1..labels.len() {
+            pair_ranks.push(rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank));
+        }
+    }
+    let min_pair_rank = Tensor::stack(&pair_ranks, 0).min();
+    let group = if config.ablation.contrastive { 1.0 + &max_rank - &min_pair_rank } else { 1.0 + &max_rank };
+    let confidence = (-p.amax(&[1i64][..], false).mean(Kind::Float)).exp() * config.loss.confidence;
+    let unclaimed: Tensor = 1.0 - refined.amax(&[1i64][..], false);
+    let completeness = unclaimed.mean(Kind::Float) * config.loss.completeness;
+    let loss = &group + &confidence + &completeness;
+    let value = |t: &Tensor| t.double_value(&[]);
+    let terms = LossTerms {
+        total: value(&loss),
+        group: value(&group),
+        max_rank: value(&max_rank),
+        min_pair_rank: value(&min_pair_rank),
+        confidence: value(&confidence),
+        completeness: value(&completeness),
+    };
+    Forward { loss, terms, parts }
+}

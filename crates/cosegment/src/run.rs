@@ -1,0 +1,348 @@
+//! Co-segmenting a set of shapes: the optimisation loop, the final labels, and the output
+//! (a `predicted` segmentation table, per-label statistics, coloured PLYs).
+use std::time::Instant;
+
+use coseg_geometry::{SeededRng, derive_seed};
+use coseg_nn::tch::{Device, Kind, Tensor, nn};
+use coseg_nn::{Adam, seeded_init};
+use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_category};
+use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward};
+use crate::{CosegConfig, CosegError};
+
+#[derive(Debug, Clone, Default)]
+pub struct CosegOptions {
+    pub category: String,
+    /// Only these shapes (all of the category when empty).
+    pub shapes: Vec<String>,
+    /// Overrides the preset's K.
+    pub k: Option<usize>,
+    /// Overrides the preset's epochs.
+    pub epochs: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum CosegEvent {
+    Start { shapes: usize, steps: usize },
+    Step { epoch: usize, step: usize, terms: LossTerms },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LabelStat {
+    pub label: i32,
+    pub points: usize,
+    /// Shapes that have at least one point of the label.
+    pub shapes: usize,
+}
+
+/// Labels for every shape of the set, and how they were found.
+#[derive(Debug, Clone, Serialize)]
+pub struct CosegResult {
+    pub method: String,
+    pub category: String,
+    #[serde(skip)]
+    pub shapes: Vec<ShapeRecord>,
+    #[serde(skip)]
+    pub labels: Vec<Vec<i32>>,
+    pub shape_ids: Vec<String>,
+    /// Non-empty labels, renumbered 0.. in the order of the classifier's outputs.
+    pub label_stats: Vec<LabelStat>,
+    /// Distinct labels per shape (the part count found).
+    pub parts_per_shape: Vec<usize>,
+    /// Mean loss terms per epoch.
+    pub epoch_losses: Vec<LossTerms>,
+    pub k: usize,
+    pub seed: u64,
+    pub seconds: f64,
+    /// Set when the loss became NaN: the labels are those of the last good step.
+    pub stopped: Option<String>,
+}
+
+/// The shapes of a set: the category's, or the listed ones; errors name what is wrong.
+pub(crate) fn select_shapes(
+    dataset: &Dataset,
+    prior: &TrainedPrior,
+    category: &str,
+    ids: &[String],
+) -> Result<(String, Vec<ShapeRecord>), CosegError> {
+    let name = dataset.category(category)?.name.clone();
+    if !same_category(&name, &prior.metadata.category) {
+        return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: name }.into());
+    }
+    let mut shapes = dataset.read_shapes(&name)?;
+    if !ids.is_empty() {
+        let missing: Vec<String> = ids.iter().filter(|id| !shapes.iter().any(|s| &s.shape_id == *id)).cloned().collect();
+        if !missing.is_empty() {
+            return Err(CosegError::UnknownShapes {
+                data: dataset.location().url().to_string(),
+                category: name,
+                shapes: missing,
+            });
+        }
+        shapes.retain(|s| ids.contains(&s.shape_id));
+    }
+    if shapes.len() < 2 {
+        return Err(CosegError::TooFewShapes { category: name, shapes: shapes.len() });
+    }
+    Ok((name, shapes))
+}
+
+pub(crate) fn plans(
+    shapes: &[ShapeRecord],
+    prior: &TrainedPrior,
+    dataset: &Dataset,
+) -> Result<Vec<GroupingPlan>, CosegError> {
+    let config = &prior.config;
+    let data = dataset.location().url().to_string();
+    shapes
+        .par_iter()
+        .map(|s| {
+            GroupingPlan::compute(&s.points, config).map_err(|e| {
+                CosegError::Prior(PriorError::Shape {
+                    data: data.clone(),
+                    shape: s.shape_id.clone(),
+                    source: Box::new(e),
+                })
+            })
+        })
+        .collect()
+}
+
+pub(crate) fn plan_batch(shapes: &[ShapeRecord], plans: &[GroupingPlan], rows: &[usize], device: Device) -> PlanBatch {
+    let points: Vec<&[[f32; 3]]> = rows.iter().map(|&i| &shapes[i].points[..]).collect();
+    let p: Vec<&GroupingPlan> = rows.iter().map(|&i| &plans[i]).collect();
+    PlanBatch::new(&points, &p, device)
+}
+
+/// The frozen prior's whole-shape features of every shape, `[C, N]` each: they never change
+/// during the optimisation, so they are computed once.
+pub(crate) fn prior_shape_features(
+    prior: &TrainedPrior,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+) -> Vec<Tensor> {
+    let device = prior.vs.device();
+    let rows: Vec<usize> = (0..shapes.len()).collect();
+    rows.chunks(8)
+        .flat_map(|chunk| {
+            let batch = plan_batch(shapes, plans, chunk, device);
+            let features = coseg_nn::tch::no_grad(|| prior.network.shape_features(&batch, false));
+            (0..chunk.len() as i64).map(move |i| features.get(i)).collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Renumbers the labels that occur to 0.. (in label order) and counts them.
+pub(crate) fn compact(labels: &mut [Vec<i32>], k: usize) -> (Vec<LabelStat>, Vec<usize>) {
+    let mut points = vec![0usize; k];
+    let mut shapes = vec![0usize; k];
+    for row in labels.iter() {
+        let mut seen = vec![false; k];
+        for &l in row {
+            points[l as usize] += 1;
+            seen[l as usize] = true;
+        }
+        for (s, seen) in shapes.iter_mut().zip(seen) {
+            *s += usize::from(seen);
+        }
+    }
+    let mut map = vec![-1i32; k];
+    let mut stats = Vec::new();
+    for l in 0..k {
+        if points[l] > 0 {
+            map[l] = stats.len() as i32;
+            stats.push(LabelStat { label: map[l], points: points[l], shapes: shapes[l] });
+        }
+    }
+    let mut per_shape = Vec::with_capacity(labels.len());
+    for row in labels.iter_mut() {
+        for l in row.iter_mut() {
+            *l = map[*l as usize];
+        }
+        let mut distinct: Vec<i32> = row.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        per_shape.push(distinct.len());
+    }
+    (stats, per_shape)
+}
+
+fn snapshot(vs: &nn::VarStore) -> Vec<(String, Tensor)> {
+    let mut v: Vec<(String, Tensor)> = vs.variables().into_iter().map(|(n, t)| (n, t.detach().copy())).collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+fn restore(vs: &nn::VarStore, saved: &[(String, Tensor)]) {
+    let variables = vs.variables();
+    coseg_nn::tch::no_grad(|| {
+        for (name, t) in saved {
+            if let Some(var) = variables.get(name) {
+                var.shallow_clone().copy_(t);
+            }
+        }
+    });
+}
+
+/// Optimises a fresh K-way classifier on the set until its parts are consistent, and labels
+/// every point. Deterministic for a fixed seed.
+pub fn cosegment(
+    prior: &TrainedPrior,
+    dataset: &Dataset,
+    config: &CosegConfig,
+    options: &CosegOptions,
+    on_event: &mut dyn FnMut(&CosegEvent),
+) -> Result<CosegResult, CosegError> {
+    let started = Instant::now();
+    let mut config = config.clone();
+    if let Some(k) = options.k {
+        if k < 2 {
+            return Err(CosegError::BadK { k });
+        }
+        config.k = k;
+    }
+    let epochs = options.epochs.unwrap_or(config.schedule.epochs);
+    let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
+    let plans = plans(&shapes, prior, dataset)?;
+    let shape_features = prior_shape_features(prior, &shapes, &plans);
+    let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
+    let device = prior.vs.device();
+    let seed = config.schedule.seed;
+
+    let vs = nn::VarStore::new(device);
+    let classifier = PartClassifier::new(&vs.root(), &prior.config, &config);
+    seeded_init(&vs, seed);
+    let mut adam = Adam::new(&vs, config.schedule.learning_rate);
+    let k = config.k;
+    let minibatch = config.schedule.minibatch.min(shapes.len());
+    let steps_per_epoch = shapes.len().div_ceil(minibatch);
+    on_event(&CosegEvent::Start { shapes: shapes.len(), steps: epochs * steps_per_epoch });
+
+    let mut epoch_losses = Vec::with_capacity(epochs);
+    let mut last_good = snapshot(&vs);
+    let mut stopped = None;
+    'epochs: for epoch in 0..epochs {
+        let mut rng = SeededRng::new(derive_seed(seed, &format!("coseg-epoch-{epoch}")));
+        let mut order: Vec<usize> = (0..shapes.len()).collect();
+        rng.shuffle(&mut order);
+        let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch).map(<[usize]>::to_vec).collect();
+        // A lone shape says nothing about consistency: it joins the previous minibatch.
+        if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {
+            let last = chunks.pop().unwrap_or_default();
+            if let Some(prev) = chunks.last_mut() {
+                prev.extend(last);
+            }
+        }
+        let mut sums: Option<LossTerms> = None;
+        for (step, chunk) in chunks.iter().enumerate() {
+            let batch = plan_batch(&shapes, &plans, chunk, device);
+            let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
+            let repeated = plan_batch(&shapes, &plans, &rows, device);
+            let out = forward(&classifier, &frozen, &batch, &repeated, chunk, &config, true);
+            if !out.terms.total.is_finite() {
+                restore(&vs, &last_good);
+                stopped = Some(format!(
+                    "the loss became {} at epoch {} step {}; labels are from the last good step",
+                    out.terms.total,
+                    epoch + 1,
+                    step + 1
+                ));
+                tracing::error!(epoch, step, "co-segmentation loss is not finite; stopping");
+                break 'epochs;
+            }
+            last_good = snapshot(&vs);
+            adam.zero_grad();
+            out.loss.backward();
+            adam.step();
+            on_event(&CosegEvent::Step { epoch, step, terms: out.terms });
+            let t = out.terms;
+            sums = Some(match sums {
+                None => t,
+                Some(s) => LossTerms {
+                    total: s.total + t.total,
+                    group: s.group + t.group,
+                    max_rank: s.max_rank + t.max_rank,
+                    min_pair_rank: s.min_pair_rank + t.min_pair_rank,
+                    confidence: s.confidence + t.confidence,
+                    completeness: s.completeness + t.completeness,
+                },
+            });
+        }
+        if let Some(s) = sums {
+            let n = chunks.len() as f64;
+            tracing::info!(epoch, loss = s.total / n, max_rank = s.max_rank / n, min_pair_rank = s.min_pair_rank / n, "co-segmentation epoch");
+            epoch_losses.push(LossTerms {
+                total: s.total / n,
+                group: s.group / n,
+                max_rank: s.max_rank / n,
+                min_pair_rank: s.min_pair_rank / n,
+                confidence: s.confidence / n,
+                completeness: s.completeness / n,
+            });
+        }
+    }
+
+    // Final labels: the argmax of the recomposed part maps, in eval mode.
+    let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
+    let all: Vec<usize> = (0..shapes.len()).collect();
+    for chunk in all.chunks(minibatch.max(2)) {
+        let batch = plan_batch(&shapes, &plans, chunk, device);
+        let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
+        let repeated = plan_batch(&shapes, &plans, &rows, device);
+        let parts = coseg_nn::tch::no_grad(|| {
+            forward(&classifier, &frozen, &batch, &repeated, chunk, &config, false).parts.argmax(1, false)
+        });
+        let flat: Vec<i64> = Vec::<i64>::try_from(parts.to_kind(Kind::Int64).flatten(0, -1))?;
+        let n = batch.points as usize;
+        labels.extend(flat.chunks(n).map(|row| row.iter().map(|&l| l as i32).collect::<Vec<i32>>()));
+    }
+    let (label_stats, parts_per_shape) = compact(&mut labels, k);
+    Ok(CosegResult {
+        method: config.name.clone(),
+        category,
+        shape_ids: shapes.iter().map(|s| s.shape_id.clone()).collect(),
+        shapes,
+        labels,
+        label_stats,
+        parts_per_shape,
+        epoch_losses,
+        k,
+        seed,
+        seconds: started.elapsed().as_secs_f64(),
+        stopped,
+    })
+}
+
+/// Writes a result under `out`: the shapes and their `predicted` segmentations as a dataset,
+/// `cosegment.json` (per-label statistics, part counts, loss curve, provenance) and a
+/// coloured PLY per shape under `ply/`.
+pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_json::Value) -> Result<(), CosegError> {
+    let mut writer = DatasetWriter::create(out)?;
+    for (shape, labels) in result.shapes.iter().zip(&result.labels) {
+        writer.add_shape(shape.clone())?;
+        writer.add_segmentation(SegmentationRecord {
+            category: shape.category.clone(),
+            shape_id: shape.shape_id.clone(),
+            segmentation_id: result.method.clone(),
+            kind: SegmentationKind::Predicted,
+            point_labels: labels.clone(),
+            element_labels: None,
+            label_names: None,
+            provenance: Some(provenance.to_string()),
+        })?;
+    }
+    let manifest = Manifest { produced_by: provenance.clone(), ..Manifest::default() };
+    writer.commit(manifest)?;
+    let summary = serde_json::json!({ "result": result, "provenance": provenance });
+    let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
+    out.put("cosegment.json", text.into())?;
+    let category_key = result.category.to_lowercase();
+    for (shape, labels) in result.shapes.iter().zip(&result.labels) {
+        let ply = coseg_ingest::formats::ply::coloured_points_ply(&shape.points, labels);
+        out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
+    }
+    Ok(())
+}

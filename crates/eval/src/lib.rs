@@ -1,0 +1,37 @@
+//! Evaluating segmentations without label correspondence: the Rand Index as the AdaCoSeg
+//! paper reports it, `1 − RI` (lower is better), per shape and averaged per category.
+//!
+//! ```
+//! use coseg_eval::rand_index;
+//!
+//! // The same partition under other label names agrees on every pair of points.
+//! assert_eq!(rand_index(&[0, 0, 1, 1], &[7, 7, 3, 3])?, 1.0);
+//! // Splitting one part in two disagrees on the pairs it separates: 2 of the 6 pairs.
+//! let ri = rand_index(&[0, 0, 0, 0], &[0, 0, 1, 1])?;
+//! assert!((ri - 2.0 / 6.0).abs() < 1e-12);
+//! # Ok::<(), coseg_eval::EvalError>(())
+//! ```
+
+mod contingency;
+mod datasets;
+
+pub use contingency::{Contingency, rand_index};
+pub use datasets::{CategoryScore, EvalReport, ShapeScore, evaluate};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("label lists differ in length: {a} and {b} points")]
+    Length { a: usize, b: usize },
+    #[error("shape '{shape}' ({category}): the prediction has {predicted} points, the ground truth {truth}")]
+    PointCount { category: String, shape: String, predicted: usize, truth: usize },
+    #[error("{data}: no segmentation of kind '{kind}' for the shapes of category '{category}'")]
+    NoSegmentations { data: String, category: String, kind: String },
+    #[error("{data}: predicted shapes {shapes:?} of category '{category}' are not in the ground truth")]
+    UnknownShapes { data: String, category: String, shapes: Vec<String> },
+    #[error("{data}: shape '{shape}' has {count} segmentations of kind '{kind}'; choose one with --segmentation")]
+    Ambiguous { data: String, shape: String, count: usize, kind: String },
+    #[error("no category of {pred} is in {truth}")]
+    NoCommonCategory { pred: String, truth: String },
+    #[error(transparent)]
+    Store(#[from] coseg_store::StoreError),
+}
