@@ -35,21 +35,39 @@ pub fn sphere_mesh(faces: usize) -> TriangleMesh {
 /// sphere shapes: `steps` epochs of one step each after one warm-up epoch. Returns the median
 /// milliseconds per step and the milliseconds to compute one shape's grouping plan.
 pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyhow::Result<(f64, f64)> {
-    use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+    use coseg_store::Location;
     let text = std::fs::read_to_string(preset)?;
     let mut config = coseg_prior::PriorConfig::from_toml_str(&text, &preset.display().to_string())?;
     config.training.batch = batch;
     coseg_nn::Runtime::cpu(coseg_nn::Runtime::threads_per_worker(1));
-    let root = Location::parse("memory://bench-prior-step/data")?;
-    let mut writer = DatasetWriter::create(&root)?;
-    let mesh = coseg_geometry::Shape::Mesh(sphere_mesh(20_000));
     // Two parts (cap and rest) per shape: batch / 2 shapes give one batch per epoch.
     let shapes = batch.div_ceil(2);
+    let (dataset, plan_seconds) = sphere_dataset("bench-prior-step", shapes, &config)?;
+    let out = Location::parse("memory://bench-prior-step/prior")?;
+    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(steps + 1) };
+    let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
+    let mut times: Vec<f64> = summary.metadata.epoch_seconds[1..].to_vec();
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2] * 1e3, plan_seconds / shapes as f64 * 1e3))
+}
+
+/// A dataset of `shapes` spheres (category "sphere") sampled to the preset's point count, each
+/// with one two-part human segmentation (cap and rest). Returns it and the total seconds spent
+/// computing the shapes' grouping plans.
+pub fn sphere_dataset(
+    name: &str,
+    shapes: usize,
+    config: &coseg_prior::PriorConfig,
+) -> anyhow::Result<(coseg_store::Dataset, f64)> {
+    use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+    let root = Location::parse(&format!("memory://{name}/data"))?;
+    let mut writer = DatasetWriter::create(&root)?;
+    let mesh = coseg_geometry::Shape::Mesh(sphere_mesh(20_000));
     let mut plan_seconds = 0.0;
     for i in 0..shapes {
         let points = coseg_geometry::sample_shape(&mesh, config.points, i as u64)?.points;
         let started = std::time::Instant::now();
-        coseg_prior::GroupingPlan::compute(&points, &config)?;
+        coseg_prior::GroupingPlan::compute(&points, config)?;
         plan_seconds += started.elapsed().as_secs_f64();
         let labels: Vec<i32> = points.iter().map(|p| i32::from(p[1] > 0.3)).collect();
         let mut record = ShapeRecord::example("sphere", &format!("s{i}"));
@@ -69,11 +87,53 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyho
         })?;
     }
     writer.commit(Manifest::default())?;
-    let dataset = Dataset::open(&root)?;
-    let out = Location::parse("memory://bench-prior-step/prior")?;
-    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(steps + 1) };
-    let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
-    let mut times: Vec<f64> = summary.metadata.epoch_seconds[1..].to_vec();
+    Ok((Dataset::open(&root)?, plan_seconds))
+}
+
+/// Times co-segmentation as `coseg cosegment` runs it on `shapes` spheres, with an untrained
+/// prior of `prior_preset` (the time does not depend on the weights). Returns the median
+/// seconds per optimisation step (after the first), the whole run's seconds, and the steps.
+pub fn coseg_run(
+    prior_preset: &std::path::Path,
+    coseg_preset: &std::path::Path,
+    shapes: usize,
+    epochs: usize,
+) -> anyhow::Result<(f64, f64, usize)> {
+    let prior_config = coseg_prior::PriorConfig::from_file(prior_preset)?;
+    let config = coseg_cosegment::CosegConfig::from_file(coseg_preset)?;
+    coseg_nn::Runtime::cpu(coseg_nn::Runtime::threads_per_worker(1));
+    let (dataset, _) = sphere_dataset("bench-coseg", shapes, &prior_config)?;
+    let mut vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
+    let network = coseg_prior::PartPrior::new(&vs.root(), &prior_config);
+    coseg_nn::seeded_init(&vs, 0);
+    vs.freeze();
+    let metadata = coseg_prior::TrainingMetadata {
+        category: "sphere".into(),
+        data: "memory://bench-coseg/data".into(),
+        shapes: Vec::new(),
+        held_out: Vec::new(),
+        samples: 0,
+        epochs_target: 1,
+        epochs_completed: 1,
+        epoch_losses: vec![0.0],
+        epoch_seconds: vec![0.0],
+        adam_steps: 0,
+        coseg_version: String::new(),
+    };
+    let prior = coseg_prior::TrainedPrior { config: prior_config, metadata, vs, network };
+    let options =
+        coseg_cosegment::CosegOptions { category: "sphere".into(), epochs: Some(epochs), ..Default::default() };
+    let mut last = std::time::Instant::now();
+    let mut step_times = Vec::new();
+    let result = coseg_cosegment::cosegment(&prior, &dataset, &config, &options, &mut |e| {
+        if matches!(e, coseg_cosegment::CosegEvent::Step { .. }) {
+            step_times.push(last.elapsed().as_secs_f64());
+        }
+        last = std::time::Instant::now();
+    })?;
+    let steps = step_times.len();
+    let mut times: Vec<f64> = step_times.into_iter().skip(1).collect();
     times.sort_by(f64::total_cmp);
-    Ok((times[times.len() / 2] * 1e3, plan_seconds / shapes as f64 * 1e3))
+    let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+    Ok((median, result.seconds, steps))
 }

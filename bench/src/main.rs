@@ -59,6 +59,19 @@ enum Bench {
     },
     /// (internal) Time prior steps of one preset and print `ms_per_step peak_kib plan_ms`.
     PriorStepOnce { preset: PathBuf, batch: usize, steps: usize },
+    /// Co-segmentation: seconds per optimisation step, whole-run seconds and peak memory (each
+    /// configuration in its own process).
+    CosegStep {
+        /// `prior preset:coseg preset:shapes:epochs` per run.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "configs/prior-authors.toml:configs/coseg-authors.toml:6:3,configs/prior-fast.toml:configs/coseg-fast.toml:6:3,configs/prior-fast.toml:configs/coseg-fast.toml:20:30"
+        )]
+        runs: Vec<String>,
+    },
+    /// (internal) One co-segmentation run; prints `s_per_step total_s steps peak_kib`.
+    CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
     IngestOnce { input: PathBuf, out: PathBuf },
 }
@@ -162,6 +175,33 @@ fn main() -> anyhow::Result<()> {
         Bench::PriorStepOnce { preset, batch, steps } => {
             let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, steps)?;
             println!("{ms} {} {plan_ms}", peak_rss_kib()?);
+        }
+        Bench::CosegStep { runs } => {
+            let exe = std::env::current_exe()?;
+            println!(
+                "| prior | coseg | shapes | epochs | steps | s/step | total s | peak RSS MiB |\n|---|---|---|---|---|---|---|---|"
+            );
+            for run in runs {
+                let parts: Vec<&str> = run.split(':').collect();
+                let [prior, config, shapes, epochs] = parts[..] else {
+                    bail!("--runs entry '{run}': prior:coseg:shapes:epochs")
+                };
+                let output = Command::new(&exe).args(["coseg-once", prior, config, shapes, epochs]).output()?;
+                if !output.status.success() {
+                    bail!("{run}: {}", String::from_utf8_lossy(&output.stderr));
+                }
+                let text = String::from_utf8_lossy(&output.stdout);
+                let f: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()?;
+                let [per_step, total, steps, kib] = f[..] else { bail!("unexpected output {text}") };
+                println!(
+                    "| {prior} | {config} | {shapes} | {epochs} | {steps} | {per_step:.2} | {total:.1} | {:.0} |",
+                    kib / 1024.0
+                );
+            }
+        }
+        Bench::CosegOnce { prior, config, shapes, epochs } => {
+            let (per_step, total, steps) = coseg_bench::coseg_run(&prior, &config, shapes, epochs)?;
+            println!("{per_step} {total} {steps} {}", peak_rss_kib()?);
         }
         Bench::IngestOnce { input, out } => {
             ingest_once(&input, &out)?;

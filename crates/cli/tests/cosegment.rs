@@ -16,7 +16,20 @@ fn cosegment_synthetic_chairs_and_score_them() {
     ok(&["synth", "--out", &p("synth"), "--categories", "chair,table", "--shapes", "6"]);
     ok(&["ingest", "--format", "components", &p("synth/components/chair"), "--out", &p("parts"), "--points", "256"]);
     ok(&["ingest", "--format", "coseg", &p("synth/coseg"), "--out", &p("data"), "--points", "256"]);
-    ok(&["prior", "train", "--data", &p("parts"), "--category", "chair", "--config", TINY, "--out", &p("prior"), "--epochs", "2"]);
+    ok(&[
+        "prior",
+        "train",
+        "--data",
+        &p("parts"),
+        "--category",
+        "chair",
+        "--config",
+        TINY,
+        "--out",
+        &p("prior"),
+        "--epochs",
+        "2",
+    ]);
 
     let run = |out: &str, extra: &[&str]| {
         let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--config", FAST];
@@ -52,7 +65,21 @@ fn cosegment_synthetic_chairs_and_score_them() {
     assert!(table.contains("| chair |") && table.contains("6 of 6"), "{table}");
 
     // Baselines write the same kind of output.
-    ok(&["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--config", FAST, "--out", &p("km"), "--baseline", "kmeans-xyz"]);
+    ok(&[
+        "cosegment",
+        "--prior",
+        &p("prior"),
+        "--data",
+        &p("data"),
+        "--category",
+        "chair",
+        "--config",
+        FAST,
+        "--out",
+        &p("km"),
+        "--baseline",
+        "kmeans-xyz",
+    ]);
     let km = ok(&["eval", "--pred", &p("km"), "--truth", &p("data"), "--json"]);
     assert!(km.contains("\"chair\""), "{km}");
 

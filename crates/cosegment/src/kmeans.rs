@@ -7,8 +7,8 @@ use coseg_geometry::{SeededRng, derive_seed};
 use coseg_prior::TrainedPrior;
 use coseg_store::Dataset;
 
-use crate::run::{CosegResult, compact, plans, prior_shape_features, select_shapes};
 use crate::CosegError;
+use crate::run::{CosegResult, compact, plans, prior_shape_features, select_shapes};
 
 /// K-means (k-means++ seeding, Lloyd iterations until stable or `iterations`) over `rows`
 /// vectors of `dim` values; returns a label per row.

@@ -74,7 +74,8 @@ pub(crate) fn select_shapes(
     }
     let mut shapes = dataset.read_shapes(&name)?;
     if !ids.is_empty() {
-        let missing: Vec<String> = ids.iter().filter(|id| !shapes.iter().any(|s| &s.shape_id == *id)).cloned().collect();
+        let missing: Vec<String> =
+            ids.iter().filter(|id| !shapes.iter().any(|s| &s.shape_id == *id)).cloned().collect();
         if !missing.is_empty() {
             return Err(CosegError::UnknownShapes {
                 data: dataset.location().url().to_string(),
@@ -273,7 +274,13 @@ pub fn cosegment(
         }
         if let Some(s) = sums {
             let n = chunks.len() as f64;
-            tracing::info!(epoch, loss = s.total / n, max_rank = s.max_rank / n, min_pair_rank = s.min_pair_rank / n, "co-segmentation epoch");
+            tracing::info!(
+                epoch,
+                loss = s.total / n,
+                max_rank = s.max_rank / n,
+                min_pair_rank = s.min_pair_rank / n,
+                "co-segmentation epoch"
+            );
             epoch_losses.push(LossTerms {
                 total: s.total / n,
                 group: s.group / n,

@@ -86,7 +86,11 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, segmentation: Option<&str>) -> 
         let mut unknown: Vec<String> = predicted.keys().filter(|k| !truths.contains_key(*k)).cloned().collect();
         if !unknown.is_empty() {
             unknown.sort();
-            return Err(EvalError::UnknownShapes { data: pred.location().url().to_string(), category, shapes: unknown });
+            return Err(EvalError::UnknownShapes {
+                data: pred.location().url().to_string(),
+                category,
+                shapes: unknown,
+            });
         }
         let mut ids: Vec<&String> = truths.keys().collect();
         ids.sort();
