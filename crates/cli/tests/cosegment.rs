@@ -95,6 +95,18 @@ fn cosegment_synthetic_chairs_and_score_them() {
     fails(&["--category", "chair", "--shapes", "0"], "at least 2 shapes; category 'chair' gives 1");
     fails(&["--category", "table"], "trained on category 'chair', the shapes are 'table'");
     fails(&["--category", "chair", "--shapes", "0,nope"], "has no shapes [\"nope\"]");
+    // A diverging optimisation (absurd learning rate): reported, stopped, last good labels kept.
+    let fast_text = std::fs::read_to_string(FAST).unwrap();
+    std::fs::write(dir.path().join("diverge.toml"), fast_text.replace("learning_rate = 3e-3", "learning_rate = 1e30"))
+        .unwrap();
+    let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--out", &p("nan")];
+    let out = coseg(&[&args[..], &["--config", &p("diverge.toml"), "--epochs", "3"]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("stopped early: the loss became"), "{err}");
+    assert!(err.contains("last good labels were written"), "{err}");
+    let scored = ok(&["eval", "--pred", &p("nan"), "--truth", &p("data"), "--json"]);
+    assert!(scored.contains("\"shapes\":6"), "{scored}");
+
     // Predictions and truth that do not match: other point counts.
     ok(&["ingest", "--format", "coseg", &p("synth/coseg"), "--out", &p("data512"), "--points", "300"]);
     let out = coseg(&["eval", "--pred", &p("pred"), "--truth", &p("data512")]);

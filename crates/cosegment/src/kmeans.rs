@@ -8,7 +8,7 @@ use coseg_prior::TrainedPrior;
 use coseg_store::Dataset;
 
 use crate::CosegError;
-use crate::run::{CosegResult, compact, plans, prior_shape_features, select_shapes};
+use crate::run::{CosegResult, plans, prior_shape_features, select_shapes};
 
 /// K-means (k-means++ seeding, Lloyd iterations until stable or `iterations`) over `rows`
 /// vectors of `dim` values; returns a label per row.
@@ -119,26 +119,12 @@ pub fn baseline(
                 .collect::<Result<_, _>>()?
         }
     };
-    let mut labels: Vec<Vec<i32>> = features
+    let labels: Vec<Vec<i32>> = features
         .iter()
         .zip(&shapes)
         .map(|((data, dim), s)| kmeans(data, *dim, k, derive_seed(seed, &s.shape_id), 100))
         .collect();
-    let (label_stats, parts_per_shape) = compact(&mut labels, k);
-    Ok(CosegResult {
-        method: kind.name().to_string(),
-        category,
-        shape_ids: shapes.iter().map(|s| s.shape_id.clone()).collect(),
-        shapes,
-        labels,
-        label_stats,
-        parts_per_shape,
-        epoch_losses: Vec::new(),
-        k,
-        seed,
-        seconds: started.elapsed().as_secs_f64(),
-        stopped: None,
-    })
+    Ok(CosegResult::from_labels(kind.name(), category, shapes, labels, k, seed, started))
 }
 
 #[cfg(test)]

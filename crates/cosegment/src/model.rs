@@ -63,7 +63,11 @@ pub struct FrozenPrior<'a> {
 fn rank_of(m: &Tensor, rank: Rank) -> Tensor {
     // `svd(some, compute_uv)`: gradients need the vectors (tch's linalg_svdvals passes a
     // driver string the CPU backend rejects).
-    let (_, s, _) = m.svd(true, true);
+    // Non-finite descriptors (a diverging run) make the SVD fail: the rank is then NaN, which
+    // the loop reports and stops on.
+    let Ok((_, s, _)) = m.f_svd(true, true) else {
+        return Tensor::from(f32::NAN);
+    };
     let s1 = s.get(0);
     let s2 = if s.size()[0] > 1 { s.get(1) } else { s1.zeros_like() };
     match rank {
@@ -147,4 +151,30 @@ pub fn forward(
         completeness: value(&completeness),
     };
     Forward { loss, terms, parts }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rank_is_near_zero_for_consistent_descriptors_and_high_for_distinct_ones() {
+        // Three shapes whose label descriptors are multiples of one vector: rank one.
+        let v = Tensor::from_slice(&[1.0f32, 2.0, 0.5, -1.0]);
+        let same = Tensor::stack(&[&v * 1.0, &v * 2.0, &v * 0.5], 0);
+        assert!(rank_of(&same, Rank::Ratio).double_value(&[]) < 1e-5);
+        assert!(rank_of(&same, Rank::Sigma2).double_value(&[]) < 1e-5);
+        let w = Tensor::from_slice(&[0.0f32, 1.0, -2.0, 1.0]);
+        let mixed = Tensor::cat(&[same, Tensor::stack(&[&w * 1.0, &w * 1.5], 0)], 0);
+        assert!(rank_of(&mixed, Rank::Ratio).double_value(&[]) > 0.3);
+    }
+
+    #[test]
+    fn sharpening_keeps_a_distribution_and_favours_the_winner() {
+        let p = Tensor::from_slice(&[0.5f32, 0.3, 0.2]).view([1, 3, 1]);
+        let s: Vec<f32> = Vec::try_from(sharpen(&p, 0.26, 8.0).flatten(0, -1)).unwrap();
+        assert!((s.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        // 0.5⁸ : 0.3⁸ : (0.2 is under the threshold) → about 0.983 : 0.017 : 0.0003.
+        assert!(s[0] > 0.98 && s[1] < 0.02 && s[2] < 1e-3, "{s:?}");
+    }
 }

@@ -306,21 +306,39 @@ pub fn cosegment(
         let n = batch.points as usize;
         labels.extend(flat.chunks(n).map(|row| row.iter().map(|&l| l as i32).collect::<Vec<i32>>()));
     }
-    let (label_stats, parts_per_shape) = compact(&mut labels, k);
-    Ok(CosegResult {
-        method: config.name.clone(),
-        category,
-        shape_ids: shapes.iter().map(|s| s.shape_id.clone()).collect(),
-        shapes,
-        labels,
-        label_stats,
-        parts_per_shape,
-        epoch_losses,
-        k,
-        seed,
-        seconds: started.elapsed().as_secs_f64(),
-        stopped,
-    })
+    let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, k, seed, started);
+    result.epoch_losses = epoch_losses;
+    result.stopped = stopped;
+    Ok(result)
+}
+
+impl CosegResult {
+    /// A result from raw labels in 0..k: empty labels dropped, the rest renumbered and counted.
+    pub(crate) fn from_labels(
+        method: &str,
+        category: String,
+        shapes: Vec<ShapeRecord>,
+        mut labels: Vec<Vec<i32>>,
+        k: usize,
+        seed: u64,
+        started: Instant,
+    ) -> Self {
+        let (label_stats, parts_per_shape) = compact(&mut labels, k);
+        Self {
+            method: method.to_string(),
+            category,
+            shape_ids: shapes.iter().map(|s| s.shape_id.clone()).collect(),
+            shapes,
+            labels,
+            label_stats,
+            parts_per_shape,
+            epoch_losses: Vec::new(),
+            k,
+            seed,
+            seconds: started.elapsed().as_secs_f64(),
+            stopped: None,
+        }
+    }
 }
 
 /// Writes a result under `out`: the shapes and their `predicted` segmentations as a dataset,
@@ -352,4 +370,21 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
         out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_labels_are_dropped_and_the_rest_renumbered() {
+        let mut labels = vec![vec![0, 2, 2, 0], vec![2, 2, 2, 2]];
+        let (stats, parts) = compact(&mut labels, 4);
+        assert_eq!(labels, vec![vec![0, 1, 1, 0], vec![1, 1, 1, 1]]);
+        assert_eq!(
+            stats,
+            vec![LabelStat { label: 0, points: 2, shapes: 1 }, LabelStat { label: 1, points: 6, shapes: 2 }]
+        );
+        assert_eq!(parts, vec![2, 1]);
+    }
 }
