@@ -95,8 +95,34 @@ fn cosegment_synthetic_chairs_and_score_them() {
     fails(&["--category", "chair", "--shapes", "0"], "at least 2 shapes; category 'chair' gives 1");
     fails(&["--category", "table"], "trained on category 'chair', the shapes are 'table'");
     fails(&["--category", "chair", "--shapes", "0,nope"], "has no shapes [\"nope\"]");
-    // A diverging optimisation (absurd learning rate): reported, stopped, last good labels kept.
+    // Every ablation switch and paper/code variant runs, and changes the labels or the loss.
+    let base = std::fs::read_to_string(dir.path().join("pred/cosegment.json")).unwrap();
+    let base: serde_json::Value = serde_json::from_str(&base).unwrap();
+    let base_loss = base["result"]["epoch_losses"][0]["total"].as_f64().unwrap();
     let fast_text = std::fs::read_to_string(FAST).unwrap();
+    let variants = [
+        ("no-prior", "prior = true", "prior = false"),
+        ("no-contrastive", "contrastive = true", "contrastive = false"),
+        ("shape-descriptor", "descriptor = \"msg\"", "descriptor = \"shape\""),
+        ("no-completeness", "completeness = 0.3", "completeness = 0.0"),
+        ("sigma2", "rank = \"ratio\"", "rank = \"sigma2\""),
+        ("softmax", "recompose = \"l1\"", "recompose = \"softmax\""),
+        ("sharpen", "completeness = 0.3", "completeness = 0.3\nsharpen = { threshold = 0.26, power = 8 }"),
+    ];
+    for (name, from, to) in variants {
+        assert!(fast_text.contains(from), "{from}");
+        let file = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&file, fast_text.replace(from, to)).unwrap();
+        let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--k", "4"];
+        ok(&[&args[..], &["--config", file.to_str().unwrap(), "--out", &p(name), "--epochs", "2"]].concat());
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(format!("{name}/cosegment.json"))).unwrap()).unwrap();
+        assert!(summary["provenance"]["config_text"].as_str().unwrap().contains(to), "{name}");
+        let loss = summary["result"]["epoch_losses"][0]["total"].as_f64().unwrap();
+        assert!(loss.is_finite() && (loss - base_loss).abs() > 1e-9, "{name}: loss {loss} vs {base_loss}");
+    }
+
+    // A diverging optimisation (absurd learning rate): reported, stopped, last good labels kept.
     std::fs::write(dir.path().join("diverge.toml"), fast_text.replace("learning_rate = 3e-3", "learning_rate = 1e30"))
         .unwrap();
     let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--out", &p("nan")];

@@ -17,6 +17,8 @@ pub const EVAL_NOISE: Noise = Noise::Flip { min: 0.2, max: 0.3 };
 pub struct EvalOptions {
     pub noise: Noise,
     pub seed: u64,
+    /// Evaluate on the shapes the prior trained on instead (to tell under- from over-fitting).
+    pub training_shapes: bool,
 }
 
 impl EvalOptions {
@@ -26,7 +28,7 @@ impl EvalOptions {
             flip @ Noise::Flip { .. } => flip,
             Noise::Jitter { .. } => EVAL_NOISE,
         };
-        Self { noise, seed: 1 }
+        Self { noise, seed: 1, training_shapes: false }
     }
 }
 
@@ -49,7 +51,8 @@ pub fn same_category(a: &str, b: &str) -> bool {
     norm(a) == norm(b)
 }
 
-/// Evaluates on the shapes of `category` in `dataset` that the prior did not train on.
+/// Evaluates on the shapes of `category` in `dataset` that the prior did not train on (or,
+/// with `training_shapes`, on those it did).
 pub fn evaluate(
     prior: &TrainedPrior,
     dataset: &Dataset,
@@ -63,7 +66,8 @@ pub fn evaluate(
     }
     let trained = &prior.metadata.shapes;
     let min_points = prior.config.min_part_points();
-    let set = match TrainingSet::from_dataset(dataset, &category, min_points, &|id| !trained.iter().any(|t| t == id)) {
+    let keep = |id: &str| trained.iter().any(|t| t == id) == options.training_shapes;
+    let set = match TrainingSet::from_dataset(dataset, &category, min_points, &keep) {
         Err(PriorError::NoSegmentations { .. }) => {
             return Err(PriorError::NothingToEvaluate { data: dataset.location().url().to_string(), category });
         }

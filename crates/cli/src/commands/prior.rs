@@ -55,6 +55,9 @@ struct EvalArgs {
     /// Seed of the evaluation noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Evaluate on the shapes the prior trained on (an over-fitting check) instead of the held-out ones.
+    #[arg(long)]
+    training_shapes: bool,
     /// Print `{"noisy_iou": x, "denoised_iou": y, "parts": n, "shapes": s}`.
     #[arg(long)]
     json: bool,
@@ -126,7 +129,8 @@ fn eval(args: EvalArgs, progress: &crate::progress::Progress) -> anyhow::Result<
     let runtime = runtime(args.threads);
     let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
-    let options = EvalOptions { seed: args.seed, ..EvalOptions::for_prior(&prior) };
+    let options =
+        EvalOptions { seed: args.seed, training_shapes: args.training_shapes, ..EvalOptions::for_prior(&prior) };
     let bar = progress.bar(0, "eval");
     let report = coseg_prior::evaluate(&prior, &dataset, &args.category, &options, &mut |done, total| {
         bar.set_length(total as u64);
@@ -137,8 +141,13 @@ fn eval(args: EvalArgs, progress: &crate::progress::Progress) -> anyhow::Result<
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "prior eval: {} parts of {} held-out shapes of '{}': IoU noisy {:.3} → denoised {:.3}",
-            report.parts, report.shapes, args.category, report.noisy_iou, report.denoised_iou
+            "prior eval: {} parts of {} {} shapes of '{}': IoU noisy {:.3} → denoised {:.3}",
+            report.parts,
+            report.shapes,
+            if args.training_shapes { "training" } else { "held-out" },
+            args.category,
+            report.noisy_iou,
+            report.denoised_iou
         );
     }
     Ok(())
