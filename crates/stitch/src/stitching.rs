@@ -1,0 +1,300 @@
+//! Stitching batches into one label space. Two batches that share shapes are matched by
+//! maximum label agreement over the shared points (Hungarian). A spanning tree over the most
+//! confident overlaps gives every batch a first map into the category's labels; then every
+//! batch's map is re-chosen against the votes of all its overlaps until nothing changes, so a
+//! single wrong match on a tree edge is outvoted by the other overlaps.
+use pathfinding::kuhn_munkres::kuhn_munkres;
+use pathfinding::matrix::Matrix;
+use serde::Serialize;
+
+use crate::{OverlapPlan, StitchError};
+
+/// Overlaps whose agreement after stitching falls below this are flagged.
+pub const LOW_AGREEMENT: f64 = 0.7;
+const SYNC_ROUNDS: usize = 10;
+
+/// One batch's labels: per shape of the batch (in plan order), a label in 0..k per point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchLabels {
+    pub shapes: Vec<Vec<i32>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Overlap {
+    pub a: usize,
+    pub b: usize,
+    pub shared_shapes: usize,
+    pub shared_points: usize,
+    /// Fraction of the shared points whose stitched labels agree.
+    pub agreement: f64,
+    /// `agreement < LOW_AGREEMENT`.
+    pub low: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stitched {
+    /// Per shape of the category (plan order), the category-wide label of every point.
+    pub labels: Vec<Vec<i32>>,
+    /// Per batch, local label → category label.
+    pub maps: Vec<Vec<usize>>,
+    pub overlaps: Vec<Overlap>,
+    /// Shared-point-weighted mean agreement over all overlaps (1 with a single batch).
+    pub consistency: f64,
+}
+
+/// Counts of shared points per (label in a, label in b).
+fn contingency(
+    plan: &OverlapPlan,
+    batches: &[BatchLabels],
+    a: usize,
+    b: usize,
+    k: usize,
+) -> Result<(Vec<i64>, usize, usize), StitchError> {
+    let mut counts = vec![0i64; k * k];
+    let (mut shapes, mut points) = (0, 0);
+    for (ia, shape) in plan.batches[a].iter().enumerate() {
+        let Some(ib) = plan.batches[b].iter().position(|s| s == shape) else { continue };
+        let (la, lb) = (&batches[a].shapes[ia], &batches[b].shapes[ib]);
+        if la.len() != lb.len() {
+            return Err(StitchError::PointCount {
+                shape: plan.shape_ids[*shape].clone(),
+                batch_a: a,
+                a: la.len(),
+                batch_b: b,
+                b: lb.len(),
+            });
+        }
+        for (&x, &y) in la.iter().zip(lb) {
+            counts[x as usize * k + y as usize] += 1;
+        }
+        shapes += 1;
+        points += la.len();
+    }
+    Ok((counts, shapes, points))
+}
+
+/// The assignment rows → columns that maximises the summed weights.
+fn best_assignment(weights: &[i64], k: usize) -> Vec<usize> {
+    match Matrix::from_vec(k, k, weights.to_vec()) {
+        Ok(m) => kuhn_munkres(&m).1,
+        Err(_) => (0..k).collect(),
+    }
+}
+
+/// Stitches the batches of `plan` (labels in 0..k) into one label space.
+pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<Stitched, StitchError> {
+    if batches.len() != plan.batches.len() {
+        return Err(StitchError::BatchCount { got: batches.len(), expected: plan.batches.len() });
+    }
+    for (i, (batch, labels)) in plan.batches.iter().zip(batches).enumerate() {
+        if batch.len() != labels.shapes.len() {
+            return Err(StitchError::LabelCount { batch: i, got: labels.shapes.len(), expected: batch.len() });
+        }
+        if let Some(&label) = labels.shapes.iter().flatten().find(|&&l| l < 0 || l as usize >= k) {
+            return Err(StitchError::Label { batch: i, label, k });
+        }
+    }
+    let n = plan.batches.len();
+    // Pairwise contingency tables of the overlapping batches.
+    let mut edges: Vec<(usize, usize, Vec<i64>, usize, usize)> = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            let (counts, shapes, points) = contingency(plan, batches, a, b, k)?;
+            if shapes > 0 {
+                edges.push((a, b, counts, shapes, points));
+            }
+        }
+    }
+    // Spanning tree over the most confident overlaps (Prim from batch 0), maps along it.
+    let mut maps: Vec<Option<Vec<usize>>> = vec![None; n];
+    maps[0] = Some((0..k).collect());
+    let agreement_of = |counts: &[i64]| {
+        let m = best_assignment(counts, k);
+        let agree: i64 = (0..k).map(|i| counts[i * k + m[i]]).sum();
+        (m, agree)
+    };
+    while maps.iter().any(Option::is_none) {
+        let mut best: Option<(i64, usize, Vec<usize>)> = None;
+        for (a, b, counts, _, _) in &edges {
+            let (from, to, forward) = match (&maps[*a], &maps[*b]) {
+                (Some(_), None) => (*a, *b, true),
+                (None, Some(_)) => (*b, *a, false),
+                _ => continue,
+            };
+            let (m, agree) = agreement_of(counts);
+            if best.as_ref().is_none_or(|(s, _, _)| agree > *s) {
+                // m: label of a → label of b. map_to(l_to) = map_from(label of `from` matched to l_to).
+                let from_map = maps[from].clone().unwrap_or_default();
+                let mut to_map = vec![0usize; k];
+                for la in 0..k {
+                    if forward {
+                        to_map[m[la]] = from_map[la];
+                    } else {
+                        to_map[la] = from_map[m[la]];
+                    }
+                }
+                best = Some((agree, to, to_map));
+            }
+        }
+        match best {
+            Some((_, to, map)) => maps[to] = Some(map),
+            None => break, // unreachable for a validated plan
+        }
+    }
+    let mut maps: Vec<Vec<usize>> = maps.into_iter().map(|m| m.unwrap_or_else(|| (0..k).collect())).collect();
+
+    // Synchronisation: every batch but the first re-picks its map against the votes of all its overlaps.
+    for _ in 0..SYNC_ROUNDS {
+        let mut changed = false;
+        for b in 1..n {
+            let mut votes = vec![0i64; k * k]; // [local label of b][category label]
+            for (x, y, counts, _, _) in &edges {
+                let (other, b_is_y) = if *y == b {
+                    (*x, true)
+                } else if *x == b {
+                    (*y, false)
+                } else {
+                    continue;
+                };
+                for lo in 0..k {
+                    for lb in 0..k {
+                        let c = if b_is_y { counts[lo * k + lb] } else { counts[lb * k + lo] };
+                        votes[lb * k + maps[other][lo]] += c;
+                    }
+                }
+            }
+            let map = best_assignment(&votes, k);
+            if map != maps[b] {
+                maps[b] = map;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+
+    // Per point, the category label most of the point's batches give it.
+    let mut labels: Vec<Vec<i32>> = vec![Vec::new(); plan.shape_ids.len()];
+    let mut votes: Vec<Vec<Vec<u32>>> = vec![Vec::new(); plan.shape_ids.len()];
+    for (bi, batch) in plan.batches.iter().enumerate() {
+        for (local, &shape) in batch.iter().enumerate() {
+            let row = &batches[bi].shapes[local];
+            let v = &mut votes[shape];
+            if v.is_empty() {
+                *v = vec![vec![0u32; k]; row.len()];
+            }
+            for (p, &l) in row.iter().enumerate() {
+                if let Some(slot) = v.get_mut(p) {
+                    slot[maps[bi][l as usize]] += 1;
+                }
+            }
+        }
+    }
+    for (shape, v) in votes.iter().enumerate() {
+        labels[shape] = v
+            .iter()
+            .map(|counts| {
+                let best =
+                    counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(l, _)| l);
+                best as i32
+            })
+            .collect();
+    }
+    let overlaps: Vec<Overlap> = edges
+        .iter()
+        .map(|(a, b, counts, shapes, points)| {
+            let agree: i64 = (0..k)
+                .flat_map(|la| (0..k).map(move |lb| (la, lb)))
+                .filter(|&(la, lb)| maps[*a][la] == maps[*b][lb])
+                .map(|(la, lb)| counts[la * k + lb])
+                .sum();
+            let agreement = agree as f64 / (*points).max(1) as f64;
+            Overlap {
+                a: *a,
+                b: *b,
+                shared_shapes: *shapes,
+                shared_points: *points,
+                agreement,
+                low: agreement < LOW_AGREEMENT,
+            }
+        })
+        .collect();
+    let total: usize = overlaps.iter().map(|o| o.shared_points).sum();
+    let consistency = if total == 0 {
+        1.0
+    } else {
+        overlaps.iter().map(|o| o.agreement * o.shared_points as f64).sum::<f64>() / total as f64
+    };
+    Ok(Stitched { labels, maps, overlaps, consistency })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ids(n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("s{i}")).collect()
+    }
+
+    /// The true labels of shape `s`: 12 points, parts 0..3 in blocks, shifted per shape.
+    fn truth(s: usize) -> Vec<i32> {
+        (0..12).map(|p| (((p + s) / 4) % 3) as i32).collect()
+    }
+
+    /// Each batch sees the truth under its own permutation of the labels.
+    fn permuted(plan: &OverlapPlan, perms: &[[i32; 3]]) -> Vec<BatchLabels> {
+        plan.batches
+            .iter()
+            .zip(perms)
+            .map(|(b, perm)| BatchLabels {
+                shapes: b.iter().map(|&s| truth(s).iter().map(|&l| perm[l as usize]).collect()).collect(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn permuted_batches_are_stitched_back_into_one_label_space() {
+        let plan = OverlapPlan::chain(&ids(20), 6, 2).unwrap();
+        let perms: Vec<[i32; 3]> =
+            (0..plan.batches.len()).map(|i| [[0, 1, 2], [2, 0, 1], [1, 2, 0], [0, 2, 1]][i % 4]).collect();
+        let out = stitch(&plan, &permuted(&plan, &perms), 3).unwrap();
+        // One label space: every shape's labels are the truth under batch 0's permutation.
+        for s in 0..20 {
+            assert_eq!(out.labels[s], truth(s), "shape {s}");
+        }
+        assert!((out.consistency - 1.0).abs() < 1e-12);
+        assert!(out.overlaps.iter().all(|o| !o.low));
+    }
+
+    #[test]
+    fn a_wrong_overlap_is_outvoted_and_flagged() {
+        // Anchors: every batch shares the anchors with every other, so each batch has several overlaps.
+        let plan = OverlapPlan::anchors(&ids(16), 6, 2).unwrap();
+        let perms: Vec<[i32; 3]> = (0..plan.batches.len()).map(|i| [[0, 1, 2], [1, 2, 0], [2, 0, 1]][i % 3]).collect();
+        let mut batches = permuted(&plan, &perms);
+        // Batch 2 gets one anchor's labels wrong (swapped parts): its overlaps disagree there.
+        let wrong: Vec<i32> = batches[2].shapes[0].iter().map(|&l| [1, 0, 2][l as usize]).collect();
+        batches[2].shapes[0] = wrong;
+        let out = stitch(&plan, &batches, 3).unwrap();
+        for s in 2..16 {
+            assert_eq!(out.labels[s], truth(s), "shape {s}");
+        }
+        assert!(out.consistency < 1.0);
+        assert!(out.overlaps.iter().any(|o| o.b == 2 || o.a == 2));
+    }
+
+    #[test]
+    fn mismatched_inputs_are_errors() {
+        let plan = OverlapPlan::chain(&ids(4), 3, 1).unwrap();
+        let err = stitch(&plan, &[BatchLabels { shapes: vec![vec![0]; 3] }], 2).unwrap_err();
+        assert_eq!(err.to_string(), "labels for 1 batches, the plan has 2");
+        let bad = BatchLabels { shapes: vec![vec![0, 5]; 3] };
+        let err = stitch(&plan, &[bad.clone(), bad], 2).unwrap_err();
+        assert_eq!(err.to_string(), "batch 0 has label 5, outside 0..2");
+        let a = BatchLabels { shapes: vec![vec![0, 1]; 3] };
+        let b = BatchLabels { shapes: vec![vec![0, 1, 1]; 3] };
+        let err = stitch(&plan, &[a, b], 2).unwrap_err().to_string();
+        assert!(err.contains("points in batch 0"), "{err}");
+    }
+}
