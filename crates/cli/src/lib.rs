@@ -29,6 +29,8 @@ enum Command {
     Cosegment(commands::cosegment::CosegmentArgs),
     /// Score predicted segmentations against ground truth (1 − Rand Index).
     Eval(commands::eval::EvalArgs),
+    /// Run a whole job: ingest, priors, overlapping batches, stitching, evaluation.
+    Run(commands::run::RunArgs),
     /// Train or evaluate a category's part prior.
     Prior(commands::prior::PriorArgs),
     /// Generate part-labelled synthetic collections (built-in demo data).
@@ -48,6 +50,7 @@ pub fn run() -> ExitCode {
         Command::Ingest(args) => commands::ingest::run(args, &progress),
         Command::Cosegment(args) => commands::cosegment::run(args, &progress),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Run(args) => commands::run::run(args, &progress),
         Command::Prior(args) => commands::prior::run(args, &progress),
         Command::Synth(args) => commands::synth::run(args, &progress),
         Command::Env(args) => commands::env::run(args),

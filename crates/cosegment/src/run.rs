@@ -361,14 +361,15 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
     }
     let manifest = Manifest { produced_by: provenance.clone(), ..Manifest::default() };
     writer.commit(manifest)?;
-    let summary = serde_json::json!({ "result": result, "provenance": provenance });
-    let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
-    out.put("cosegment.json", text.into())?;
     let category_key = result.category.to_lowercase();
     for (shape, labels) in result.shapes.iter().zip(&result.labels) {
         let ply = coseg_ingest::formats::ply::coloured_points_ply(&shape.points, labels);
         out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
     }
+    // Written last: its presence says the whole result is there (jobs skip such batches).
+    let summary = serde_json::json!({ "result": result, "provenance": provenance });
+    let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
+    out.put("cosegment.json", text.into())?;
     Ok(())
 }
 

@@ -3,4 +3,5 @@ pub mod env;
 pub mod eval;
 pub mod ingest;
 pub mod prior;
+pub mod run;
 pub mod synth;

@@ -1,0 +1,96 @@
+//! Job files (`pipelines/*.toml`): what a whole-repository run reads, trains, co-segments
+//! and writes.
+use std::path::{Path, PathBuf};
+
+use coseg_stitch::Strategy;
+use serde::Deserialize;
+
+use crate::JobError;
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Job {
+    pub name: String,
+    /// Where every stage writes (a folder); `--out` overrides it.
+    pub out: String,
+    /// Generate built-in data into `{out}/raw` first.
+    pub synth: Option<SynthStage>,
+    pub input: InputStage,
+    pub prior: PriorStage,
+    pub cosegment: CosegStage,
+    pub batches: BatchStage,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SynthStage {
+    pub categories: Vec<String>,
+    pub shapes: usize,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// The shapes to co-segment (with ground truth where the format has it).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputStage {
+    pub format: String,
+    /// `{out}` is replaced by the job's output folder.
+    pub path: String,
+    #[serde(default = "default_points")]
+    pub points: usize,
+    /// Only these categories (all when empty).
+    #[serde(default)]
+    pub categories: Vec<String>,
+}
+
+fn default_points() -> usize {
+    2048
+}
+
+/// The prior of each category: trained on `path` (with `{out}` and `{category}` replaced).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorStage {
+    pub format: String,
+    pub path: String,
+    pub config: PathBuf,
+    pub epochs: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CosegStage {
+    pub config: PathBuf,
+    pub k: Option<usize>,
+    pub epochs: Option<usize>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchStage {
+    pub strategy: Strategy,
+    pub size: usize,
+    pub overlap: usize,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl Job {
+    /// Reads a job file; relative preset paths are taken from the current directory (the
+    /// repository root, where `coseg run` is started).
+    pub fn from_file(path: &Path) -> Result<Self, JobError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| JobError::Io { file: file.clone(), source })?;
+        let job: Job =
+            toml::from_str(&text).map_err(|e| JobError::Job { file: file.clone(), message: e.to_string() })?;
+        if job.batches.size < 2 || job.batches.overlap >= job.batches.size {
+            return Err(JobError::Job { file, message: "batches need size >= 2 and overlap < size".into() });
+        }
+        Ok(job)
+    }
+
+    pub(crate) fn expand(&self, template: &str, out: &str, category: &str) -> String {
+        template.replace("{out}", out).replace("{category}", category)
+    }
+}
