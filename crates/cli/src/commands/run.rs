@@ -34,7 +34,7 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     bar.finish_and_clear();
     println!("run {}: {}", job.name, summary.out);
     println!(
-        "| category | shapes | batches (reused) | consistency | low overlaps | 1 − RI |\n|---|---|---|---|---|---|"
+        "| category | shapes | batches (reused) | labels used | consistency | low overlaps | 1 − RI |\n|---|---|---|---|---|---|---|"
     );
     for c in &summary.categories {
         let ri = c.ri_error.map_or("–".to_string(), |r| format!("{r:.4}"));
