@@ -3,11 +3,10 @@
 use std::time::Instant;
 
 use coseg_geometry::{SeededRng, derive_seed};
-use coseg_nn::tch::{Device, Kind, Tensor, nn};
+use coseg_nn::tch::{Kind, Tensor, nn};
 use coseg_nn::{Adam, seeded_init};
 use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_category};
 use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward};
@@ -96,26 +95,7 @@ pub(crate) fn plans(
     prior: &TrainedPrior,
     dataset: &Dataset,
 ) -> Result<Vec<GroupingPlan>, CosegError> {
-    let config = &prior.config;
-    let data = dataset.location().url().to_string();
-    shapes
-        .par_iter()
-        .map(|s| {
-            GroupingPlan::compute(&s.points, config).map_err(|e| {
-                CosegError::Prior(PriorError::Shape {
-                    data: data.clone(),
-                    shape: s.shape_id.clone(),
-                    source: Box::new(e),
-                })
-            })
-        })
-        .collect()
-}
-
-pub(crate) fn plan_batch(shapes: &[ShapeRecord], plans: &[GroupingPlan], rows: &[usize], device: Device) -> PlanBatch {
-    let points: Vec<&[[f32; 3]]> = rows.iter().map(|&i| &shapes[i].points[..]).collect();
-    let p: Vec<&GroupingPlan> = rows.iter().map(|&i| &plans[i]).collect();
-    PlanBatch::new(&points, &p, device)
+    Ok(coseg_prior::grouping_plans(shapes, &prior.config, dataset.location().url())?)
 }
 
 /// The frozen prior's whole-shape features of every shape, `[C, N]` each: they never change
@@ -129,7 +109,7 @@ pub(crate) fn prior_shape_features(
     let rows: Vec<usize> = (0..shapes.len()).collect();
     rows.chunks(8)
         .flat_map(|chunk| {
-            let batch = plan_batch(shapes, plans, chunk, device);
+            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
             let features = coseg_nn::tch::no_grad(|| prior.network.shape_features(&batch, false));
             (0..chunk.len() as i64).map(move |i| features.get(i)).collect::<Vec<_>>()
         })
@@ -239,9 +219,9 @@ pub fn cosegment(
         }
         let mut sums: Option<LossTerms> = None;
         for (step, chunk) in chunks.iter().enumerate() {
-            let batch = plan_batch(&shapes, &plans, chunk, device);
+            let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
             let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-            let repeated = plan_batch(&shapes, &plans, &rows, device);
+            let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
             let out = forward(&classifier, &frozen, &batch, &repeated, chunk, &config, true);
             if !out.terms.total.is_finite() {
                 restore(&vs, &last_good);
@@ -296,9 +276,9 @@ pub fn cosegment(
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
     let all: Vec<usize> = (0..shapes.len()).collect();
     for chunk in all.chunks(minibatch.max(2)) {
-        let batch = plan_batch(&shapes, &plans, chunk, device);
+        let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
         let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-        let repeated = plan_batch(&shapes, &plans, &rows, device);
+        let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
         let parts = coseg_nn::tch::no_grad(|| {
             forward(&classifier, &frozen, &batch, &repeated, chunk, &config, false).parts.argmax(1, false)
         });

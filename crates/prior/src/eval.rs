@@ -6,7 +6,7 @@ use coseg_store::Dataset;
 use serde::Serialize;
 
 use crate::noise::{corrupt, iou};
-use crate::train::{batch_tensors, plans_for};
+use crate::train::batch_tensors;
 use crate::{Noise, PriorError, TrainedPrior, TrainingSet};
 
 /// The noise evaluation uses when the preset trains with soft jitter (a jittered indicator
@@ -73,7 +73,7 @@ pub fn evaluate(
         }
         other => other?,
     };
-    let plans = plans_for(&set, &prior.config, dataset.location())?;
+    let plans = crate::grouping_plans(&set.shapes, &prior.config, dataset.location().url())?;
     let mut rng = SeededRng::new(derive_seed(options.seed, "prior-eval"));
     let (mut noisy_sum, mut denoised_sum) = (0.0, 0.0);
     let order: Vec<usize> = (0..set.samples.len()).collect();

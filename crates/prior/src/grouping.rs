@@ -51,6 +51,26 @@ fn propagation(coarse: &[Point3], fine: &[Point3]) -> Propagation {
     Propagation { k, indices, weights }
 }
 
+/// The plans of many shapes, computed once, in parallel; a shape with the wrong point count is
+/// an error naming it and its dataset (`data`).
+pub fn grouping_plans(
+    shapes: &[coseg_store::ShapeRecord],
+    config: &PriorConfig,
+    data: &str,
+) -> Result<Vec<GroupingPlan>, PriorError> {
+    use rayon::prelude::*;
+    shapes
+        .par_iter()
+        .map(|s| {
+            GroupingPlan::compute(&s.points, config).map_err(|e| PriorError::Shape {
+                data: data.to_string(),
+                shape: s.shape_id.clone(),
+                source: Box::new(e),
+            })
+        })
+        .collect()
+}
+
 impl GroupingPlan {
     /// Computes the plan for one shape (its points must number `config.points`). FPS starts
     /// at point 0, so the plan depends on the points alone.

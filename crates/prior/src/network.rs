@@ -42,6 +42,18 @@ fn weights(rows: Vec<&[f32]>, device: Device) -> Tensor {
 }
 
 impl PlanBatch {
+    /// The batch whose row j is shape `rows[j]` of `shapes` (rows may repeat a shape).
+    pub fn for_shapes(
+        shapes: &[coseg_store::ShapeRecord],
+        plans: &[GroupingPlan],
+        rows: &[usize],
+        device: Device,
+    ) -> Self {
+        let points: Vec<&[[f32; 3]]> = rows.iter().map(|&i| &shapes[i].points[..]).collect();
+        let batch_plans: Vec<&GroupingPlan> = rows.iter().map(|&i| &plans[i]).collect();
+        Self::new(&points, &batch_plans, device)
+    }
+
     /// Stacks the plans (and points) of shapes made with the same preset.
     pub fn new(points: &[&[[f32; 3]]], plans: &[&GroupingPlan], device: Device) -> Self {
         let msg_neighbors = (0..plans[0].msg.neighbors.len())

@@ -9,11 +9,10 @@ use coseg_geometry::{SeededRng, derive_seed};
 use coseg_nn::Adam;
 use coseg_nn::tch::{self, Device, Tensor, nn};
 use coseg_store::{Dataset, Location};
-use rayon::prelude::*;
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
 use crate::noise::corrupt;
-use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, seed_torch};
+use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, grouping_plans, seed_torch};
 
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -69,25 +68,6 @@ pub fn held_out_shapes(mut ids: Vec<String>, fraction: f64, seed: u64) -> Vec<St
     held
 }
 
-/// Per-shape grouping plans, computed once, in parallel; a shape with the wrong point count
-/// is an error naming it.
-pub(crate) fn plans_for(
-    set: &TrainingSet,
-    config: &PriorConfig,
-    dataset: &Location,
-) -> Result<Vec<GroupingPlan>, PriorError> {
-    set.shapes
-        .par_iter()
-        .map(|s| {
-            GroupingPlan::compute(&s.points, config).map_err(|e| PriorError::Shape {
-                data: dataset.url().to_string(),
-                shape: s.shape_id.clone(),
-                source: Box::new(e),
-            })
-        })
-        .collect()
-}
-
 /// One batch's inputs: plans, noisy indicators `[B, N]` and clean labels `[B, N]`.
 pub(crate) fn batch_tensors(
     set: &TrainingSet,
@@ -97,9 +77,8 @@ pub(crate) fn batch_tensors(
     device: Device,
 ) -> (PlanBatch, Tensor, Tensor) {
     let samples: Vec<&crate::PartSample> = chunk.iter().map(|&i| &set.samples[i]).collect();
-    let points: Vec<&[[f32; 3]]> = samples.iter().map(|s| &set.shapes[s.shape].points[..]).collect();
-    let batch_plans: Vec<&GroupingPlan> = samples.iter().map(|s| &plans[s.shape]).collect();
-    let batch = PlanBatch::new(&points, &batch_plans, device);
+    let rows: Vec<usize> = samples.iter().map(|s| s.shape).collect();
+    let batch = PlanBatch::for_shapes(&set.shapes, plans, &rows, device);
     let (b, n) = (batch.batch, batch.points);
     let flat_noisy: Vec<f32> = noisy.iter().flatten().copied().collect();
     let flat_clean: Vec<i64> = samples.iter().flat_map(|s| s.indicator.iter().map(|&c| i64::from(c))).collect();
@@ -154,7 +133,7 @@ pub fn train(
         }
     }
 
-    let plans = plans_for(&set, config, dataset.location())?;
+    let plans = grouping_plans(&set.shapes, config, dataset.location().url())?;
     let device = Device::Cpu;
     let vs = nn::VarStore::new(device);
     let network = PartPrior::new(&vs.root(), config);
