@@ -39,7 +39,7 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyho
     let text = std::fs::read_to_string(preset)?;
     let mut config = coseg_prior::PriorConfig::from_toml_str(&text, &preset.display().to_string())?;
     config.training.batch = batch;
-    coseg_nn::Runtime::cpu(coseg_nn::Runtime::threads_per_worker(1));
+    coseg_nn::Runtime::cpu_or_all_cores(None);
     // Two parts (cap and rest) per shape: batch / 2 shapes give one batch per epoch.
     let shapes = batch.div_ceil(2);
     let (dataset, plan_seconds) = sphere_dataset("bench-prior-step", shapes, &config)?;
@@ -101,7 +101,7 @@ pub fn coseg_run(
 ) -> anyhow::Result<(f64, f64, usize)> {
     let prior_config = coseg_prior::PriorConfig::from_file(prior_preset)?;
     let config = coseg_cosegment::CosegConfig::from_file(coseg_preset)?;
-    coseg_nn::Runtime::cpu(coseg_nn::Runtime::threads_per_worker(1));
+    coseg_nn::Runtime::cpu_or_all_cores(None);
     let (dataset, _) = sphere_dataset("bench-coseg", shapes, &prior_config)?;
     let mut vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
     let network = coseg_prior::PartPrior::new(&vs.root(), &prior_config);

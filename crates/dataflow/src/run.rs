@@ -6,9 +6,9 @@ use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
 use coseg_geometry::derive_seed;
 use coseg_ingest::{Format, IngestOptions, ingest};
 use coseg_nn::Runtime;
-use coseg_prior::{CHECKPOINT_FILE, PriorConfig, TrainOptions, TrainedPrior, train};
+use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
 use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, stitch};
-use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord};
+use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
 use serde::Serialize;
 
 use crate::{Job, JobError};
@@ -64,7 +64,7 @@ fn key(parts: &[&str]) -> String {
 pub fn run(job: &Job, out: Option<&str>, on_event: &mut dyn FnMut(&JobEvent)) -> Result<JobSummary, JobError> {
     let out_dir = out.unwrap_or(&job.out).to_string();
     let root = Location::parse(&out_dir)?;
-    Runtime::cpu(Runtime::threads_per_worker(1));
+    Runtime::cpu_or_all_cores(None);
 
     if let Some(synth) = &job.synth {
         let raw = Path::new(&out_dir).join("raw");
@@ -155,7 +155,12 @@ fn run_category(
     let trained = train(prior_config, prior_text, &prior_data, &prior_at, &options, &mut |_| {})?;
     on_event(&JobEvent::Stage { stage: format!("prior {category}"), skipped: trained.epochs_run == 0 });
     let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu)?;
-    let prior_bytes = prior_at.get(CHECKPOINT_FILE)?.map(|b| b.len()).unwrap_or(0);
+    // The prior's identity for batch keys: its preset and everything training recorded.
+    let prior_key = format!(
+        "{}:{}",
+        prior.config.name,
+        serde_json::to_string(&prior.metadata).map_err(|e| stage_error("prior", e.to_string()))?
+    );
 
     // The batch plan, checked before anything runs.
     let shapes = dataset.read_shapes(category)?;
@@ -169,7 +174,6 @@ fn run_category(
     let mut reused = 0;
     for (i, batch) in plan.batches.iter().enumerate() {
         let batch_ids: Vec<String> = batch.iter().map(|&s| ids[s].clone()).collect();
-        let prior_key = format!("{}:{}:{prior_bytes}", prior.config.name, prior.metadata.epochs_completed);
         let batch_key = key(&[coseg_text, &k.to_string(), &epochs, &prior_key, &batch_ids.join(",")]);
         let at = root.child(&format!("batches/{key_name}/{batch_key}"));
         let skipped = at.exists("cosegment.json")?;
@@ -195,7 +199,7 @@ fn run_category(
 
     let stitched = stitch(&plan, &batch_labels, k)?;
     let final_at = root.child(&format!("final/{key_name}"));
-    write_stitched(&final_at, dataset, category, &ids, &stitched, &plan)?;
+    write_stitched(&final_at, shapes, category, &stitched, &plan)?;
     on_event(&JobEvent::Stage { stage: format!("stitch {category}"), skipped: false });
 
     let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
@@ -242,14 +246,13 @@ fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabe
 
 fn write_stitched(
     at: &Location,
-    dataset: &Dataset,
+    shapes: Vec<ShapeRecord>,
     category: &str,
-    ids: &[String],
     stitched: &Stitched,
     plan: &OverlapPlan,
 ) -> Result<(), JobError> {
     let mut writer = DatasetWriter::create(at)?;
-    let shapes = dataset.read_shapes(category)?;
+    let count = shapes.len();
     for (shape, labels) in shapes.into_iter().zip(&stitched.labels) {
         writer.add_segmentation(SegmentationRecord {
             category: shape.category.clone(),
@@ -263,7 +266,7 @@ fn write_stitched(
         })?;
         writer.add_shape(shape)?;
     }
-    let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": ids.len()});
+    let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": count});
     writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
     let report = serde_json::json!({"plan": plan, "maps": stitched.maps, "overlaps": stitched.overlaps, "consistency": stitched.consistency});
     let text = serde_json::to_vec_pretty(&report).map_err(|e| stage_error("stitch", e.to_string()))?;

@@ -53,6 +53,11 @@ impl Runtime {
         Self { device: Device::Cpu, threads }
     }
 
+    /// A CPU runtime with `threads`, or with every core when none is given (one worker).
+    pub fn cpu_or_all_cores(threads: Option<usize>) -> Self {
+        Self::cpu(threads.unwrap_or_else(|| Self::threads_per_worker(1)))
+    }
+
     /// Threads per worker when `workers` share this machine's cores.
     pub fn threads_per_worker(workers: usize) -> usize {
         let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);

@@ -47,7 +47,7 @@ pub struct CosegmentArgs {
 }
 
 pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
-    let runtime = Runtime::cpu(args.threads.unwrap_or_else(|| Runtime::threads_per_worker(1)));
+    let runtime = Runtime::cpu_or_all_cores(args.threads);
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
     let config = CosegConfig::from_toml_str(&config_text, &args.config.display().to_string())?;

@@ -72,15 +72,11 @@ pub fn run(args: PriorArgs, progress: &crate::progress::Progress) -> anyhow::Res
     }
 }
 
-fn runtime(threads: Option<usize>) -> Runtime {
-    Runtime::cpu(threads.unwrap_or_else(|| Runtime::threads_per_worker(1)))
-}
-
 fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     if !(0.0..1.0).contains(&args.holdout) {
         anyhow::bail!("--holdout must be in [0, 1), got {}", args.holdout);
     }
-    runtime(args.threads);
+    Runtime::cpu_or_all_cores(args.threads);
     let preset_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
     let config = PriorConfig::from_toml_str(&preset_text, &args.config.display().to_string())?;
@@ -126,7 +122,7 @@ fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Resul
 }
 
 fn eval(args: EvalArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
-    let runtime = runtime(args.threads);
+    let runtime = Runtime::cpu_or_all_cores(args.threads);
     let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
     let options =
