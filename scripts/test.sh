@@ -9,6 +9,8 @@ export COSEG_S3S_FS="${COSEG_CACHE:-$HOME/.cache/coseg}/tools/bin/s3s-fs"
 # Binaries find libtorch through their rpath; doctests run from a temporary folder that
 # the rpath cannot reach, so they get the library path.
 export LD_LIBRARY_PATH="$PWD/.libtorch/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+# A fresh clone gains nothing from incremental state, which is several GB on disk.
+if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0

@@ -137,3 +137,46 @@ pub fn coseg_run(
     let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
     Ok((median, result.seconds, steps))
 }
+
+/// The fixed part of the job-scale benchmark's jobs.
+#[derive(Debug, Clone)]
+pub struct JobSettings {
+    pub prior: std::path::PathBuf,
+    pub coseg: std::path::PathBuf,
+    pub epochs: usize,
+    pub batch: usize,
+    pub overlap: usize,
+}
+
+impl JobSettings {
+    /// Writes a job over `shapes` synthetic chairs into `dir/<name>.toml`: with `given`, it
+    /// reuses that prior; without, it trains one (2 epochs).
+    pub fn write_job(
+        &self,
+        dir: &std::path::Path,
+        name: &str,
+        shapes: usize,
+        given: Option<&std::path::Path>,
+    ) -> anyhow::Result<std::path::PathBuf> {
+        let absolute = |p: &std::path::Path| std::fs::canonicalize(p).map(|p| p.display().to_string());
+        let prior = match given {
+            Some(at) => format!("given = \"{}\"", at.display()),
+            None => "format = \"components\"\npath = \"{out}/raw/components/{category}\"\nepochs = 2".to_string(),
+        };
+        let (prior_config, coseg_config) = (absolute(&self.prior)?, absolute(&self.coseg)?);
+        let points = coseg_prior::PriorConfig::from_file(&self.prior)?.points;
+        let text = format!(
+            "name = \"{name}\"\nout = \"unused\"\n[synth]\ncategories = [\"chair\"]\nshapes = {shapes}\n\
+             [input]\nformat = \"coseg\"\npath = \"{{out}}/raw/coseg\"\npoints = {points}\n\
+             [prior]\n{prior}\nconfig = \"{prior_config}\"\n\
+             [cosegment]\nconfig = \"{coseg_config}\"\nk = 4\nepochs = {epochs}\n\
+             [batches]\nstrategy = \"chain\"\nsize = {batch}\noverlap = {overlap}\n",
+            epochs = self.epochs,
+            batch = self.batch,
+            overlap = self.overlap,
+        );
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, text)?;
+        Ok(file)
+    }
+}

@@ -74,6 +74,25 @@ enum Bench {
     CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
     IngestOnce { input: PathBuf, out: PathBuf },
+    /// The whole job (`coseg run`) on synthetic categories of growing size with a given prior
+    /// and few steps: total time, time per shape and peak memory per process, for one process
+    /// and for `processes` processes on loopback (one worker each).
+    JobScale {
+        #[arg(long, value_delimiter = ',', default_value = "20,200,2000")]
+        shapes: Vec<usize>,
+        #[arg(long, default_value_t = 2)]
+        processes: usize,
+        #[arg(long, default_value = "crates/prior/tests/fixtures/prior-tiny.toml")]
+        prior: PathBuf,
+        #[arg(long, default_value = "configs/coseg-fast.toml")]
+        coseg: PathBuf,
+        #[arg(long, default_value_t = 2)]
+        epochs: usize,
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        #[arg(long, default_value_t = 3)]
+        overlap: usize,
+    },
 }
 
 fn peak_rss_kib() -> anyhow::Result<u64> {
@@ -206,6 +225,80 @@ fn main() -> anyhow::Result<()> {
         Bench::IngestOnce { input, out } => {
             ingest_once(&input, &out)?;
             println!("{}", peak_rss_kib()?);
+        }
+        Bench::JobScale { shapes, processes, prior, coseg, epochs, batch, overlap } => {
+            let settings = coseg_bench::JobSettings { prior, coseg, epochs, batch, overlap };
+            job_scale(&shapes, processes, &settings)?;
+        }
+    }
+    Ok(())
+}
+
+/// `coseg run` of `job` as `processes` processes; wall seconds and the largest peak RSS (KiB).
+fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize) -> anyhow::Result<(f64, u64)> {
+    let dir = tempfile::tempdir()?;
+    let hosts = dir.path().join("hosts");
+    let ports: Vec<u16> = {
+        let listeners: Vec<std::net::TcpListener> =
+            (0..processes).map(|_| std::net::TcpListener::bind("127.0.0.1:0")).collect::<Result<_, _>>()?;
+        listeners.iter().map(|l| l.local_addr().map(|a| a.port())).collect::<Result<_, _>>()?
+    };
+    std::fs::write(&hosts, ports.iter().map(|p| format!("127.0.0.1:{p}\n")).collect::<String>())?;
+    let start = Instant::now();
+    let children: Vec<_> = (0..processes)
+        .map(|i| {
+            let mut command = Command::new("/usr/bin/time");
+            command.args(["-f", "peak_kib %M"]).arg(coseg).arg("run").arg(job).arg("--out").arg(out);
+            if processes > 1 {
+                command.args(["-n", &processes.to_string(), "-p", &i.to_string(), "-h"]).arg(&hosts);
+            }
+            command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped()).spawn()
+        })
+        .collect::<Result<_, _>>()?;
+    let mut peak = 0u64;
+    for child in children {
+        let output = child.wait_with_output()?;
+        let err = String::from_utf8_lossy(&output.stderr);
+        if !output.status.success() {
+            bail!("{}: {err}", job.display());
+        }
+        let kib = err.lines().filter_map(|l| l.strip_prefix("peak_kib ")).filter_map(|v| v.trim().parse().ok()).next();
+        peak = peak.max(kib.unwrap_or(0));
+    }
+    Ok((start.elapsed().as_secs_f64(), peak))
+}
+
+fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSettings) -> anyhow::Result<()> {
+    let coseg = std::env::current_exe()?.with_file_name("coseg");
+    if !coseg.exists() {
+        bail!("{} not found: cargo build --release -p coseg-cli", coseg.display());
+    }
+    let dir = tempfile::tempdir()?;
+    // One prior, trained once on 20 synthetic chairs, given to every job below.
+    let prior_job = settings.write_job(dir.path(), "prior", 20, None)?;
+    let prior_out = dir.path().join("prior-out");
+    let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1)?;
+    let given = prior_out.join("priors/chair");
+    println!("prior: trained in {prior_s:.1} s (20 synthetic chairs, {})", settings.prior.display());
+    println!(
+        "| shapes | processes | batches | total s | s per shape | peak RSS per process MiB |\n|---|---|---|---|---|---|"
+    );
+    for &n in shapes {
+        let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given))?;
+        let mut one = 0.0;
+        for p in [1, processes] {
+            let out = dir.path().join(format!("out-{n}-{p}"));
+            let (secs, kib) = timed_job(&coseg, &job, &out, p)?;
+            let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json"))?)?;
+            let batches = summary["categories"][0]["batches"].as_u64().unwrap_or(0);
+            let speedup = if p == 1 {
+                one = secs;
+                String::new()
+            } else {
+                format!(" ({:.2}× over 1)", one / secs)
+            };
+            println!("| {n} | {p} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |", secs / n as f64, kib as f64 / 1024.0);
+            std::fs::remove_dir_all(&out)?;
         }
     }
     Ok(())

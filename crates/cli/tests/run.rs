@@ -1,5 +1,6 @@
 //! `coseg run` end to end on a tiny job: every stage, the summary, a rerun that reuses every
-//! finished batch, and a job killed mid-way (SIGKILL) that resumes to the same final labels.
+//! finished batch, a job killed mid-way (SIGKILL) that resumes to the same final labels, two
+//! processes on loopback that give the one-process labels, and `--add`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
@@ -7,6 +8,11 @@ use common::{coseg, ok, walk};
 use std::path::Path;
 
 fn job(dir: &Path) -> std::path::PathBuf {
+    job_with(dir, "")
+}
+
+/// The tiny job with `batches` lines appended to its `[batches]` table.
+fn job_with(dir: &Path, batches: &str) -> std::path::PathBuf {
     let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
     let text = format!(
         r#"
@@ -32,6 +38,7 @@ epochs = 2
 strategy = "chain"
 size = 5
 overlap = 2
+{batches}
 "#,
         out = dir.join("job").display()
     );
@@ -109,4 +116,119 @@ fn a_job_runs_reuses_its_batches_and_resumes_after_a_kill() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The stitch record's per-batch maps.
+fn maps(out: &Path) -> Vec<Vec<usize>> {
+    let stitch: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
+    serde_json::from_value(stitch["maps"].clone()).unwrap()
+}
+
+fn free_ports(n: usize) -> Vec<u16> {
+    let listeners: Vec<std::net::TcpListener> =
+        (0..n).map(|_| std::net::TcpListener::bind("127.0.0.1:0").unwrap()).collect();
+    listeners.iter().map(|l| l.local_addr().unwrap().port()).collect()
+}
+
+#[test]
+fn two_processes_on_loopback_give_the_one_process_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    // Shapes ordered by their global descriptor, so that path is covered too.
+    let file = job_with(dir.path(), r#"order = "descriptor""#);
+    let file = file.to_str().unwrap();
+    let one = dir.path().join("one");
+    let single = ok(&["run", file, "--out", one.to_str().unwrap(), "-w", "2"]);
+    assert!(single.contains("| chair | 10 | 3 (0) |"), "{single}");
+
+    let hosts = dir.path().join("hosts");
+    let ports = free_ports(2);
+    std::fs::write(&hosts, ports.iter().map(|p| format!("127.0.0.1:{p}\n")).collect::<String>()).unwrap();
+    let two = dir.path().join("two");
+    let children: Vec<_> = (0..2)
+        .map(|i| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_coseg"))
+                .args(["run", file, "--out", two.to_str().unwrap(), "-n", "2", "-p", &i.to_string()])
+                .args(["-h", hosts.to_str().unwrap(), "--connect-timeout", "60"])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for child in children {
+        let out = child.wait_with_output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        // Every process reports the whole job.
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("| chair | 10 | 3 (0) |"), "{text}");
+    }
+    assert_eq!(final_labels(&two), final_labels(&one), "2 processes give the labels of 1");
+    assert_eq!(maps(&two), maps(&one));
+
+    // A process whose peer never comes gives up with a clear error instead of hanging.
+    let lonely = coseg(&["run", file, "--out", two.to_str().unwrap(), "-n", "2", "-p", "1"]);
+    assert!(String::from_utf8_lossy(&lonely.stderr).contains("need --hostfile"));
+    let out = coseg(&["run", file, "-n", "2", "-p", "1", "-h", hosts.to_str().unwrap(), "--connect-timeout", "1"]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not every process connected within 1 s"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn added_shapes_join_as_new_batches_and_old_labels_keep_their_ids() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = job(dir.path());
+    let file = file.to_str().unwrap();
+    let out = dir.path().join("job");
+    ok(&["run", file]);
+    let (before, old_maps) = (final_labels(&out), maps(&out));
+
+    // Four more chairs of the same generator (ids 10..13) in the job's input layout.
+    let extra = dir.path().join("extra");
+    ok(&["synth", "--out", extra.to_str().unwrap(), "--categories", "chair", "--shapes", "14"]);
+    let add = dir.path().join("add/chair");
+    for sub in ["shapes", "gt"] {
+        std::fs::create_dir_all(add.join(sub)).unwrap();
+        for entry in std::fs::read_dir(extra.join("coseg/chair").join(sub)).unwrap() {
+            let path = entry.unwrap().path();
+            let id: usize = path.file_stem().unwrap().to_str().unwrap().parse().unwrap();
+            if id >= 10 {
+                std::fs::copy(&path, add.join(sub).join(path.file_name().unwrap())).unwrap();
+            }
+        }
+    }
+    let add_dir = dir.path().join("add");
+    let text = ok(&["run", file, "--add", add_dir.to_str().unwrap()]);
+    // 3 old batches reused, 4 new shapes in 2 new batches of 3 new + 2 old shapes.
+    assert!(text.contains("| chair | 14 | 5 (3) |"), "{text}");
+    let after = final_labels(&out);
+    let new_maps = maps(&out);
+    assert_eq!(&new_maps[..3], &old_maps[..], "old batches keep their maps into the category's labels");
+    let (mut same, mut total) = (0, 0);
+    for (id, labels) in &before {
+        let now = &after.iter().find(|(i, _)| i == id).unwrap().1;
+        same += labels.iter().zip(now).filter(|(a, b)| a == b).count();
+        total += labels.len();
+    }
+    assert!(same as f64 >= 0.99 * total as f64, "old shapes keep their labels: {same}/{total}");
+    assert_eq!(after.len(), 14);
+
+    // Adding the same folder again changes nothing.
+    let again = ok(&["run", file, "--add", add_dir.to_str().unwrap()]);
+    assert!(again.contains("| chair | 14 | 5 (5) |"), "{again}");
+    assert_eq!(final_labels(&out), after);
+
+    // A shape whose id the category already has from another file is refused by name.
+    let clash = dir.path().join("clash/chair");
+    for (sub, ext) in [("shapes", "off"), ("gt", "seg")] {
+        std::fs::create_dir_all(clash.join(sub)).unwrap();
+        std::fs::copy(extra.join(format!("coseg/chair/{sub}/13.{ext}")), clash.join(format!("{sub}/3.{ext}"))).unwrap();
+    }
+    let refused = coseg(&["run", file, "--add", dir.path().join("clash").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains("shape '3' of chair is already in the job"), "{err}");
+    assert_eq!(final_labels(&out), after, "a refused add loses nothing");
 }

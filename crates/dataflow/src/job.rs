@@ -48,12 +48,14 @@ fn default_points() -> usize {
     2048
 }
 
-/// The prior of each category: trained on `path` (with `{out}` and `{category}` replaced).
+/// The prior of each category: trained on `path` (in `format`), or a trained one reused from
+/// `given` (a checkpoint folder); `{out}` and `{category}` are replaced in both.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PriorStage {
-    pub format: String,
-    pub path: String,
+    pub format: Option<String>,
+    pub path: Option<String>,
+    pub given: Option<String>,
     pub config: PathBuf,
     pub epochs: Option<usize>,
 }
@@ -74,6 +76,21 @@ pub struct BatchStage {
     pub overlap: usize,
     #[serde(default)]
     pub seed: u64,
+    /// The order shapes are partitioned in.
+    #[serde(default)]
+    pub order: ShapeOrder,
+}
+
+/// How a category's shapes are ordered before the partition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShapeOrder {
+    /// As the dataset lists them.
+    #[default]
+    Dataset,
+    /// A nearest-neighbour walk over a cheap global descriptor (extents and point
+    /// histograms), so that a batch holds similar shapes.
+    Descriptor,
 }
 
 impl Job {
@@ -86,6 +103,10 @@ impl Job {
             toml::from_str(&text).map_err(|e| JobError::Job { file: file.clone(), message: e.to_string() })?;
         if job.batches.size < 2 || job.batches.overlap >= job.batches.size {
             return Err(JobError::Job { file, message: "batches need size >= 2 and overlap < size".into() });
+        }
+        let p = &job.prior;
+        if p.given.is_none() && (p.format.is_none() || p.path.is_none()) {
+            return Err(JobError::Job { file, message: "[prior] needs `given`, or `format` and `path` to train on".into() });
         }
         Ok(job)
     }

@@ -2,25 +2,35 @@
 //! collection → one prior per category → overlapping batches co-segmented → stitched into
 //! one label space per category → evaluated where ground truth exists.
 //!
-//! Every stage writes its output under a key derived from its inputs and configuration, in
-//! one atomic step, and a rerun skips what exists: an interrupted job resumes where it
-//! stopped and never redoes a finished batch. The stages run one after the other in this
-//! process for now; the timely dataflow and cluster mode of issue 5 are not wired yet.
+//! The job is one timely dataflow whose epochs are its stages; the tasks of a stage (a
+//! category's prior, a batch) are spread over the workers of all the job's processes
+//! ([`Cluster`]). Every stage writes its output under a key derived from its inputs and
+//! configuration, in one atomic step, and a rerun skips what exists: an interrupted job (a
+//! killed process takes the whole timely cluster down) resumes where it stopped and never
+//! redoes a finished batch.
 //!
 //! ```no_run
-//! let job = coseg_dataflow::Job::from_file("pipelines/demo.toml".as_ref())?;
-//! let summary = coseg_dataflow::run(&job, None, &mut |event| println!("{event:?}"))?;
+//! use std::sync::Arc;
+//! use coseg_dataflow::{Cluster, Job, RunOptions};
+//!
+//! let job = Job::from_file("pipelines/demo.toml".as_ref())?;
+//! let options = RunOptions { cluster: Cluster { threads: 2, ..Cluster::default() }, ..RunOptions::default() };
+//! let summary = coseg_dataflow::run(&job, &options, Arc::new(|event| println!("{event:?}")))?;
 //! for c in &summary.categories {
 //!     println!("{}: {} batches, consistency {:.3}", c.category, c.batches, c.consistency);
 //! }
 //! # Ok::<(), coseg_dataflow::JobError>(())
 //! ```
 
+mod cluster;
 mod job;
 mod run;
+mod stages;
 
-pub use job::{BatchStage, CosegStage, InputStage, Job, PriorStage, SynthStage};
-pub use run::{CategorySummary, JobEvent, JobSummary, run};
+pub use cluster::Cluster;
+pub use job::{BatchStage, CosegStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
+pub use run::{JobEvent, JobSummary, RunOptions, run};
+pub use stages::CategorySummary;
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -32,6 +42,11 @@ pub enum JobError {
         #[source]
         source: std::io::Error,
     },
+    #[error("cluster: {0}")]
+    Cluster(String),
+    /// A worker's error, as text (it crossed threads or processes).
+    #[error("{0}")]
+    Failed(String),
     #[error("stage {stage}: {message}")]
     Stage { stage: String, message: String },
     #[error(transparent)]

@@ -1,40 +1,28 @@
-//! The stages of a job, each skipped when its output exists.
-use std::collections::HashMap;
-use std::path::Path;
+//! The job as one timely dataflow. Tasks enter at worker 0, are routed to the worker that
+//! runs them (a category's prior and stitch by category, batches round-robin over all workers
+//! of all processes), and every outcome is broadcast back, so each worker sees the whole
+//! job's progress. Timely epochs are the stages: epoch 1 generates data, 2 ingests, 3 trains
+//! the priors and fixes the batch plans, 4 co-segments the batches, 5 stitches and
+//! evaluates; an epoch starts once every outcome of the one before has arrived everywhere.
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::sync::Arc;
 
-use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
-use coseg_geometry::derive_seed;
-use coseg_ingest::{Format, IngestOptions, ingest};
-use coseg_nn::Runtime;
-use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
-use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, stitch};
-use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use timely::dataflow::channels::pact::Exchange;
+use timely::dataflow::operators::vec::Broadcast;
+use timely::dataflow::operators::vec::Input;
+use timely::dataflow::operators::{Inspect, Operator, Probe};
+use timely::dataflow::{InputHandleVec, ProbeHandle};
 
-use crate::{Job, JobError};
+use crate::stages::{CategorySummary, Presets, Stages, stage_error, to_json};
+use crate::{Cluster, Job, JobError};
 
-/// What the job reports as it goes.
+/// What the job reports as it goes (every process reports every outcome of the job).
 #[derive(Debug, Clone, PartialEq)]
 pub enum JobEvent {
     Stage { stage: String, skipped: bool },
     Batch { category: String, batch: usize, batches: usize, skipped: bool },
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct CategorySummary {
-    pub category: String,
-    pub shapes: usize,
-    pub batches: usize,
-    /// Batches found finished and not recomputed.
-    pub batches_reused: usize,
-    pub consistency: f64,
-    /// Overlaps whose agreement is low (flagged, never hidden).
-    pub low_overlaps: usize,
-    /// Category labels the stitched result uses (1 means the batches collapsed to one part,
-    /// whatever the consistency says).
-    pub labels_used: usize,
-    /// `1 − RI` of the stitched labels against the ground truth, where there is one.
-    pub ri_error: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -43,233 +31,269 @@ pub struct JobSummary {
     pub categories: Vec<CategorySummary>,
 }
 
-fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
-    JobError::Stage { stage: stage.into(), message: message.into() }
+/// How a job runs: where it writes, the shapes `--add` brings, its workers and processes.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Write here instead of the job file's `out`.
+    pub out: Option<String>,
+    /// A folder in the job's input format whose shapes join their categories as new batches.
+    pub add: Option<String>,
+    pub cluster: Cluster,
 }
 
-fn format(stage: &str, name: &str) -> Result<Format, JobError> {
-    Format::parse(name).ok_or_else(|| stage_error(stage, format!("unknown format '{name}'")))
+/// One unit of work, routed to one worker.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum Task {
+    Synth,
+    Ingest,
+    Prior { category: String },
+    /// `slot` spreads batches over the workers.
+    Batch { category: String, index: usize, batches: usize, slot: usize },
+    Stitch { category: String },
 }
 
-fn read_text(path: &Path) -> Result<String, JobError> {
-    std::fs::read_to_string(path).map_err(|source| JobError::Io { file: path.display().to_string(), source })
-}
-
-/// A short stable key of a stage's inputs.
-fn key(parts: &[&str]) -> String {
-    format!("{:016x}", derive_seed(0, &parts.join("\u{1f}")))
-}
-
-/// Runs `job`, writing under `out` (or the job's own `out`).
-pub fn run(job: &Job, out: Option<&str>, on_event: &mut dyn FnMut(&JobEvent)) -> Result<JobSummary, JobError> {
-    let out_dir = out.unwrap_or(&job.out).to_string();
-    let root = Location::parse(&out_dir)?;
-    Runtime::cpu_or_all_cores(None);
-
-    if let Some(synth) = &job.synth {
-        let raw = Path::new(&out_dir).join("raw");
-        let done = raw.join(".synth-done");
-        let skipped = done.exists();
-        if !skipped {
-            let categories =
-                synth.categories.iter().map(|c| coseg_synth::Category::parse(c)).collect::<Result<Vec<_>, _>>()?;
-            let options = coseg_synth::SynthOptions { categories, shapes: synth.shapes, seed: synth.seed };
-            coseg_synth::generate(&raw, &options)?;
-            std::fs::write(&done, b"").map_err(|source| JobError::Io { file: done.display().to_string(), source })?;
+impl Task {
+    fn route(&self) -> u64 {
+        match self {
+            Task::Synth | Task::Ingest => 0,
+            Task::Prior { category } | Task::Stitch { category } => coseg_geometry::derive_seed(0, category),
+            Task::Batch { slot, .. } => *slot as u64,
         }
-        on_event(&JobEvent::Stage { stage: "synth".into(), skipped });
     }
 
-    // Ingest of the shapes to co-segment.
-    let dataset_at = root.child("dataset");
-    let skipped = dataset_at.exists("_manifest.json")?;
-    if !skipped {
-        let options = IngestOptions {
-            points: job.input.points,
-            categories: job.input.categories.clone(),
-            ..IngestOptions::default()
-        };
-        let input = job.expand(&job.input.path, &out_dir, "");
-        ingest(format("input", &job.input.format)?, Path::new(&input), &dataset_at, &options, &mut |_| {})?;
+    fn describe(&self) -> String {
+        match self {
+            Task::Synth => "synth".into(),
+            Task::Ingest => "ingest".into(),
+            Task::Prior { category } => format!("prior {category}"),
+            Task::Batch { category, index, .. } => format!("cosegment {category} batch {index}"),
+            Task::Stitch { category } => format!("stitch {category}"),
+        }
     }
-    on_event(&JobEvent::Stage { stage: "ingest".into(), skipped });
-    let dataset = Dataset::open(&dataset_at)?;
-
-    let prior_text = read_text(&job.prior.config)?;
-    let prior_config = PriorConfig::from_toml_str(&prior_text, &job.prior.config.display().to_string())?;
-    let coseg_text = read_text(&job.cosegment.config)?;
-    let coseg_config = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
-    let k = job.cosegment.k.unwrap_or(coseg_config.k);
-
-    let mut categories = Vec::new();
-    for category in dataset.categories() {
-        let name = dataset.category(&category)?.name.clone();
-        categories.push(run_category(
-            job,
-            &out_dir,
-            &root,
-            &dataset,
-            &name,
-            (&prior_config, &prior_text),
-            (&coseg_config, &coseg_text),
-            k,
-            on_event,
-        )?);
-    }
-    let summary = JobSummary { out: root.url().to_string(), categories };
-    let text = serde_json::to_vec_pretty(&summary).map_err(|e| stage_error("summary", e.to_string()))?;
-    root.put("summary.json", text.into())?;
-    Ok(summary)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_category(
-    job: &Job,
-    out_dir: &str,
-    root: &Location,
-    dataset: &Dataset,
-    category: &str,
-    (prior_config, prior_text): (&PriorConfig, &str),
-    (coseg_config, coseg_text): (&CosegConfig, &str),
-    k: usize,
-    on_event: &mut dyn FnMut(&JobEvent),
-) -> Result<CategorySummary, JobError> {
-    let key_name = category.to_lowercase();
-    // The category's prior: its training data, then training (which resumes or skips itself).
-    let prior_data_at = root.child(&format!("prior-data/{key_name}"));
-    let skipped = prior_data_at.exists("_manifest.json")?;
-    if !skipped {
-        let input = job.expand(&job.prior.path, out_dir, &key_name);
-        let options = IngestOptions { points: prior_config.points, ..IngestOptions::default() };
-        ingest(format("prior", &job.prior.format)?, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
-    }
-    on_event(&JobEvent::Stage { stage: format!("prior data {category}"), skipped });
-    let prior_data = Dataset::open(&prior_data_at)?;
-    let prior_category = prior_data
-        .categories()
-        .into_iter()
-        .find(|c| coseg_prior::same_category(c, category))
-        .ok_or_else(|| stage_error("prior", format!("{}: no category '{category}'", prior_data_at.url())))?;
-    let prior_at = root.child(&format!("priors/{key_name}"));
-    let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: job.prior.epochs };
-    let trained = train(prior_config, prior_text, &prior_data, &prior_at, &options, &mut |_| {})?;
-    on_event(&JobEvent::Stage { stage: format!("prior {category}"), skipped: trained.epochs_run == 0 });
-    let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu)?;
-    // The prior's identity for batch keys: its preset and everything training recorded.
-    let prior_key = format!(
-        "{}:{}",
-        prior.config.name,
-        serde_json::to_string(&prior.metadata).map_err(|e| stage_error("prior", e.to_string()))?
-    );
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum Report {
+    Synth { skipped: bool },
+    Ingest { skipped: bool, categories: Vec<String> },
+    Prior { skipped: bool, batches: usize },
+    Batch { skipped: bool },
+    Stitch(CategorySummary),
+}
 
-    // The batch plan, checked before anything runs.
-    let shapes = dataset.read_shapes(category)?;
-    let ids: Vec<String> = shapes.iter().map(|s| s.shape_id.clone()).collect();
-    let b = &job.batches;
-    let plan = OverlapPlan::new(b.strategy, &ids, b.size, b.overlap, b.seed)?;
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Outcome {
+    task: Task,
+    /// The error's text when the task failed (the other tasks of its stage still finish).
+    result: Result<Report, String>,
+}
 
-    // Each batch under a key of everything it depends on; finished ones are reused.
-    let epochs = job.cosegment.epochs.map(|e| e.to_string()).unwrap_or_default();
-    let mut batch_labels = Vec::with_capacity(plan.batches.len());
-    let mut reused = 0;
-    for (i, batch) in plan.batches.iter().enumerate() {
-        let batch_ids: Vec<String> = batch.iter().map(|&s| ids[s].clone()).collect();
-        let batch_key = key(&[coseg_text, &k.to_string(), &epochs, &prior_key, &batch_ids.join(",")]);
-        let at = root.child(&format!("batches/{key_name}/{batch_key}"));
-        let skipped = at.exists("cosegment.json")?;
-        if !skipped {
-            let options = CosegOptions {
-                category: category.to_string(),
-                shapes: batch_ids.clone(),
-                k: Some(k),
-                epochs: job.cosegment.epochs,
-            };
-            let result = cosegment(&prior, dataset, coseg_config, &options, &mut |_| {})?;
-            if let Some(why) = &result.stopped {
-                return Err(stage_error(&format!("cosegment {category} batch {i}"), why.clone()));
-            }
-            let provenance = serde_json::json!({"stage": "cosegment", "batch": i, "shapes": batch_ids, "k": k});
-            write_result(&result, &at, &provenance)?;
-        } else {
-            reused += 1;
+fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
+    Ok(match task {
+        Task::Synth => Report::Synth { skipped: stages.synth()? },
+        Task::Ingest => {
+            let (skipped, categories) = stages.ingest()?;
+            Report::Ingest { skipped, categories }
         }
-        on_event(&JobEvent::Batch { category: category.to_string(), batch: i, batches: plan.batches.len(), skipped });
-        batch_labels.push(read_batch(&at, category, &batch_ids)?);
-    }
-
-    let stitched = stitch(&plan, &batch_labels, k)?;
-    let final_at = root.child(&format!("final/{key_name}"));
-    write_stitched(&final_at, shapes, category, &stitched, &plan)?;
-    on_event(&JobEvent::Stage { stage: format!("stitch {category}"), skipped: false });
-
-    let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
-    let ri_error = if has_truth {
-        let report = coseg_eval::evaluate(&Dataset::open(&final_at)?, dataset, None)?;
-        report.categories.values().next().map(|c| c.ri_error)
-    } else {
-        None
-    };
-    Ok(CategorySummary {
-        category: category.to_string(),
-        shapes: ids.len(),
-        batches: plan.batches.len(),
-        batches_reused: reused,
-        consistency: stitched.consistency,
-        low_overlaps: stitched.overlaps.iter().filter(|o| o.low).count(),
-        labels_used: {
-            let mut used: Vec<i32> = stitched.labels.iter().flatten().copied().collect();
-            used.sort_unstable();
-            used.dedup();
-            used.len()
-        },
-        ri_error,
+        Task::Prior { category } => {
+            let (skipped, batches) = stages.prior(category)?;
+            Report::Prior { skipped, batches }
+        }
+        Task::Batch { category, index, .. } => Report::Batch { skipped: stages.batch(category, *index)? },
+        Task::Stitch { category } => Report::Stitch(stages.stitch(category)?),
     })
 }
 
-/// A finished batch's labels, in the batch's shape order.
-fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabels, JobError> {
-    let ds = Dataset::open(at)?;
-    let mut by_id: HashMap<String, Vec<i32>> = ds
-        .read_segmentations(category)?
-        .into_iter()
-        .filter(|s| s.kind == SegmentationKind::Predicted)
-        .map(|s| (s.shape_id, s.point_labels))
-        .collect();
-    let shapes = ids
-        .iter()
-        .map(|id| {
-            by_id.remove(id).ok_or_else(|| stage_error("stitch", format!("{}: no labels for shape '{id}'", at.url())))
-        })
-        .collect::<Result<_, _>>()?;
-    Ok(BatchLabels { shapes })
+fn event_of(outcome: &Outcome) -> Option<JobEvent> {
+    let Ok(report) = &outcome.result else { return None };
+    let stage = |skipped: bool| JobEvent::Stage { stage: outcome.task.describe(), skipped };
+    Some(match (report, &outcome.task) {
+        (Report::Synth { skipped } | Report::Ingest { skipped, .. } | Report::Prior { skipped, .. }, _) => {
+            stage(*skipped)
+        }
+        (Report::Batch { skipped }, Task::Batch { category, index, batches, .. }) => {
+            JobEvent::Batch { category: category.clone(), batch: *index, batches: *batches, skipped: *skipped }
+        }
+        (Report::Stitch(_), _) => stage(false),
+        (Report::Batch { .. }, _) => return None,
+    })
 }
 
-fn write_stitched(
-    at: &Location,
-    shapes: Vec<ShapeRecord>,
-    category: &str,
-    stitched: &Stitched,
-    plan: &OverlapPlan,
-) -> Result<(), JobError> {
-    let mut writer = DatasetWriter::create(at)?;
-    let count = shapes.len();
-    for (shape, labels) in shapes.into_iter().zip(&stitched.labels) {
-        writer.add_segmentation(SegmentationRecord {
-            category: shape.category.clone(),
-            shape_id: shape.shape_id.clone(),
-            segmentation_id: "stitched".into(),
-            kind: SegmentationKind::Predicted,
-            point_labels: labels.clone(),
-            element_labels: None,
-            label_names: None,
-            provenance: None,
-        })?;
-        writer.add_shape(shape)?;
+/// The tasks of stage `stage`, from the outcomes so far (worker 0 only sends them).
+fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
+    let categories: Vec<String> = outcomes
+        .iter()
+        .find_map(|o| match &o.result {
+            Ok(Report::Ingest { categories, .. }) => Some(categories.clone()),
+            _ => None,
+        })
+        .unwrap_or_default();
+    match stage {
+        0 => vec![Task::Synth],
+        1 => vec![Task::Ingest],
+        2 => categories.into_iter().map(|category| Task::Prior { category }).collect(),
+        3 => {
+            let mut slot = 0;
+            let mut tasks = Vec::new();
+            for category in &categories {
+                let batches = outcomes
+                    .iter()
+                    .find_map(|o| match (&o.task, &o.result) {
+                        (Task::Prior { category: c }, Ok(Report::Prior { batches, .. })) if c == category => {
+                            Some(*batches)
+                        }
+                        _ => None,
+                    })
+                    .unwrap_or(0);
+                for index in 0..batches {
+                    tasks.push(Task::Batch { category: category.clone(), index, batches, slot });
+                    slot += 1;
+                }
+            }
+            tasks
+        }
+        4 => categories.into_iter().map(|category| Task::Stitch { category }).collect(),
+        _ => Vec::new(),
     }
-    let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": count});
-    writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
-    let report = serde_json::json!({"plan": plan, "maps": stitched.maps, "overlaps": stitched.overlaps, "consistency": stitched.consistency});
-    let text = serde_json::to_vec_pretty(&report).map_err(|e| stage_error("stitch", e.to_string()))?;
-    at.put("stitch.json", text.into())?;
-    Ok(())
+}
+
+const STAGES: usize = 5;
+
+fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// The summary of a finished job, from its outcomes.
+fn summary(out: String, outcomes: &[Outcome]) -> JobSummary {
+    let mut categories: Vec<CategorySummary> = outcomes
+        .iter()
+        .filter_map(|o| match &o.result {
+            Ok(Report::Stitch(summary)) => Some(summary.clone()),
+            _ => None,
+        })
+        .collect();
+    for summary in &mut categories {
+        summary.batches_reused = outcomes
+            .iter()
+            .filter(|o| {
+                matches!((&o.task, &o.result), (Task::Batch { category, .. }, Ok(Report::Batch { skipped: true }))
+                    if *category == summary.category)
+            })
+            .count();
+    }
+    // Category order does not depend on which worker finished first.
+    categories.sort_by(|a, b| a.category.cmp(&b.category));
+    JobSummary { out, categories }
+}
+
+/// One worker's part of the job.
+fn work(
+    worker: &mut timely::worker::Worker,
+    job: &Job,
+    out_dir: &str,
+    presets: &Presets,
+    options: &RunOptions,
+    on_event: &Arc<dyn Fn(&JobEvent) + Send + Sync>,
+) -> Result<JobSummary, JobError> {
+    coseg_nn::Runtime::cpu(options.cluster.torch_threads());
+    let index = worker.index();
+    // One worker per process reports, so a process shows every outcome once.
+    let reporter = index.is_multiple_of(options.cluster.threads.max(1));
+    let stages = Rc::new(RefCell::new(Stages::new(job, out_dir, presets, options.add.as_deref())?));
+    let outcomes: Rc<RefCell<Vec<Outcome>>> = Rc::new(RefCell::new(Vec::new()));
+
+    let (mut input, probe): (InputHandleVec<u64, Task>, ProbeHandle<u64>) = worker.dataflow::<u64, _, _>(|scope| {
+        let (input, tasks) = scope.new_input::<Task>();
+        let probe = ProbeHandle::new();
+        let seen = outcomes.clone();
+        let on_event = on_event.clone();
+        tasks
+            .unary(Exchange::new(|task: &Task| task.route()), "Stage", move |_, _| {
+                move |input, output| {
+                    input.for_each_stamp(|cap, data| {
+                        let mut session = output.session(&cap);
+                        for batch in data {
+                            for task in batch.drain(..) {
+                                tracing::info!(worker = index, task = task.describe(), "start");
+                                // A panicking task would leave the other workers waiting for
+                                // this one forever: it becomes a failed outcome instead.
+                                let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                                    perform(&mut stages.borrow_mut(), &task).map_err(|e| e.to_string())
+                                }))
+                                .unwrap_or_else(|panic| Err(format!("panicked: {}", panic_message(&panic))));
+                                if let Err(message) = &result {
+                                    tracing::error!(worker = index, task = task.describe(), message, "failed");
+                                }
+                                session.give(Outcome { task, result });
+                            }
+                        }
+                    });
+                }
+            })
+            .container::<Vec<Outcome>>()
+            .broadcast()
+            .inspect(move |outcome: &Outcome| {
+                if reporter && let Some(event) = event_of(outcome) {
+                    on_event(&event);
+                }
+                seen.borrow_mut().push(outcome.clone());
+            })
+            .probe_with(&probe);
+        (input, probe)
+    });
+
+    for stage in 0..STAGES {
+        if index == 0 {
+            for task in tasks(stage, &outcomes.borrow()) {
+                input.send(task);
+            }
+        }
+        input.advance_to(stage as u64 + 1);
+        while probe.less_than(input.time()) {
+            worker.step();
+        }
+        // Every worker has the same outcomes here, so every worker stops at the same stage.
+        if let Some(failed) = outcomes.borrow().iter().find(|o| o.result.is_err()) {
+            let message = failed.result.clone().err().unwrap_or_default();
+            return Err(stage_error(&failed.task.describe(), message));
+        }
+    }
+    let root = coseg_store::Location::parse(out_dir)?;
+    let summary = summary(root.url().to_string(), &outcomes.borrow());
+    if index == 0 {
+        root.put("summary.json", to_json("summary", &summary)?.into())?;
+    }
+    Ok(summary)
+}
+
+/// Runs `job` as this process's part of a (possibly one-process) timely cluster.
+pub fn run(
+    job: &Job,
+    options: &RunOptions,
+    on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
+) -> Result<JobSummary, JobError> {
+    let out_dir = options.out.clone().unwrap_or_else(|| job.out.clone());
+    coseg_store::Location::parse(&out_dir)?;
+    let presets = Presets::read(job)?;
+    let (builders, others) = options.cluster.connect()?;
+    let (job, options) = (job.clone(), options.clone());
+    let guards = timely::execute::execute_from(builders, others, timely::WorkerConfig::default(), move |worker| {
+        work(worker, &job, &out_dir, &presets, &options, &on_event).map_err(|e| e.to_string())
+    })
+    .map_err(JobError::Cluster)?;
+    let mut first: Option<JobSummary> = None;
+    for result in guards.join() {
+        match result {
+            Ok(Ok(summary)) => {
+                first.get_or_insert(summary);
+            }
+            Ok(Err(message)) => return Err(JobError::Failed(message)),
+            Err(panic) => return Err(JobError::Cluster(format!("a worker panicked: {panic}"))),
+        }
+    }
+    first.ok_or_else(|| JobError::Cluster("no worker ran".into()))
 }

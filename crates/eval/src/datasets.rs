@@ -4,7 +4,7 @@ use std::collections::{BTreeMap, HashMap};
 use coseg_store::{Dataset, SegmentationKind, SegmentationRecord};
 use serde::Serialize;
 
-use crate::{EvalError, rand_index};
+use crate::{EvalError, label_map_accuracy, rand_index};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ShapeScore {
@@ -17,6 +17,9 @@ pub struct ShapeScore {
 pub struct CategoryScore {
     /// Mean `1 − RI` over the evaluated shapes.
     pub ri_error: f64,
+    /// Fraction of the points right under one label map for the whole category (Hungarian
+    /// against the ground truth): 1 only when labels are consistent across shapes.
+    pub accuracy: f64,
     /// Shapes evaluated.
     pub shapes: usize,
     /// Ground-truth shapes of the category.
@@ -96,6 +99,7 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, segmentation: Option<&str>) -> 
         ids.sort();
         let mut per_shape = Vec::new();
         let mut missing = Vec::new();
+        let mut scored: Vec<(&[i32], &[i32])> = Vec::new();
         for id in ids {
             let Some(p) = predicted.get(id) else {
                 missing.push(id.clone());
@@ -111,12 +115,21 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, segmentation: Option<&str>) -> 
                 });
             }
             let ri = rand_index(&p.point_labels, &t.point_labels)?;
+            scored.push((&p.point_labels, &t.point_labels));
             per_shape.push(ShapeScore { shape_id: id.clone(), ri_error: 1.0 - ri, points: t.point_labels.len() });
         }
         let ri_error = per_shape.iter().map(|s| s.ri_error).sum::<f64>() / per_shape.len().max(1) as f64;
+        let accuracy = label_map_accuracy(scored);
         categories.insert(
             truth_name,
-            CategoryScore { ri_error, shapes: per_shape.len(), truth_shapes: truths.len(), missing, per_shape },
+            CategoryScore {
+                ri_error,
+                accuracy,
+                shapes: per_shape.len(),
+                truth_shapes: truths.len(),
+                missing,
+                per_shape,
+            },
         );
     }
     if categories.is_empty() {

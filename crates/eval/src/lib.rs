@@ -12,9 +12,11 @@
 //! # Ok::<(), coseg_eval::EvalError>(())
 //! ```
 
+mod accuracy;
 mod contingency;
 mod datasets;
 
+pub use accuracy::label_map_accuracy;
 pub use contingency::{Contingency, rand_index};
 pub use datasets::{CategoryScore, EvalReport, ShapeScore, evaluate};
 

@@ -22,6 +22,7 @@
 //! # Ok::<(), coseg_geometry::GeometryError>(())
 //! ```
 
+mod descriptor;
 mod error;
 mod fps;
 mod mesh;
@@ -30,6 +31,7 @@ mod normalize;
 mod rng;
 mod sample;
 
+pub use descriptor::global_descriptor;
 pub use error::GeometryError;
 pub use fps::farthest_point_sampling;
 pub use mesh::{PointCloud, Shape, SourceElement, TriangleMesh};

@@ -45,11 +45,14 @@ pub struct RuntimeReport {
 }
 
 impl Runtime {
-    /// A CPU runtime with an explicit thread count (at least 1).
+    /// A CPU runtime with an explicit thread count (at least 1). Call it on every thread that
+    /// runs libtorch: the intra-op thread count is per calling thread, while the inter-op
+    /// pool is per process and libtorch refuses to set it twice, so it is set once.
     pub fn cpu(threads: usize) -> Self {
+        static INTEROP: std::sync::Once = std::sync::Once::new();
         let threads = threads.max(1);
         tch::set_num_threads(threads as i32);
-        tch::set_num_interop_threads(1);
+        INTEROP.call_once(|| tch::set_num_interop_threads(1));
         Self { device: Device::Cpu, threads }
     }
 

@@ -20,8 +20,8 @@
 mod plan;
 mod stitching;
 
-pub use plan::{OverlapPlan, Strategy};
-pub use stitching::{BatchLabels, Overlap, Stitched, stitch};
+pub use plan::{OverlapPlan, Strategy, similarity_order};
+pub use stitching::{BatchLabels, Overlap, Stitched, best_assignment, stitch, stitch_with_fixed};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StitchError {
@@ -39,6 +39,10 @@ pub enum StitchError {
     Label { batch: usize, label: i32, k: usize },
     #[error("batch {batch} has labels for {got} shapes, the plan gives it {expected}")]
     LabelCount { batch: usize, got: usize, expected: usize },
+    #[error("shape '{0}' is already in the plan")]
+    DuplicateShape(String),
+    #[error("batch {batch}: a fixed map must be a permutation of 0..{k}, got {map:?}")]
+    FixedMap { batch: usize, map: Vec<usize>, k: usize },
     #[error("shape '{shape}' has {a} points in batch {batch_a} and {b} in batch {batch_b}")]
     PointCount { shape: String, batch_a: usize, a: usize, batch_b: usize, b: usize },
 }

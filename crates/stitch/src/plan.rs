@@ -113,6 +113,28 @@ impl OverlapPlan {
         Self { shape_ids: ids.to_vec(), batches }.validated()
     }
 
+    /// The plan with `new_ids` added as new batches after the existing ones, which stay as
+    /// they are (so their finished results are reused): each new batch holds up to
+    /// `size - overlap` new shapes and `overlap` shapes of the batch before it, a chain that
+    /// keeps the overlap graph connected. Ids already in the plan are refused.
+    pub fn extended(mut self, new_ids: &[String], size: usize, overlap: usize) -> Result<Self, StitchError> {
+        check(size, overlap, self.shape_ids.len() + new_ids.len())?;
+        if let Some(id) = new_ids.iter().find(|id| self.shape_ids.contains(id)) {
+            return Err(StitchError::DuplicateShape(id.clone()));
+        }
+        let overlap = overlap.max(1);
+        let first_new = self.shape_ids.len();
+        self.shape_ids.extend(new_ids.iter().cloned());
+        let fresh: Vec<usize> = (first_new..self.shape_ids.len()).collect();
+        for chunk in fresh.chunks(size - overlap) {
+            let previous = self.batches.last().cloned().unwrap_or_default();
+            // The previous batch's last shapes: for a chain, the ones nearest in order.
+            let shared = previous.iter().rev().take(overlap).rev().copied();
+            self.batches.push(shared.chain(chunk.iter().copied()).collect());
+        }
+        self.validated()
+    }
+
     /// Checks that every shape is in a batch and that the overlap graph is connected.
     pub fn validated(self) -> Result<Self, StitchError> {
         let covered: BTreeSet<usize> = self.batches.iter().flatten().copied().collect();
@@ -141,9 +163,58 @@ impl OverlapPlan {
     }
 }
 
+/// An order in which neighbours are similar: a greedy nearest-neighbour walk over the
+/// shapes' global descriptors, from the first shape. Consecutive shapes then share a batch
+/// under the chain strategy, so a batch holds shapes of one kind.
+pub fn similarity_order(descriptors: &[Vec<f32>]) -> Vec<usize> {
+    let n = descriptors.len();
+    let mut order = Vec::with_capacity(n);
+    let mut left: Vec<usize> = (1..n).collect();
+    if n > 0 {
+        order.push(0);
+    }
+    while !left.is_empty() {
+        let last = &descriptors[order[order.len() - 1]];
+        let distance = |i: usize| -> f32 { descriptors[i].iter().zip(last).map(|(a, b)| (a - b) * (a - b)).sum() };
+        // Ties go to the lower index, so the order is reproducible.
+        let (pos, _) = left
+            .iter()
+            .enumerate()
+            .map(|(pos, &i)| (pos, distance(i)))
+            .fold((0, f32::INFINITY), |best, cur| if cur.1 < best.1 { cur } else { best });
+        order.push(left.remove(pos));
+    }
+    order
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn extending_keeps_old_batches_and_chains_new_ones_on() {
+        let plan = OverlapPlan::chain(&ids(10), 5, 2).unwrap();
+        let old = plan.batches.clone();
+        let new: Vec<String> = (10..17).map(|i| i.to_string()).collect();
+        let grown = plan.extended(&new, 5, 2).unwrap();
+        assert_eq!(&grown.batches[..old.len()], &old[..]);
+        // 7 new shapes, 3 per batch: 3 new batches, each starting with 2 shapes of the one before.
+        assert_eq!(grown.batches.len(), old.len() + 3);
+        assert_eq!(grown.batches[old.len()], vec![8, 9, 10, 11, 12]);
+        assert_eq!(grown.batches[old.len() + 1], vec![11, 12, 13, 14, 15]);
+        assert_eq!(grown.batches[old.len() + 2], vec![14, 15, 16]);
+        let again = grown.clone().extended(&["3".to_string()], 5, 2).unwrap_err();
+        assert_eq!(again.to_string(), "shape '3' is already in the plan");
+    }
+
+    #[test]
+    fn similar_shapes_end_up_next_to_each_other() {
+        // Two kinds of shape, interleaved: the order groups each kind.
+        let d: Vec<Vec<f32>> = (0..8).map(|i| vec![(i % 2) as f32 * 10.0 + i as f32 * 0.1]).collect();
+        let order = similarity_order(&d);
+        assert_eq!(order, vec![0, 2, 4, 6, 1, 3, 5, 7]);
+        assert!(similarity_order(&[]).is_empty());
+    }
 
     fn ids(n: usize) -> Vec<String> {
         (0..n).map(|i| i.to_string()).collect()

@@ -73,16 +73,30 @@ fn contingency(
     Ok((counts, shapes, points))
 }
 
-/// The assignment rows → columns that maximises the summed weights.
-fn best_assignment(weights: &[i64], k: usize) -> Vec<usize> {
+/// The assignment rows → columns of a `k × k` row-major weight matrix that maximises the
+/// summed weights (Hungarian): `result[row] = column`.
+pub fn best_assignment(weights: &[i64], k: usize) -> Vec<usize> {
     match Matrix::from_vec(k, k, weights.to_vec()) {
         Ok(m) => kuhn_munkres(&m).1,
         Err(_) => (0..k).collect(),
     }
 }
 
-/// Stitches the batches of `plan` (labels in 0..k) into one label space.
+/// Stitches the batches of `plan` (labels in 0..k) into one label space, batch 0's.
 pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<Stitched, StitchError> {
+    stitch_with_fixed(plan, batches, k, &[])
+}
+
+/// Stitches like [`stitch`], but the batches with a map in `fixed` (indexed like the plan's
+/// batches; missing entries are free) keep it: an earlier stitch's label space is kept when
+/// batches are added, and only the new batches are matched into it. Where points of a shape
+/// get equally many votes, the earliest batch's label wins, so old shapes keep theirs.
+pub fn stitch_with_fixed(
+    plan: &OverlapPlan,
+    batches: &[BatchLabels],
+    k: usize,
+    fixed: &[Option<Vec<usize>>],
+) -> Result<Stitched, StitchError> {
     if batches.len() != plan.batches.len() {
         return Err(StitchError::BatchCount { got: batches.len(), expected: plan.batches.len() });
     }
@@ -107,7 +121,22 @@ pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<S
     }
     // Spanning tree over the most confident overlaps (Prim from batch 0), maps along it.
     let mut maps: Vec<Option<Vec<usize>>> = vec![None; n];
-    maps[0] = Some((0..k).collect());
+    let is_fixed = |b: usize| fixed.get(b).is_some_and(Option::is_some);
+    for (b, map) in fixed.iter().enumerate().take(n) {
+        if let Some(map) = map {
+            let mut sorted = map.clone();
+            sorted.sort_unstable();
+            if sorted != (0..k).collect::<Vec<_>>() {
+                return Err(StitchError::FixedMap { batch: b, map: map.clone(), k });
+            }
+            maps[b] = Some(map.clone());
+        }
+    }
+    // Without fixed maps, batch 0's labels are the category's and batch 0 is never re-picked.
+    let any_fixed = maps.iter().any(Option::is_some);
+    if !any_fixed {
+        maps[0] = Some((0..k).collect());
+    }
     let agreement_of = |counts: &[i64]| {
         let m = best_assignment(counts, k);
         let agree: i64 = (0..k).map(|i| counts[i * k + m[i]]).sum();
@@ -146,7 +175,7 @@ pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<S
     // Synchronisation: every batch but the first re-picks its map against the votes of all its overlaps.
     for _ in 0..SYNC_ROUNDS {
         let mut changed = false;
-        for b in 1..n {
+        for b in (0..n).filter(|&b| !is_fixed(b) && (b > 0 || any_fixed)) {
             let mut votes = vec![0i64; k * k]; // [local label of b][category label]
             for (x, y, counts, _, _) in &edges {
                 let (other, b_is_y) = if *y == b {
@@ -175,18 +204,20 @@ pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<S
     }
 
     // Per point, the category label most of the point's batches give it.
+    // Votes count twice; the first batch to see a point adds one, which breaks ties its way.
     let mut labels: Vec<Vec<i32>> = vec![Vec::new(); plan.shape_ids.len()];
     let mut votes: Vec<Vec<Vec<u32>>> = vec![Vec::new(); plan.shape_ids.len()];
     for (bi, batch) in plan.batches.iter().enumerate() {
         for (local, &shape) in batch.iter().enumerate() {
             let row = &batches[bi].shapes[local];
             let v = &mut votes[shape];
-            if v.is_empty() {
+            let first = v.is_empty();
+            if first {
                 *v = vec![vec![0u32; k]; row.len()];
             }
             for (p, &l) in row.iter().enumerate() {
                 if let Some(slot) = v.get_mut(p) {
-                    slot[maps[bi][l as usize]] += 1;
+                    slot[maps[bi][l as usize]] += if first { 3 } else { 2 };
                 }
             }
         }
@@ -282,6 +313,34 @@ mod tests {
         }
         assert!(out.consistency < 1.0);
         assert!(out.overlaps.iter().any(|o| o.b == 2 || o.a == 2));
+    }
+
+    #[test]
+    fn fixed_maps_keep_an_earlier_label_space() {
+        let plan = OverlapPlan::chain(&ids(12), 6, 2).unwrap();
+        let perms: Vec<[i32; 3]> = (0..plan.batches.len()).map(|i| [[0, 1, 2], [2, 0, 1], [1, 2, 0]][i % 3]).collect();
+        let batches = permuted(&plan, &perms);
+        // Batch 0 was mapped into the category as 0→2, 1→0, 2→1 by an earlier run.
+        let fixed = vec![Some(vec![2, 0, 1])];
+        let out = stitch_with_fixed(&plan, &batches, 3, &fixed).unwrap();
+        assert_eq!(out.maps[0], vec![2, 0, 1]);
+        let relabel = |l: i32| [2, 0, 1][l as usize];
+        for s in 0..12 {
+            assert_eq!(out.labels[s], truth(s).into_iter().map(relabel).collect::<Vec<_>>(), "shape {s}");
+        }
+        let err = stitch_with_fixed(&plan, &batches, 3, &[Some(vec![0, 0, 1])]).unwrap_err();
+        assert!(err.to_string().contains("permutation"), "{err}");
+    }
+
+    #[test]
+    fn ties_between_batches_go_to_the_earlier_one() {
+        let plan = OverlapPlan::chain(&ids(4), 3, 2).unwrap(); // {0 1 2} {1 2 3}
+        // Batch 1 disagrees with batch 0 on one point of shapes 1 and 2, but agrees elsewhere.
+        let a = BatchLabels { shapes: vec![vec![0, 0, 1, 1]; 3] };
+        let b = BatchLabels { shapes: vec![vec![0, 0, 1, 0]; 3] };
+        let out = stitch(&plan, &[a, b], 2).unwrap();
+        assert_eq!(out.labels[1], vec![0, 0, 1, 1]);
+        assert_eq!(out.labels[3], vec![0, 0, 1, 0]);
     }
 
     #[test]

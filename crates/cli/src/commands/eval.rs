@@ -24,9 +24,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("| category | 1 − RI | shapes | missing |\n|---|---|---|---|");
+    println!("| category | 1 − RI | category-wide accuracy | shapes | missing |\n|---|---|---|---|---|");
     for (name, c) in &report.categories {
-        println!("| {name} | {:.4} | {} of {} | {} |", c.ri_error, c.shapes, c.truth_shapes, c.missing.join(", "));
+        println!(
+            "| {name} | {:.4} | {:.4} | {} of {} | {} |",
+            c.ri_error,
+            c.accuracy,
+            c.shapes,
+            c.truth_shapes,
+            c.missing.join(", ")
+        );
     }
     Ok(())
 }

@@ -1,45 +1,84 @@
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
 
-use coseg_dataflow::{Job, JobEvent};
+use coseg_dataflow::{Cluster, Job, JobEvent, RunOptions};
 
+/// `-h` is timely's hostfile flag (as in every timely program), so help is `--help` only.
 #[derive(Debug, clap::Args)]
+#[command(disable_help_flag = true)]
 pub struct RunArgs {
+    /// Print help.
+    #[arg(long, action = clap::ArgAction::Help)]
+    help: Option<bool>,
     /// The job file, e.g. pipelines/demo.toml.
     job: PathBuf,
     /// Write here instead of the job file's `out`.
     #[arg(long)]
     out: Option<String>,
+    /// A folder in the job's input format: its shapes join their (finished) categories as
+    /// new batches overlapping the old ones; old batches and label ids are kept.
+    #[arg(long)]
+    add: Option<String>,
+    /// Worker threads in this process (each gets its share of the cores for libtorch).
+    #[arg(short = 'w', long, default_value_t = 1)]
+    threads: usize,
+    /// Processes of the job (all of them need --hostfile and their own --process).
+    #[arg(short = 'n', long, default_value_t = 1)]
+    processes: usize,
+    /// This process's index, 0..processes.
+    #[arg(short = 'p', long, default_value_t = 0)]
+    process: usize,
+    /// One host:port per process, in process order.
+    #[arg(short = 'h', long)]
+    hostfile: Option<PathBuf>,
+    /// Seconds to wait for every process to connect.
+    #[arg(long, default_value_t = 120)]
+    connect_timeout: u64,
 }
 
 pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let job = Job::from_file(&args.job)?;
+    let options = RunOptions {
+        out: args.out,
+        add: args.add,
+        cluster: Cluster {
+            threads: args.threads,
+            processes: args.processes,
+            process: args.process,
+            hostfile: args.hostfile,
+            connect_timeout: Duration::from_secs(args.connect_timeout),
+        },
+    };
     let bar = progress.bar(0, "run");
-    let summary = coseg_dataflow::run(&job, args.out.as_deref(), &mut |event| match event {
-        JobEvent::Stage { stage, skipped } => {
-            let verb = if *skipped { "reused" } else { "done" };
-            bar.println(format!("{stage}: {verb}"));
-            tracing::info!(stage, skipped, "stage");
-        }
-        JobEvent::Batch { category, batch, batches, skipped } => {
-            bar.set_length(*batches as u64);
-            bar.set_position(*batch as u64 + 1);
-            bar.set_message(format!(
-                "{category} batch {}/{batches}{}",
-                batch + 1,
-                if *skipped { " (reused)" } else { "" }
-            ));
-            tracing::info!(category, batch, skipped, "batch");
-        }
-    })?;
+    let events = bar.clone();
+    let summary = coseg_dataflow::run(
+        &job,
+        &options,
+        Arc::new(move |event: &JobEvent| match event {
+            JobEvent::Stage { stage, skipped } => {
+                let verb = if *skipped { "reused" } else { "done" };
+                events.println(format!("{stage}: {verb}"));
+                tracing::info!(stage, skipped, "stage");
+            }
+            JobEvent::Batch { category, batch, batches, skipped } => {
+                events.set_length(*batches as u64);
+                events.inc(1);
+                events.set_message(format!("{category} batch {}{}", batch + 1, if *skipped { " (reused)" } else { "" }));
+                tracing::info!(category, batch, skipped, "batch");
+            }
+        }),
+    )?;
     bar.finish_and_clear();
     println!("run {}: {}", job.name, summary.out);
     println!(
-        "| category | shapes | batches (reused) | labels used | consistency | low overlaps | 1 − RI |\n|---|---|---|---|---|---|---|"
+        "| category | shapes | batches (reused) | labels used | consistency | low overlaps | 1 − RI | accuracy |\n|---|---|---|---|---|---|---|---|"
     );
     for c in &summary.categories {
-        let ri = c.ri_error.map_or("–".to_string(), |r| format!("{r:.4}"));
+        let score = |x: Option<f64>| x.map_or("–".to_string(), |r| format!("{r:.4}"));
+        let (ri, accuracy) = (score(c.ri_error), score(c.accuracy));
         println!(
-            "| {} | {} | {} ({}) | {} | {:.3} | {} | {ri} |",
+            "| {} | {} | {} ({}) | {} | {:.3} | {} | {ri} | {accuracy} |",
             c.category, c.shapes, c.batches, c.batches_reused, c.labels_used, c.consistency, c.low_overlaps
         );
     }
