@@ -150,13 +150,16 @@ pub struct JobSettings {
 
 impl JobSettings {
     /// Writes a job over `shapes` synthetic chairs into `dir/<name>.toml`: with `given`, it
-    /// reuses that prior; without, it trains one (2 epochs).
+    /// reuses that prior; without, it trains one (2 epochs). With `raw`, the chairs are read
+    /// from that `coseg synth` folder (generated once, outside the timed job); without, the
+    /// job generates them itself.
     pub fn write_job(
         &self,
         dir: &std::path::Path,
         name: &str,
         shapes: usize,
         given: Option<&std::path::Path>,
+        raw: Option<&std::path::Path>,
     ) -> anyhow::Result<std::path::PathBuf> {
         let absolute = |p: &std::path::Path| std::fs::canonicalize(p).map(|p| p.display().to_string());
         let prior = match given {
@@ -165,9 +168,16 @@ impl JobSettings {
         };
         let (prior_config, coseg_config) = (absolute(&self.prior)?, absolute(&self.coseg)?);
         let points = coseg_prior::PriorConfig::from_file(&self.prior)?.points;
+        let (synth, input) = match raw {
+            Some(raw) => (String::new(), format!("{}/coseg", raw.display())),
+            None => (
+                format!("[synth]\ncategories = [\"chair\"]\nshapes = {shapes}\n"),
+                "{out}/raw/coseg".to_string(),
+            ),
+        };
         let text = format!(
-            "name = \"{name}\"\nout = \"unused\"\n[synth]\ncategories = [\"chair\"]\nshapes = {shapes}\n\
-             [input]\nformat = \"coseg\"\npath = \"{{out}}/raw/coseg\"\npoints = {points}\n\
+            "name = \"{name}\"\nout = \"unused\"\n{synth}\
+             [input]\nformat = \"coseg\"\npath = \"{input}\"\npoints = {points}\n\
              [prior]\n{prior}\nconfig = \"{prior_config}\"\n\
              [cosegment]\nconfig = \"{coseg_config}\"\nk = 4\nepochs = {epochs}\n\
              [batches]\nstrategy = \"chain\"\nsize = {batch}\noverlap = {overlap}\n",

@@ -74,9 +74,10 @@ enum Bench {
     CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
     IngestOnce { input: PathBuf, out: PathBuf },
-    /// The whole job (`coseg run`) on synthetic categories of growing size with a given prior
-    /// and few steps: total time, time per shape and peak memory per process, for one process
-    /// and for `processes` processes on loopback (one worker each).
+    /// The whole job (`coseg run`: ingest, plan, batches, stitch, eval) on synthetic categories
+    /// of growing size (generated beforehand) with a given prior and few steps: total time,
+    /// time per shape and peak memory per process, for one process and for `processes`
+    /// processes on loopback (one worker each).
     JobScale {
         #[arg(long, value_delimiter = ',', default_value = "20,200,2000")]
         shapes: Vec<usize>,
@@ -275,7 +276,7 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
     }
     let dir = tempfile::tempdir()?;
     // One prior, trained once on 20 synthetic chairs, given to every job below.
-    let prior_job = settings.write_job(dir.path(), "prior", 20, None)?;
+    let prior_job = settings.write_job(dir.path(), "prior", 20, None, None)?;
     let prior_out = dir.path().join("prior-out");
     let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1)?;
     let given = prior_out.join("priors/chair");
@@ -284,7 +285,11 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
         "| shapes | processes | batches | total s | s per shape | peak RSS per process MiB |\n|---|---|---|---|---|---|"
     );
     for &n in shapes {
-        let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given))?;
+        // The category exists before the job, as a repository's would: generated untimed.
+        let raw = dir.path().join(format!("raw-{n}"));
+        let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: n, seed: 0 };
+        coseg_synth::generate(&raw, &options)?;
+        let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given), Some(&raw))?;
         let mut one = 0.0;
         for p in [1, processes] {
             let out = dir.path().join(format!("out-{n}-{p}"));

@@ -116,6 +116,23 @@ fn a_job_runs_reuses_its_batches_and_resumes_after_a_kill() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+
+    // A given prior is used as it is: no prior data, no training, the same labels.
+    let trained = "format = \"components\"\npath = \"{out}/raw/components/{category}\"";
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains(trained));
+    let given = text.replace(trained, &format!("given = \"{}/job/priors/{{category}}\"", dir.path().display()));
+    std::fs::write(dir.path().join("given.toml"), &given).unwrap();
+    let given_out = dir.path().join("given-out");
+    let reused = ok(&["run", dir.path().join("given.toml").to_str().unwrap(), "--out", given_out.to_str().unwrap()]);
+    assert!(reused.contains("| chair | 10 | 3 (0) |"), "{reused}");
+    assert!(!given_out.join("prior-data").exists() && !given_out.join("priors").exists());
+    assert_eq!(final_labels(&given_out), first, "the same prior gives the same labels");
+    let missing = given.replace(&format!("{}/job/priors", dir.path().display()), "/nonexistent/priors");
+    std::fs::write(dir.path().join("missing.toml"), missing).unwrap();
+    let out = coseg(&["run", dir.path().join("missing.toml").to_str().unwrap(), "--out", given_out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("/nonexistent/priors/chair"), "{err}");
 }
 
 /// The stitch record's per-batch maps.

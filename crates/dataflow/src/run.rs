@@ -254,7 +254,8 @@ fn work(
         }
         input.advance_to(stage as u64 + 1);
         while probe.less_than(input.time()) {
-            worker.step();
+            // Park while waiting: a spinning worker would take a core from the one that works.
+            worker.step_or_park(None);
         }
         // Every worker has the same outcomes here, so every worker stops at the same stage.
         if let Some(failed) = outcomes.borrow().iter().find(|o| o.result.is_err()) {
