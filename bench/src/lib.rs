@@ -170,10 +170,7 @@ impl JobSettings {
         let points = coseg_prior::PriorConfig::from_file(&self.prior)?.points;
         let (synth, input) = match raw {
             Some(raw) => (String::new(), format!("{}/coseg", raw.display())),
-            None => (
-                format!("[synth]\ncategories = [\"chair\"]\nshapes = {shapes}\n"),
-                "{out}/raw/coseg".to_string(),
-            ),
+            None => (format!("[synth]\ncategories = [\"chair\"]\nshapes = {shapes}\n"), "{out}/raw/coseg".to_string()),
         };
         let text = format!(
             "name = \"{name}\"\nout = \"unused\"\n{synth}\

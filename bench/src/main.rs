@@ -302,7 +302,11 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
             } else {
                 format!(" ({:.2}× over 1)", one / secs)
             };
-            println!("| {n} | {p} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |", secs / n as f64, kib as f64 / 1024.0);
+            println!(
+                "| {n} | {p} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |",
+                secs / n as f64,
+                kib as f64 / 1024.0
+            );
             std::fs::remove_dir_all(&out)?;
         }
     }

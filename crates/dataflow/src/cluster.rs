@@ -145,7 +145,10 @@ mod tests {
         let cluster = Cluster { processes: 2, process: 1, hostfile: Some(file.clone()), ..Cluster::default() };
         assert_eq!(cluster.addresses().unwrap(), vec!["127.0.0.1:4100", "127.0.0.1:4101"]);
         let three = Cluster { processes: 4, ..cluster.clone() };
-        assert_eq!(three.addresses().unwrap_err().to_string(), format!("{}: 3 addresses for 4 processes", file.display()));
+        assert_eq!(
+            three.addresses().unwrap_err().to_string(),
+            format!("{}: 3 addresses for 4 processes", file.display())
+        );
         let (_d, bad) = hostfile("127.0.0.1:4100\nnode2\n");
         let err = Cluster { hostfile: Some(bad.clone()), ..cluster.clone() }.addresses().unwrap_err();
         assert_eq!(err.to_string(), format!("{}:2: 'node2' is not host:port", bad.display()));

@@ -106,7 +106,10 @@ impl Job {
         }
         let p = &job.prior;
         if p.given.is_none() && (p.format.is_none() || p.path.is_none()) {
-            return Err(JobError::Job { file, message: "[prior] needs `given`, or `format` and `path` to train on".into() });
+            return Err(JobError::Job {
+                file,
+                message: "[prior] needs `given`, or `format` and `path` to train on".into(),
+            });
         }
         Ok(job)
     }

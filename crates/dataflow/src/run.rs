@@ -46,10 +46,19 @@ pub struct RunOptions {
 enum Task {
     Synth,
     Ingest,
-    Prior { category: String },
+    Prior {
+        category: String,
+    },
     /// `slot` spreads batches over the workers.
-    Batch { category: String, index: usize, batches: usize, slot: usize },
-    Stitch { category: String },
+    Batch {
+        category: String,
+        index: usize,
+        batches: usize,
+        slot: usize,
+    },
+    Stitch {
+        category: String,
+    },
 }
 
 impl Task {
@@ -297,4 +306,72 @@ pub fn run(
         }
     }
     first.ok_or_else(|| JobError::Cluster("no worker ran".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn done(task: Task, report: Report) -> Outcome {
+        Outcome { task, result: Ok(report) }
+    }
+
+    #[test]
+    fn stages_issue_their_tasks_from_the_outcomes_before_them() {
+        let mut outcomes = vec![done(
+            Task::Ingest,
+            Report::Ingest { skipped: false, categories: vec!["chair".into(), "table".into()] },
+        )];
+        assert_eq!(tasks(2, &outcomes).len(), 2);
+        outcomes.push(done(Task::Prior { category: "chair".into() }, Report::Prior { skipped: true, batches: 3 }));
+        outcomes.push(done(Task::Prior { category: "table".into() }, Report::Prior { skipped: false, batches: 2 }));
+        let batches = tasks(3, &outcomes);
+        // Slots run across categories, so the batches of small categories spread over workers too.
+        let slots: Vec<usize> =
+            batches.iter().map(|t| if let Task::Batch { slot, .. } = t { *slot } else { 99 }).collect();
+        assert_eq!(slots, vec![0, 1, 2, 3, 4]);
+        assert_eq!(batches.iter().map(Task::route).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        assert!(matches!(&batches[3], Task::Batch { category, index: 0, batches: 2, .. } if category == "table"));
+        // A category's prior and stitch go to the same worker, whatever the worker count.
+        let (p, s) = (Task::Prior { category: "table".into() }, Task::Stitch { category: "table".into() });
+        assert_eq!(p.route(), s.route());
+        assert_eq!(
+            tasks(4, &outcomes),
+            vec![Task::Stitch { category: "chair".into() }, Task::Stitch { category: "table".into() }]
+        );
+        assert!(tasks(5, &outcomes).is_empty());
+    }
+
+    #[test]
+    fn the_summary_counts_reused_batches_and_does_not_depend_on_arrival_order() {
+        let category = |name: &str| CategorySummary {
+            category: name.into(),
+            shapes: 4,
+            batches: 2,
+            batches_reused: 0,
+            consistency: 1.0,
+            low_overlaps: 0,
+            labels_used: 2,
+            ri_error: None,
+            accuracy: None,
+        };
+        let batch = |c: &str, index: usize, skipped: bool| {
+            done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })
+        };
+        let outcomes = vec![
+            done(Task::Stitch { category: "table".into() }, Report::Stitch(category("table"))),
+            batch("chair", 0, true),
+            batch("chair", 1, false),
+            batch("table", 0, true),
+            batch("table", 1, true),
+            done(Task::Stitch { category: "chair".into() }, Report::Stitch(category("chair"))),
+        ];
+        let summary = summary("out".into(), &outcomes);
+        let names: Vec<&str> = summary.categories.iter().map(|c| c.category.as_str()).collect();
+        assert_eq!(names, vec!["chair", "table"]);
+        assert_eq!(summary.categories[0].batches_reused, 1);
+        assert_eq!(summary.categories[1].batches_reused, 2);
+        let failed = Outcome { task: Task::Ingest, result: Err("bad file".into()) };
+        assert_eq!(event_of(&failed), None);
+    }
 }

@@ -161,7 +161,13 @@ impl Stages {
         let mut skipped = at.exists("_manifest.json")?;
         if !skipped {
             let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
-            ingest(format("input", &self.job.input.format)?, Path::new(&input), &at, &self.input_options(), &mut |_| {})?;
+            ingest(
+                format("input", &self.job.input.format)?,
+                Path::new(&input),
+                &at,
+                &self.input_options(),
+                &mut |_| {},
+            )?;
         }
         if let Some(url) = self.add.clone() {
             skipped &= !self.merge_added(&url)?;
@@ -181,7 +187,13 @@ impl Stages {
     fn merge_added(&mut self, url: &str) -> Result<bool, JobError> {
         let added_at = self.root.child(&format!("added/{}", key(&[url])));
         if !added_at.exists("_manifest.json")? {
-            ingest(format("add", &self.job.input.format)?, Path::new(url), &added_at, &self.input_options(), &mut |_| {})?;
+            ingest(
+                format("add", &self.job.input.format)?,
+                Path::new(url),
+                &added_at,
+                &self.input_options(),
+                &mut |_| {},
+            )?;
         }
         let added = Dataset::open(&added_at)?;
         let at = self.dataset_at();
@@ -216,8 +228,7 @@ impl Stages {
                 Some(w) => w,
                 None => writer.insert(DatasetWriter::create(&at)?),
             };
-            let old_segs =
-                if old_shapes.is_empty() { Vec::new() } else { dataset.read_segmentations(&category)? };
+            let old_segs = if old_shapes.is_empty() { Vec::new() } else { dataset.read_segmentations(&category)? };
             let new_segs = added.read_segmentations(&category)?.into_iter().filter(|s| new_ids.contains(&s.shape_id));
             for shape in old_shapes.into_iter().chain(new_shapes) {
                 w.add_shape(shape)?;
@@ -262,7 +273,11 @@ impl Stages {
                 if !coseg_prior::same_category(&prior.prior.metadata.category, category) {
                     return Err(stage_error(
                         "prior",
-                        format!("{}: a prior of '{}', not of '{category}'", self.prior_at(category)?.url(), prior.prior.metadata.category),
+                        format!(
+                            "{}: a prior of '{}', not of '{category}'",
+                            self.prior_at(category)?.url(),
+                            prior.prior.metadata.category
+                        ),
                     ));
                 }
                 true
@@ -275,11 +290,10 @@ impl Stages {
                     ingest(format("prior", format_name)?, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                 }
                 let prior_data = Dataset::open(&prior_data_at)?;
-                let prior_category = prior_data
-                    .categories()
-                    .into_iter()
-                    .find(|c| coseg_prior::same_category(c, category))
-                    .ok_or_else(|| stage_error("prior", format!("{}: no category '{category}'", prior_data_at.url())))?;
+                let prior_category =
+                    prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, category)).ok_or_else(
+                        || stage_error("prior", format!("{}: no category '{category}'", prior_data_at.url())),
+                    )?;
                 let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
                 let at = self.prior_at(category)?;
                 let p = &self.presets;
@@ -322,7 +336,10 @@ impl Stages {
                 if let Some(gone) = plan.shape_ids.iter().find(|id| !ids.contains(id)) {
                     return Err(stage_error(
                         "plan",
-                        format!("{}: shape '{gone}' of the stored plan is no longer in {category}", self.root.child(&file).url()),
+                        format!(
+                            "{}: shape '{gone}' of the stored plan is no longer in {category}",
+                            self.root.child(&file).url()
+                        ),
                     ));
                 }
                 let new: Vec<String> = ids.iter().filter(|id| !plan.shape_ids.contains(id)).cloned().collect();
@@ -412,8 +429,7 @@ impl Stages {
         if let Some(why) = &result.stopped {
             return Err(stage_error(&format!("cosegment {category} batch {index}"), why.clone()));
         }
-        let provenance =
-            serde_json::json!({"stage": "cosegment", "batch": index, "shapes": ids, "k": self.presets.k});
+        let provenance = serde_json::json!({"stage": "cosegment", "batch": index, "shapes": ids, "k": self.presets.k});
         write_result(&result, &at, &provenance)?;
         Ok(false)
     }
@@ -496,8 +512,7 @@ fn write_stitched(
     plan: &OverlapPlan,
     batch_keys: Vec<String>,
 ) -> Result<(), JobError> {
-    let by_id: HashMap<&str, &Vec<i32>> =
-        plan.shape_ids.iter().map(String::as_str).zip(&stitched.labels).collect();
+    let by_id: HashMap<&str, &Vec<i32>> = plan.shape_ids.iter().map(String::as_str).zip(&stitched.labels).collect();
     let mut writer = DatasetWriter::create(at)?;
     let count = shapes.len();
     for shape in shapes {

@@ -18,9 +18,8 @@ pub fn label_map_accuracy<'a>(pairs: impl IntoIterator<Item = (&'a [i32], &'a [i
     if total == 0 {
         return 1.0;
     }
-    let index = |labels: Vec<i32>| -> BTreeMap<i32, usize> {
-        labels.into_iter().enumerate().map(|(i, l)| (l, i)).collect()
-    };
+    let index =
+        |labels: Vec<i32>| -> BTreeMap<i32, usize> { labels.into_iter().enumerate().map(|(i, l)| (l, i)).collect() };
     let preds = index(counts.keys().map(|k| k.0).collect::<std::collections::BTreeSet<_>>().into_iter().collect());
     let truths = index(counts.keys().map(|k| k.1).collect::<std::collections::BTreeSet<_>>().into_iter().collect());
     let n = preds.len().max(truths.len());

@@ -64,7 +64,11 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             JobEvent::Batch { category, batch, batches, skipped } => {
                 events.set_length(*batches as u64);
                 events.inc(1);
-                events.set_message(format!("{category} batch {}{}", batch + 1, if *skipped { " (reused)" } else { "" }));
+                events.set_message(format!(
+                    "{category} batch {}{}",
+                    batch + 1,
+                    if *skipped { " (reused)" } else { "" }
+                ));
                 tracing::info!(category, batch, skipped, "batch");
             }
         }),
