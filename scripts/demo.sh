@@ -10,8 +10,10 @@ scripts/install-libtorch.sh
 cargo build --release --locked -p coseg-cli
 coseg=./target/release/coseg
 $coseg env
+# One worker per core: the categories' priors and the batches run side by side.
+workers=$(nproc 2>/dev/null || echo 1)
 if [ $# -gt 0 ]; then
-  $coseg run pipelines/demo.toml --out "$1"
+  $coseg run pipelines/demo.toml --threads "$workers" --out "$1"
 else
-  $coseg run pipelines/demo.toml
+  $coseg run pipelines/demo.toml --threads "$workers"
 fi

@@ -1,6 +1,6 @@
 //! The job as one timely dataflow. Tasks enter at worker 0, are routed to the worker that
-//! runs them (a category's prior and stitch by category, batches round-robin over all workers
-//! of all processes), and every outcome is broadcast back, so each worker sees the whole
+//! runs them (categories' priors and stitches, and batches, round-robin over all workers of
+//! all processes), and every outcome is broadcast back, so each worker sees the whole
 //! job's progress. Timely epochs are the stages: epoch 1 generates data, 2 ingests, 3 trains
 //! the priors and fixes the batch plans, 4 co-segments the batches, 5 stitches and
 //! evaluates; an epoch starts once every outcome of the one before has arrived everywhere.
@@ -46,8 +46,10 @@ pub struct RunOptions {
 enum Task {
     Synth,
     Ingest,
+    /// `slot` (the category's index) spreads categories over the workers.
     Prior {
         category: String,
+        slot: usize,
     },
     /// `slot` spreads batches over the workers.
     Batch {
@@ -58,6 +60,7 @@ enum Task {
     },
     Stitch {
         category: String,
+        slot: usize,
     },
 }
 
@@ -65,8 +68,7 @@ impl Task {
     fn route(&self) -> u64 {
         match self {
             Task::Synth | Task::Ingest => 0,
-            Task::Prior { category } | Task::Stitch { category } => coseg_geometry::derive_seed(0, category),
-            Task::Batch { slot, .. } => *slot as u64,
+            Task::Prior { slot, .. } | Task::Batch { slot, .. } | Task::Stitch { slot, .. } => *slot as u64,
         }
     }
 
@@ -74,9 +76,9 @@ impl Task {
         match self {
             Task::Synth => "synth".into(),
             Task::Ingest => "ingest".into(),
-            Task::Prior { category } => format!("prior {category}"),
+            Task::Prior { category, .. } => format!("prior {category}"),
             Task::Batch { category, index, .. } => format!("cosegment {category} batch {index}"),
-            Task::Stitch { category } => format!("stitch {category}"),
+            Task::Stitch { category, .. } => format!("stitch {category}"),
         }
     }
 }
@@ -104,12 +106,12 @@ fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
             let (skipped, categories) = stages.ingest()?;
             Report::Ingest { skipped, categories }
         }
-        Task::Prior { category } => {
+        Task::Prior { category, .. } => {
             let (skipped, batches) = stages.prior(category)?;
             Report::Prior { skipped, batches }
         }
         Task::Batch { category, index, .. } => Report::Batch { skipped: stages.batch(category, *index)? },
-        Task::Stitch { category } => Report::Stitch(stages.stitch(category)?),
+        Task::Stitch { category, .. } => Report::Stitch(stages.stitch(category)?),
     })
 }
 
@@ -140,7 +142,7 @@ fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
     match stage {
         0 => vec![Task::Synth],
         1 => vec![Task::Ingest],
-        2 => categories.into_iter().map(|category| Task::Prior { category }).collect(),
+        2 => categories.into_iter().enumerate().map(|(slot, category)| Task::Prior { category, slot }).collect(),
         3 => {
             let mut slot = 0;
             let mut tasks = Vec::new();
@@ -148,7 +150,7 @@ fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
                 let batches = outcomes
                     .iter()
                     .find_map(|o| match (&o.task, &o.result) {
-                        (Task::Prior { category: c }, Ok(Report::Prior { batches, .. })) if c == category => {
+                        (Task::Prior { category: c, .. }, Ok(Report::Prior { batches, .. })) if c == category => {
                             Some(*batches)
                         }
                         _ => None,
@@ -161,7 +163,7 @@ fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
             }
             tasks
         }
-        4 => categories.into_iter().map(|category| Task::Stitch { category }).collect(),
+        4 => categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect(),
         _ => Vec::new(),
     }
 }
@@ -323,8 +325,12 @@ mod tests {
             Report::Ingest { skipped: false, categories: vec!["chair".into(), "table".into()] },
         )];
         assert_eq!(tasks(2, &outcomes).len(), 2);
-        outcomes.push(done(Task::Prior { category: "chair".into() }, Report::Prior { skipped: true, batches: 3 }));
-        outcomes.push(done(Task::Prior { category: "table".into() }, Report::Prior { skipped: false, batches: 2 }));
+        outcomes
+            .push(done(Task::Prior { category: "chair".into(), slot: 0 }, Report::Prior { skipped: true, batches: 3 }));
+        outcomes.push(done(
+            Task::Prior { category: "table".into(), slot: 1 },
+            Report::Prior { skipped: false, batches: 2 },
+        ));
         let batches = tasks(3, &outcomes);
         // Slots run across categories, so the batches of small categories spread over workers too.
         let slots: Vec<usize> =
@@ -332,13 +338,12 @@ mod tests {
         assert_eq!(slots, vec![0, 1, 2, 3, 4]);
         assert_eq!(batches.iter().map(Task::route).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert!(matches!(&batches[3], Task::Batch { category, index: 0, batches: 2, .. } if category == "table"));
-        // A category's prior and stitch go to the same worker, whatever the worker count.
-        let (p, s) = (Task::Prior { category: "table".into() }, Task::Stitch { category: "table".into() });
-        assert_eq!(p.route(), s.route());
-        assert_eq!(
-            tasks(4, &outcomes),
-            vec![Task::Stitch { category: "chair".into() }, Task::Stitch { category: "table".into() }]
-        );
+        // Categories spread over the workers; a category's prior and stitch go to the same one.
+        let priors: Vec<u64> = tasks(2, &outcomes).iter().map(Task::route).collect();
+        assert_eq!(priors, vec![0, 1]);
+        let stitches = tasks(4, &outcomes);
+        assert_eq!(stitches.iter().map(Task::route).collect::<Vec<_>>(), priors);
+        assert!(matches!(&stitches[1], Task::Stitch { category, .. } if category == "table"));
         assert!(tasks(5, &outcomes).is_empty());
     }
 
@@ -359,12 +364,12 @@ mod tests {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })
         };
         let outcomes = vec![
-            done(Task::Stitch { category: "table".into() }, Report::Stitch(category("table"))),
+            done(Task::Stitch { category: "table".into(), slot: 1 }, Report::Stitch(category("table"))),
             batch("chair", 0, true),
             batch("chair", 1, false),
             batch("table", 0, true),
             batch("table", 1, true),
-            done(Task::Stitch { category: "chair".into() }, Report::Stitch(category("chair"))),
+            done(Task::Stitch { category: "chair".into(), slot: 0 }, Report::Stitch(category("chair"))),
         ];
         let summary = summary("out".into(), &outcomes);
         let names: Vec<&str> = summary.categories.iter().map(|c| c.category.as_str()).collect();
