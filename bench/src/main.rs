@@ -236,7 +236,7 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// `coseg run` of `job` as `processes` processes; wall seconds and the largest peak RSS (KiB).
-fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize) -> anyhow::Result<(f64, u64)> {
+fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize, threads: usize) -> anyhow::Result<(f64, u64)> {
     let dir = tempfile::tempdir()?;
     let hosts = dir.path().join("hosts");
     let ports: Vec<u16> = {
@@ -250,6 +250,7 @@ fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize) -> anyhow::
         .map(|i| {
             let mut command = Command::new("/usr/bin/time");
             command.args(["-f", "peak_kib %M"]).arg(coseg).arg("run").arg(job).arg("--out").arg(out);
+            command.args(["-w", &threads.to_string()]);
             if processes > 1 {
                 command.args(["-n", &processes.to_string(), "-p", &i.to_string(), "-h"]).arg(&hosts);
             }
@@ -278,11 +279,11 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
     // One prior, trained once on 20 synthetic chairs, given to every job below.
     let prior_job = settings.write_job(dir.path(), "prior", 20, None, None)?;
     let prior_out = dir.path().join("prior-out");
-    let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1)?;
+    let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1, 1)?;
     let given = prior_out.join("priors/chair");
     println!("prior: trained in {prior_s:.1} s (20 synthetic chairs, {})", settings.prior.display());
     println!(
-        "| shapes | processes | batches | total s | s per shape | peak RSS per process MiB |\n|---|---|---|---|---|---|"
+        "| shapes | processes × workers | batches | total s | s per shape | peak RSS per process MiB |\n|---|---|---|---|---|---|"
     );
     for &n in shapes {
         // The category exists before the job, as a repository's would: generated untimed.
@@ -291,19 +292,21 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
         coseg_synth::generate(&raw, &options)?;
         let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given), Some(&raw))?;
         let mut one = 0.0;
-        for p in [1, processes] {
-            let out = dir.path().join(format!("out-{n}-{p}"));
-            let (secs, kib) = timed_job(&coseg, &job, &out, p)?;
+        // One process with one worker (libtorch gets every core), the same process with one
+        // worker per process of the cluster run, and the cluster run itself.
+        for (p, w) in [(1, 1), (1, processes), (processes, 1)] {
+            let out = dir.path().join(format!("out-{n}-{p}-{w}"));
+            let (secs, kib) = timed_job(&coseg, &job, &out, p, w)?;
             let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json"))?)?;
             let batches = summary["categories"][0]["batches"].as_u64().unwrap_or(0);
-            let speedup = if p == 1 {
+            let speedup = if (p, w) == (1, 1) {
                 one = secs;
                 String::new()
             } else {
-                format!(" ({:.2}× over 1)", one / secs)
+                format!(" ({:.2}× over 1 × 1)", one / secs)
             };
             println!(
-                "| {n} | {p} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |",
+                "| {n} | {p} × {w} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |",
                 secs / n as f64,
                 kib as f64 / 1024.0
             );
