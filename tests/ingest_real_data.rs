@@ -139,3 +139,18 @@ fn psb_chair_human_segmentations_become_prior_training_parts() {
     assert!(set.samples.iter().all(|s| s.indicator.iter().filter(|&&b| b).count() >= 8));
     assert!(set.samples.iter().all(|s| s.segmentation_id.starts_with("human-")));
 }
+
+#[test]
+fn psb_human_disagreement_is_the_benchmarks_own_figure() {
+    // The figures from the PSB files: 1 − RI between pairs of one mesh's human
+    // segmentations, on faces, averaged per mesh, then per category.
+    let Some(root) = shared_data("psb") else { return };
+    let out = Location::parse("memory://real-psb-humans/out").unwrap();
+    ingest(Format::Psb, &root, &out, &options(256), &mut |_| {}).unwrap();
+    let report = coseg_eval::human_agreement(&Dataset::open(&out).unwrap()).unwrap();
+    for (category, expected) in [("Airplane", 0.0917), ("Chair", 0.0889), ("Table", 0.0933)] {
+        let c = &report.categories[category];
+        assert_eq!(c.meshes, 20, "{category}");
+        assert!((c.ri_error - expected).abs() < 5e-5, "{category}: {} vs {expected}", c.ri_error);
+    }
+}

@@ -207,3 +207,32 @@ fn ingest_killed_midway_leaves_nothing_and_reruns_cleanly() {
     assert!(summary.contains("150 shapes"), "{summary}");
     assert!(walk(&staged).is_empty(), "the rerun clears the killed run's staging");
 }
+
+#[test]
+fn eval_humans_scores_how_far_apart_people_are() {
+    // A PSB layout with one chair (id 101, a tetrahedron) segmented by three people.
+    let dir = tempfile::tempdir().unwrap();
+    let psb = dir.path().join("psb");
+    std::fs::create_dir_all(psb.join("off")).unwrap();
+    std::fs::create_dir_all(psb.join("seg/101")).unwrap();
+    std::fs::write(
+        psb.join("off/101.off"),
+        "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 1 3\n3 0 2 3\n3 1 2 3\n",
+    )
+    .unwrap();
+    for (k, labels) in ["0\n0\n0\n0\n", "3\n3\n3\n3\n", "0\n0\n1\n1\n"].iter().enumerate() {
+        std::fs::write(psb.join(format!("seg/101/101_{k}.seg")), labels).unwrap();
+    }
+    let out = dir.path().join("out");
+    ok(&["ingest", "--format", "psb", psb.to_str().unwrap(), "--out", out.to_str().unwrap(), "--points", "64"]);
+    let json: serde_json::Value =
+        serde_json::from_str(&ok(&["eval", "--humans", out.to_str().unwrap(), "--json"])).unwrap();
+    // Pairs: 0 (same split), 4/6 and 4/6 (one part against two of 2 faces each).
+    let got = json["categories"]["Chair"]["ri_error"].as_f64().unwrap();
+    assert!((got - 8.0 / 18.0).abs() < 1e-9, "{json}");
+    assert_eq!(json["categories"]["Chair"]["pairs"], 3);
+    let table = ok(&["eval", "--humans", out.to_str().unwrap()]);
+    assert!(table.contains("| Chair | 0.4444 | 1 | 3 |"), "{table}");
+    let out2 = coseg(&["eval", "--pred", out.to_str().unwrap()]);
+    assert!(!out2.status.success(), "--pred needs --truth");
+}

@@ -15,10 +15,12 @@
 mod accuracy;
 mod contingency;
 mod datasets;
+mod humans;
 
 pub use accuracy::label_map_accuracy;
 pub use contingency::{Contingency, rand_index};
 pub use datasets::{CategoryScore, EvalReport, ShapeScore, evaluate};
+pub use humans::{HumanAgreement, HumanCategory, human_agreement};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -26,6 +28,8 @@ pub enum EvalError {
     Length { a: usize, b: usize },
     #[error("shape '{shape}' ({category}): the prediction has {predicted} points, the ground truth {truth}")]
     PointCount { category: String, shape: String, predicted: usize, truth: usize },
+    #[error("shape '{shape}' ({category}): two human segmentations label {a} and {b} elements")]
+    HumanLength { category: String, shape: String, a: usize, b: usize },
     #[error("{data}: no segmentation of kind '{kind}' for the shapes of category '{category}'")]
     NoSegmentations { data: String, category: String, kind: String },
     #[error("{data}: predicted shapes {shapes:?} of category '{category}' are not in the ground truth")]
