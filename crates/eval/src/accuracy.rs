@@ -2,7 +2,7 @@
 //! category (Hungarian on the point counts), then the fraction of points it gets right. Unlike
 //! the Rand Index, it needs the labels to be consistent across shapes: a labelling that is
 //! right per shape but permuted from shape to shape scores low.
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// The accuracy of `pairs` (predicted, truth labels per shape) under the best single label
 /// map; predicted labels left without a truth label count as wrong. 1 for no points.
@@ -18,10 +18,12 @@ pub fn label_map_accuracy<'a>(pairs: impl IntoIterator<Item = (&'a [i32], &'a [i
     if total == 0 {
         return 1.0;
     }
-    let index =
-        |labels: Vec<i32>| -> BTreeMap<i32, usize> { labels.into_iter().enumerate().map(|(i, l)| (l, i)).collect() };
-    let preds = index(counts.keys().map(|k| k.0).collect::<std::collections::BTreeSet<_>>().into_iter().collect());
-    let truths = index(counts.keys().map(|k| k.1).collect::<std::collections::BTreeSet<_>>().into_iter().collect());
+    // Dense row and column indices of the labels that occur.
+    let index = |labels: BTreeSet<i32>| -> BTreeMap<i32, usize> {
+        labels.into_iter().enumerate().map(|(i, l)| (l, i)).collect()
+    };
+    let preds = index(counts.keys().map(|k| k.0).collect());
+    let truths = index(counts.keys().map(|k| k.1).collect());
     let n = preds.len().max(truths.len());
     let mut weights = vec![0i64; n * n];
     for (&(p, t), &c) in &counts {
