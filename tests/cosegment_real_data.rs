@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
+use coseg_eval::{Elements, EvalOptions};
 use coseg_ingest::{Format, IngestOptions, ingest};
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
 use coseg_store::{Dataset, Location, SegmentationKind};
@@ -51,7 +52,7 @@ fn psb_prior_cosegments_coseg_chairs_and_the_rand_index_checks_out() {
     write_result(&result, &pred_at, &serde_json::json!({"stage": "test"})).unwrap();
 
     let pred = Dataset::open(&pred_at).unwrap();
-    let report = coseg_eval::evaluate(&pred, &truth, None).unwrap();
+    let report = coseg_eval::evaluate(&pred, &truth, &coseg_eval::EvalOptions::default()).unwrap();
     let score = &report.categories["chairs"];
     assert_eq!((score.shapes, score.truth_shapes, score.missing.len()), (6, 22, 16), "partial coverage is reported");
     let gt = truth.read_segmentations("chairs").unwrap();
@@ -61,6 +62,39 @@ fn psb_prior_cosegments_coseg_chairs_and_the_rand_index_checks_out() {
         let expected = 1.0 - pairwise_ri(labels, &t.point_labels);
         assert!((s.ri_error - expected).abs() < 1e-9, "{}: {} vs {expected}", s.shape_id, s.ri_error);
     }
+    // On faces (the COSEG protocol): the point labels carried back to every face of the
+    // original meshes, checked against a pairwise count over the faces.
+    let faces = EvalOptions { elements: Elements::Faces, ..EvalOptions::default() };
+    let on_faces = &coseg_eval::evaluate(&pred, &truth, &faces).unwrap().categories["chairs"];
+    let stored = pred.read_shapes("chairs").unwrap();
+    for s in on_faces.per_shape.iter().take(2) {
+        let shape = stored.iter().find(|r| r.shape_id == s.shape_id).unwrap();
+        let mesh = coseg_ingest::read_source_geometry(&shape.source_uri).unwrap();
+        let labels = &result.labels[result.shape_ids.iter().position(|id| *id == s.shape_id).unwrap()];
+        let on_mesh = coseg_eval::element_labels(shape, &mesh, labels).unwrap();
+        let t = gt.iter().find(|g| g.shape_id == s.shape_id && g.kind == SegmentationKind::GroundTruth).unwrap();
+        let truth_faces = t.element_labels.as_ref().unwrap();
+        assert_eq!((s.points, on_mesh.len()), (truth_faces.len(), truth_faces.len()));
+        let expected = 1.0 - pairwise_ri(&on_mesh, truth_faces);
+        assert!((s.ri_error - expected).abs() < 1e-9, "{}: {} vs {expected}", s.shape_id, s.ri_error);
+    }
+    // Label transfer: the same face labels written as COSEG .seg files (labels from 1).
+    let exported = tempfile::tempdir().unwrap();
+    let written = coseg_export::export(&pred, exported.path(), &coseg_export::ExportOptions::default()).unwrap();
+    assert_eq!(written[0].shapes, 6);
+    for s in on_faces.per_shape.iter().take(2) {
+        let seg = std::fs::read_to_string(exported.path().join(format!("chairs/{}.seg", s.shape_id))).unwrap();
+        let labels: Vec<i32> = seg.lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(labels.len(), s.points, "{}: one label per face", s.shape_id);
+        assert!(labels.iter().all(|&l| l >= 1));
+    }
+    let weighted = EvalOptions { area_weighted: true, ..faces };
+    let by_area = &coseg_eval::evaluate(&pred, &truth, &weighted).unwrap().categories["chairs"];
+    assert!(by_area.area_weighted && (by_area.ri_error - on_faces.ri_error).abs() > 1e-6);
+    eprintln!(
+        "COSEG chairs on faces: 1 − RI {:.3}, area-weighted {:.3}; category-wide accuracy {:?}, mIoU {:?}",
+        on_faces.ri_error, by_area.ri_error, score.accuracy, score.miou
+    );
     eprintln!(
         "COSEG chairs {shapes:?} after a 1-epoch prior and 2 co-segmentation epochs: 1 − RI {:.3}",
         score.ri_error

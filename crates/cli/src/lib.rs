@@ -29,6 +29,10 @@ enum Command {
     Cosegment(commands::cosegment::CosegmentArgs),
     /// Score predicted segmentations against ground truth (1 − Rand Index).
     Eval(commands::eval::EvalArgs),
+    /// Write a result's labels back onto the source meshes and clouds (.seg, coloured PLY).
+    Export(commands::export::ExportArgs),
+    /// Run a benchmark job and write benchmark.md and benchmark.json beside published figures.
+    Benchmark(commands::benchmark::BenchmarkArgs),
     /// Run a whole job: ingest, priors, overlapping batches, stitching, evaluation.
     Run(commands::run::RunArgs),
     /// Train or evaluate a category's part prior.
@@ -50,6 +54,8 @@ pub fn run() -> ExitCode {
         Command::Ingest(args) => commands::ingest::run(args, &progress),
         Command::Cosegment(args) => commands::cosegment::run(args, &progress),
         Command::Eval(args) => commands::eval::run(args),
+        Command::Export(args) => commands::export::run(args),
+        Command::Benchmark(args) => commands::benchmark::run(args, &progress),
         Command::Run(args) => commands::run::run(args, &progress),
         Command::Prior(args) => commands::prior::run(args, &progress),
         Command::Synth(args) => commands::synth::run(args, &progress),

@@ -19,6 +19,31 @@ pub struct Job {
     pub prior: PriorStage,
     pub cosegment: CosegStage,
     pub batches: BatchStage,
+    /// How `coseg benchmark` scores the result (the job's own summary always scores points).
+    #[serde(default)]
+    pub evaluate: EvaluateStage,
+}
+
+/// Scoring for `coseg benchmark`: on what, and which published tables to print beside.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluateStage {
+    /// `points` or `faces` (the source meshes' faces, the COSEG and PSB protocol).
+    #[serde(default)]
+    pub on: EvaluateOn,
+    #[serde(default)]
+    pub area_weighted: bool,
+    /// Ids of tables in coseg-eval's `data/published.toml` (`adacoseg-coseg`, `psb-humans`).
+    #[serde(default)]
+    pub published: Vec<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvaluateOn {
+    #[default]
+    Points,
+    Faces,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -56,6 +81,9 @@ pub struct PriorStage {
     pub format: Option<String>,
     pub path: Option<String>,
     pub given: Option<String>,
+    /// Train on this category of the prior data instead of the one co-segmented: for a
+    /// category with no inconsistent segmentations of its own (a cross-category prior).
+    pub category: Option<String>,
     pub config: PathBuf,
     pub epochs: Option<usize>,
 }

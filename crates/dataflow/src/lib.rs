@@ -22,13 +22,15 @@
 //! # Ok::<(), coseg_dataflow::JobError>(())
 //! ```
 
+mod benchmark;
 mod cluster;
 mod job;
 mod run;
 mod stages;
 
+pub use benchmark::{BenchmarkCategory, BenchmarkReport, run_benchmark};
 pub use cluster::Cluster;
-pub use job::{BatchStage, CosegStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
+pub use job::{BatchStage, CosegStage, EvaluateOn, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
 pub use run::{JobEvent, JobSummary, RunOptions, run};
 pub use stages::CategorySummary;
 

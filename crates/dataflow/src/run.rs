@@ -359,6 +359,7 @@ mod tests {
             labels_used: 2,
             ri_error: None,
             accuracy: None,
+            miou: None,
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

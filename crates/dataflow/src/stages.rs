@@ -35,6 +35,9 @@ pub struct CategorySummary {
     /// Category-wide accuracy (one label map for the whole category, Hungarian against the
     /// ground truth), where there is one: it tells whether the stitch is consistent.
     pub accuracy: Option<f64>,
+    /// Mean IoU of the true parts under that map.
+    #[serde(default)]
+    pub miou: Option<f64>,
 }
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
@@ -258,7 +261,7 @@ impl Stages {
         }
     }
 
-    fn category_key(category: &str) -> String {
+    pub(crate) fn category_key(category: &str) -> String {
         category.to_lowercase()
     }
 
@@ -270,11 +273,12 @@ impl Stages {
             // A given prior is only checked: it loads, and it is one of this category's.
             (Some(_), _, _) => {
                 let prior = self.category_prior(category)?;
-                if !coseg_prior::same_category(&prior.prior.metadata.category, category) {
+                let expected = self.job.prior.category.as_deref().unwrap_or(category);
+                if !coseg_prior::same_category(&prior.prior.metadata.category, expected) {
                     return Err(stage_error(
                         "prior",
                         format!(
-                            "{}: a prior of '{}', not of '{category}'",
+                            "{}: a prior of '{}', not of '{expected}'",
                             self.prior_at(category)?.url(),
                             prior.prior.metadata.category
                         ),
@@ -290,9 +294,10 @@ impl Stages {
                     ingest(format("prior", format_name)?, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                 }
                 let prior_data = Dataset::open(&prior_data_at)?;
+                let wanted = self.job.prior.category.as_deref().unwrap_or(category);
                 let prior_category =
-                    prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, category)).ok_or_else(
-                        || stage_error("prior", format!("{}: no category '{category}'", prior_data_at.url())),
+                    prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, wanted)).ok_or_else(
+                        || stage_error("prior", format!("{}: no category '{wanted}'", prior_data_at.url())),
                     )?;
                 let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
                 let at = self.prior_at(category)?;
@@ -464,8 +469,9 @@ impl Stages {
 
         let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
         let score = if has_truth {
-            let report = coseg_eval::evaluate(&Dataset::open(&final_at)?, &dataset, None)?;
-            report.categories.values().next().map(|c| (c.ri_error, c.accuracy))
+            let report =
+                coseg_eval::evaluate(&Dataset::open(&final_at)?, &dataset, &coseg_eval::EvalOptions::default())?;
+            report.categories.values().next().map(|c| (c.ri_error, c.accuracy, c.miou))
         } else {
             None
         };
@@ -481,7 +487,8 @@ impl Stages {
             low_overlaps: stitched.overlaps.iter().filter(|o| o.low).count(),
             labels_used: used.len(),
             ri_error: score.map(|s| s.0),
-            accuracy: score.map(|s| s.1),
+            accuracy: score.and_then(|s| s.1),
+            miou: score.and_then(|s| s.2),
         })
     }
 }

@@ -7,7 +7,16 @@ use std::collections::BTreeMap;
 use coseg_store::{Dataset, SegmentationKind};
 use serde::Serialize;
 
-use crate::{EvalError, ShapeScore, rand_index};
+use crate::{EvalError, rand_index};
+
+/// One mesh's mean pairwise `1 − RI` between its human segmentations.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeshAgreement {
+    pub shape_id: String,
+    pub ri_error: f64,
+    pub faces: usize,
+    pub segmentations: usize,
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct HumanCategory {
@@ -16,8 +25,7 @@ pub struct HumanCategory {
     /// Meshes with at least two human segmentations (the others have no pair).
     pub meshes: usize,
     pub pairs: usize,
-    /// Per mesh, its mean pairwise `1 − RI` (`points` holds its element count).
-    pub per_mesh: Vec<ShapeScore>,
+    pub per_mesh: Vec<MeshAgreement>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -58,10 +66,11 @@ pub fn human_agreement(data: &Dataset) -> Result<HumanAgreement, EvalError> {
             }
             if count > 0 {
                 pairs += count;
-                per_mesh.push(ShapeScore {
+                per_mesh.push(MeshAgreement {
                     shape_id: mesh.clone(),
                     ri_error: sum / count as f64,
-                    points: segs[0].len(),
+                    faces: segs[0].len(),
+                    segmentations: segs.len(),
                 });
             }
         }

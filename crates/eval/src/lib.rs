@@ -12,15 +12,19 @@
 //! # Ok::<(), coseg_eval::EvalError>(())
 //! ```
 
-mod accuracy;
 mod contingency;
 mod datasets;
 mod humans;
+mod mapping;
+mod published;
+mod transfer;
 
-pub use accuracy::label_map_accuracy;
 pub use contingency::{Contingency, rand_index};
-pub use datasets::{CategoryScore, EvalReport, ShapeScore, evaluate};
-pub use humans::{HumanAgreement, HumanCategory, human_agreement};
+pub use datasets::{CategoryScore, Elements, EvalOptions, EvalReport, MajorityScore, ShapeScore, evaluate};
+pub use humans::{HumanAgreement, HumanCategory, MeshAgreement, human_agreement};
+pub use mapping::{LabelMapping, MappedScore, PartIou, PooledCounts, label_map_accuracy};
+pub use published::{PublishedRow, PublishedTable, published_key, published_tables};
+pub use transfer::{element_centroids, element_labels, element_weights};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -36,6 +40,14 @@ pub enum EvalError {
     UnknownShapes { data: String, category: String, shapes: Vec<String> },
     #[error("{data}: shape '{shape}' has {count} segmentations of kind '{kind}'; choose one with --segmentation")]
     Ambiguous { data: String, shape: String, count: usize, kind: String },
+    #[error("shape '{shape}' ({uri}): the source has {found} elements, but {stored} were ingested; was it changed?")]
+    ElementCount { shape: String, uri: String, stored: usize, found: usize },
+    #[error("shape '{shape}': cannot read its source {uri}: {message}")]
+    Geometry { shape: String, uri: String, message: String },
+    #[error("shape '{shape}' ({category}): the prediction holds no shape record to carry labels back to faces")]
+    NoShape { category: String, shape: String },
+    #[error("shape '{shape}' ({category}): the truth has no per-face labels; score on points instead")]
+    NoElementLabels { category: String, shape: String },
     #[error("no category of {pred} is in {truth}")]
     NoCommonCategory { pred: String, truth: String },
     #[error(transparent)]

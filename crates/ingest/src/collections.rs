@@ -381,11 +381,35 @@ fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> 
     Ok(out)
 }
 
+/// The component meshes of one shape folder, in the order ingest reads them.
+fn component_files(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
+    Ok(list_dir(dir)?.into_iter().filter(|f| formats::is_shape_file(f)).collect())
+}
+
+/// Component meshes merged into one mesh, with each face's component index.
+fn merge_components(files: &[PathBuf]) -> Result<(TriangleMesh, Vec<u32>), IngestError> {
+    let mut parts: Vec<TriangleMesh> = Vec::with_capacity(files.len());
+    for file in files {
+        match formats::read_shape(file)? {
+            Shape::Mesh(m) => parts.push(m),
+            Shape::Cloud(_) => {
+                return Err(IngestError::parse(file, None, "a component must be a mesh, this is a point cloud"));
+            }
+        }
+    }
+    Ok(TriangleMesh::merge(&parts))
+}
+
+/// A component folder's merged mesh, as ingest built it.
+pub(crate) fn component_mesh(dir: &Path) -> Result<(TriangleMesh, Vec<u32>), IngestError> {
+    merge_components(&component_files(dir)?)
+}
+
 fn discover_components(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let category = folder_name(input);
     let mut out = Vec::new();
     for dir in list_dir(input)?.into_iter().filter(|d| d.is_dir()) {
-        let files: Vec<PathBuf> = list_dir(&dir)?.into_iter().filter(|f| formats::is_shape_file(f)).collect();
+        let files = component_files(&dir)?;
         if files.is_empty() {
             continue;
         }
@@ -510,20 +534,7 @@ impl SourceShape {
                 })
             }
             Loader::Components { files } => {
-                let mut parts: Vec<TriangleMesh> = Vec::with_capacity(files.len());
-                for file in files {
-                    match formats::read_shape(file)? {
-                        Shape::Mesh(m) => parts.push(m),
-                        Shape::Cloud(_) => {
-                            return Err(IngestError::parse(
-                                file,
-                                None,
-                                "a component must be a mesh, this is a point cloud",
-                            ));
-                        }
-                    }
-                }
-                let (mesh, face_part) = TriangleMesh::merge(&parts);
+                let (mesh, face_part) = merge_components(files)?;
                 let names = files.iter().map(|f| stem(f)).collect();
                 Ok(LoadedShape {
                     shape: Shape::Mesh(mesh),

@@ -191,6 +191,21 @@ pub fn ingest(
     Ok(summary)
 }
 
+/// Reads the geometry a stored shape was sampled from, by its `source_uri`: a mesh file
+/// (`.off`, `.obj`, `.ply`), a ShapeNet part cloud (`.pts`, or `.txt` with normals), or a
+/// folder of component meshes (merged as at ingest). Labels travel back to its elements.
+pub fn read_source_geometry(uri: &str) -> Result<coseg_geometry::Shape, IngestError> {
+    let path = Path::new(uri);
+    if path.is_dir() {
+        return collections::component_mesh(path).map(|(mesh, _)| coseg_geometry::Shape::Mesh(mesh));
+    }
+    match formats::extension(path).as_str() {
+        "pts" => formats::points::read_pts(path).map(coseg_geometry::Shape::Cloud),
+        "txt" => formats::points::read_normal_txt(path).map(|(cloud, _)| coseg_geometry::Shape::Cloud(cloud)),
+        _ => formats::read_shape(path),
+    }
+}
+
 /// Loads one shape, samples it and maps its per-element labels to the sampled points.
 pub fn sample_source(
     source: &SourceShape,

@@ -1,11 +1,22 @@
+use coseg_eval::{Elements, EvalOptions};
 use coseg_store::{Dataset, Location};
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum On {
+    /// The sampled points both datasets label.
+    Points,
+    /// The source meshes' faces (or an original cloud's points), after carrying the point
+    /// labels back: the COSEG and PSB protocol.
+    Faces,
+}
 
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
-    /// A dataset with `predicted` segmentations (`coseg cosegment --out`).
+    /// A dataset with `predicted` segmentations (`coseg cosegment --out`, a job's `final/<category>`).
     #[arg(long, required_unless_present = "humans")]
     pred: Option<String>,
-    /// A dataset with ground-truth segmentations of the same shapes.
+    /// A dataset with ground-truth segmentations of the same shapes, or only human ones
+    /// (PSB: each mesh is scored against all of them, averaged per mesh, then per category).
     #[arg(long, required_unless_present = "humans")]
     truth: Option<String>,
     /// Instead: how far apart the people of a benchmark are (PSB): `1 − RI` between every pair
@@ -15,7 +26,13 @@ pub struct EvalArgs {
     /// The predicted segmentation to score, when shapes have several.
     #[arg(long)]
     segmentation: Option<String>,
-    /// Print `{"categories": {NAME: {"ri_error": x, "shapes": n, ...}}}`.
+    /// What to compare the labels on.
+    #[arg(long, value_enum, default_value = "points")]
+    on: On,
+    /// Weight faces by their area (with `--on faces`).
+    #[arg(long, requires = "on")]
+    area_weighted: bool,
+    /// Print `{"categories": {NAME: {"ri_error": x, "accuracy": y, "miou": z, "shapes": n, ...}}}`.
     #[arg(long)]
     json: bool,
 }
@@ -36,23 +53,48 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let (Some(pred), Some(truth)) = (&args.pred, &args.truth) else {
         anyhow::bail!("--pred and --truth are needed (or --humans)");
     };
+    if args.area_weighted && matches!(args.on, On::Points) {
+        anyhow::bail!("--area-weighted weighs faces: use it with --on faces");
+    }
     let pred = Dataset::open(&Location::parse(pred)?)?;
     let truth = Dataset::open(&Location::parse(truth)?)?;
-    let report = coseg_eval::evaluate(&pred, &truth, args.segmentation.as_deref())?;
+    let options = EvalOptions {
+        segmentation: args.segmentation.clone(),
+        elements: match args.on {
+            On::Points => Elements::Points,
+            On::Faces => Elements::Faces,
+        },
+        area_weighted: args.area_weighted,
+    };
+    let report = coseg_eval::evaluate(&pred, &truth, &options)?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("| category | 1 − RI | category-wide accuracy | shapes | missing |\n|---|---|---|---|---|");
+    println!(
+        "| category | 1 − RI | accuracy | mIoU | accuracy (vote) | mIoU (vote) | parts per shape | shapes | missing |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    let score = |x: Option<f64>| x.map_or("–".to_string(), |r| format!("{r:.4}"));
     for (name, c) in &report.categories {
         println!(
-            "| {name} | {:.4} | {:.4} | {} of {} | {} |",
+            "| {name} | {:.4} | {} | {} | {} | {} | {:.2} | {} of {} | {} |",
             c.ri_error,
-            c.accuracy,
+            score(c.accuracy),
+            score(c.miou),
+            score(c.majority.as_ref().map(|m| m.accuracy)),
+            score(c.majority.as_ref().map(|m| m.miou)),
+            c.parts_per_shape,
             c.shapes,
             c.truth_shapes,
             c.missing.join(", ")
         );
+        for part in &c.per_part {
+            println!(
+                "|   {} | | | IoU {:.4} | | | | | |",
+                part.name.clone().unwrap_or_else(|| part.label.to_string()),
+                part.iou
+            );
+        }
     }
     Ok(())
 }

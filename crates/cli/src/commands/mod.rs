@@ -1,6 +1,8 @@
+pub mod benchmark;
 pub mod cosegment;
 pub mod env;
 pub mod eval;
+pub mod export;
 pub mod ingest;
 pub mod prior;
 pub mod run;

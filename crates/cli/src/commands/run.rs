@@ -20,6 +20,13 @@ pub struct RunArgs {
     /// new batches overlapping the old ones; old batches and label ids are kept.
     #[arg(long)]
     add: Option<String>,
+    #[command(flatten)]
+    cluster: ClusterArgs,
+}
+
+/// Workers and processes of a job, with timely's flags.
+#[derive(Debug, clap::Args)]
+pub struct ClusterArgs {
     /// Worker threads in this process (each gets its share of the cores for libtorch).
     #[arg(short = 'w', long, default_value_t = 1)]
     threads: usize,
@@ -37,54 +44,57 @@ pub struct RunArgs {
     connect_timeout: u64,
 }
 
+impl ClusterArgs {
+    pub fn process_index(&self) -> usize {
+        self.process
+    }
+
+    pub fn cluster(&self) -> Cluster {
+        Cluster {
+            threads: self.threads,
+            processes: self.processes,
+            process: self.process,
+            hostfile: self.hostfile.clone(),
+            connect_timeout: Duration::from_secs(self.connect_timeout),
+        }
+    }
+}
+
 pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let job = Job::from_file(&args.job)?;
-    let options = RunOptions {
-        out: args.out,
-        add: args.add,
-        cluster: Cluster {
-            threads: args.threads,
-            processes: args.processes,
-            process: args.process,
-            hostfile: args.hostfile,
-            connect_timeout: Duration::from_secs(args.connect_timeout),
-        },
-    };
+    let options = RunOptions { out: args.out, add: args.add, cluster: args.cluster.cluster() };
     let bar = progress.bar(0, "run");
-    let events = bar.clone();
-    let summary = coseg_dataflow::run(
-        &job,
-        &options,
-        Arc::new(move |event: &JobEvent| match event {
-            JobEvent::Stage { stage, skipped } => {
-                let verb = if *skipped { "reused" } else { "done" };
-                events.println(format!("{stage}: {verb}"));
-                tracing::info!(stage, skipped, "stage");
-            }
-            JobEvent::Batch { category, batch, batches, skipped } => {
-                events.set_length(*batches as u64);
-                events.inc(1);
-                events.set_message(format!(
-                    "{category} batch {}{}",
-                    batch + 1,
-                    if *skipped { " (reused)" } else { "" }
-                ));
-                tracing::info!(category, batch, skipped, "batch");
-            }
-        }),
-    )?;
+    let summary = coseg_dataflow::run(&job, &options, job_events(&bar))?;
     bar.finish_and_clear();
     println!("run {}: {}", job.name, summary.out);
     println!(
-        "| category | shapes | batches (reused) | labels used | consistency | low overlaps | 1 − RI | accuracy |\n|---|---|---|---|---|---|---|---|"
+        "| category | shapes | batches (reused) | labels used | consistency | low overlaps | 1 − RI | accuracy | mIoU |\n|---|---|---|---|---|---|---|---|---|"
     );
     for c in &summary.categories {
         let score = |x: Option<f64>| x.map_or("–".to_string(), |r| format!("{r:.4}"));
-        let (ri, accuracy) = (score(c.ri_error), score(c.accuracy));
+        let (ri, accuracy, miou) = (score(c.ri_error), score(c.accuracy), score(c.miou));
         println!(
-            "| {} | {} | {} ({}) | {} | {:.3} | {} | {ri} | {accuracy} |",
+            "| {} | {} | {} ({}) | {} | {:.3} | {} | {ri} | {accuracy} | {miou} |",
             c.category, c.shapes, c.batches, c.batches_reused, c.labels_used, c.consistency, c.low_overlaps
         );
     }
     Ok(())
+}
+
+/// Progress-bar updates and log lines for a job's events.
+pub fn job_events(bar: &indicatif::ProgressBar) -> Arc<dyn Fn(&JobEvent) + Send + Sync> {
+    let events = bar.clone();
+    Arc::new(move |event: &JobEvent| match event {
+        JobEvent::Stage { stage, skipped } => {
+            let verb = if *skipped { "reused" } else { "done" };
+            events.println(format!("{stage}: {verb}"));
+            tracing::info!(stage, skipped, "stage");
+        }
+        JobEvent::Batch { category, batch, batches, skipped } => {
+            events.set_length(*batches as u64);
+            events.inc(1);
+            events.set_message(format!("{category} batch {}{}", batch + 1, if *skipped { " (reused)" } else { "" }));
+            tracing::info!(category, batch, skipped, "batch");
+        }
+    })
 }

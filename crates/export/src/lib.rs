@@ -1,0 +1,271 @@
+//! Label transfer: a co-segmentation's point labels carried back to the shapes the user gave
+//! (every face of a mesh, every point of a cloud) and written in the user's own formats.
+//!
+//! - `.seg` per face, one label per line: COSEG's layout (labels from 1) or PSB's (from 0);
+//! - `.seg` per point of the original cloud: ShapeNet part's layout (labels from 1);
+//! - a coloured PLY of the original geometry, with each label's name as a header comment;
+//! - `labels.json`: label id → name and the number of elements, per category.
+//!
+//! ```
+//! use coseg_export::LabelNames;
+//!
+//! // Names given on the command line, in label order...
+//! let names = LabelNames::from_list("back,seat,legs");
+//! assert_eq!(names.name(1), Some("seat"));
+//! // ...or as a file of `id name` lines.
+//! let from_file = LabelNames::parse("0 back\n2 legs\n", "names.txt")?;
+//! assert_eq!((from_file.name(0), from_file.name(1)), (Some("back"), None));
+//! # Ok::<(), coseg_export::ExportError>(())
+//! ```
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use coseg_geometry::Shape;
+use coseg_ingest::formats::{ply::label_colour, seg::write_seg, write_atomically};
+use coseg_store::{Dataset, SegmentationKind};
+use serde::Serialize;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("{file}:{line}: {message}")]
+    Names { file: String, line: usize, message: String },
+    #[error("{data}: no predicted segmentation in category '{category}'")]
+    NoPredictions { data: String, category: String },
+    #[error("{data}: shape '{shape}' has {count} predicted segmentations; choose one with --segmentation")]
+    Ambiguous { data: String, shape: String, count: usize },
+    #[error(transparent)]
+    Eval(#[from] coseg_eval::EvalError),
+    #[error(transparent)]
+    Ingest(#[from] coseg_ingest::IngestError),
+    #[error(transparent)]
+    Store(#[from] coseg_store::StoreError),
+}
+
+/// Names for label ids, where the user gives them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LabelNames(BTreeMap<i32, String>);
+
+impl LabelNames {
+    /// `back,seat,legs`: label 0 is `back`, 1 `seat`, …
+    pub fn from_list(list: &str) -> Self {
+        Self(list.split(',').map(str::trim).enumerate().map(|(i, n)| (i as i32, n.to_string())).collect())
+    }
+
+    /// A file of `id name` lines (`#` starts a comment); `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ExportError> {
+        let mut names = BTreeMap::new();
+        for (index, raw) in text.lines().enumerate() {
+            let line = raw.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let error = |message: String| ExportError::Names { file: file.to_string(), line: index + 1, message };
+            let (id, name) = line.split_once(char::is_whitespace).ok_or_else(|| error("expected `id name`".into()))?;
+            let id: i32 = id.parse().map_err(|_| error(format!("'{id}' is not a label id")))?;
+            if names.insert(id, name.trim().to_string()).is_some() {
+                return Err(error(format!("label {id} is named twice")));
+            }
+        }
+        Ok(Self(names))
+    }
+
+    pub fn name(&self, label: i32) -> Option<&str> {
+        self.0.get(&label).map(String::as_str)
+    }
+}
+
+/// The file layout labels are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// Per face, labels from 1 (`<category>/<id>.seg`).
+    Coseg,
+    /// Per face, labels from 0.
+    Psb,
+    /// Per point of the original cloud, labels from 1.
+    ShapenetPart,
+}
+
+impl Layout {
+    fn first_label(self) -> i32 {
+        match self {
+            Layout::Psb => 0,
+            Layout::Coseg | Layout::ShapenetPart => 1,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportOptions {
+    /// `None`: COSEG-style for meshes, ShapeNet-style for clouds.
+    pub layout: Option<Layout>,
+    pub names: LabelNames,
+    /// The predicted segmentation to export, when shapes have several.
+    pub segmentation: Option<String>,
+    pub ply: bool,
+}
+
+impl Default for ExportOptions {
+    fn default() -> Self {
+        Self { layout: None, names: LabelNames::default(), segmentation: None, ply: true }
+    }
+}
+
+/// One label of an exported category.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportedLabel {
+    /// The id in the written files (the result's label plus the layout's first label).
+    pub id: i32,
+    pub name: Option<String>,
+    pub elements: usize,
+    pub shapes: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportedCategory {
+    pub category: String,
+    pub shapes: usize,
+    pub files: Vec<PathBuf>,
+    pub labels: Vec<ExportedLabel>,
+}
+
+/// Writes every predicted shape of `data` (all categories) under `out/<category>/`.
+pub fn export(data: &Dataset, out: &Path, options: &ExportOptions) -> Result<Vec<ExportedCategory>, ExportError> {
+    let mut done = Vec::new();
+    for category in data.categories() {
+        done.push(export_category(data, &category, out, options)?);
+    }
+    Ok(done)
+}
+
+fn export_category(
+    data: &Dataset,
+    category: &str,
+    out: &Path,
+    options: &ExportOptions,
+) -> Result<ExportedCategory, ExportError> {
+    let mut predictions: BTreeMap<String, Vec<i32>> = BTreeMap::new();
+    for s in data.read_segmentations(category)? {
+        if s.kind != SegmentationKind::Predicted
+            || options.segmentation.as_ref().is_some_and(|id| *id != s.segmentation_id)
+        {
+            continue;
+        }
+        if predictions.insert(s.shape_id.clone(), s.point_labels).is_some() {
+            let count = 2;
+            return Err(ExportError::Ambiguous { data: data.location().url().to_string(), shape: s.shape_id, count });
+        }
+    }
+    if predictions.is_empty() {
+        return Err(ExportError::NoPredictions { data: data.location().url().to_string(), category: category.into() });
+    }
+    let name = data.category(category)?.name.clone();
+    let dir = out.join(&name);
+    let mut files = Vec::new();
+    let mut stats: BTreeMap<i32, (usize, usize)> = BTreeMap::new();
+    for shape in data.read_shapes(category)? {
+        let Some(labels) = predictions.get(&shape.shape_id) else { continue };
+        let geometry = coseg_ingest::read_source_geometry(&shape.source_uri)?;
+        let elements = coseg_eval::element_labels(&shape, &geometry, labels)?;
+        let layout = options.layout.unwrap_or(match geometry {
+            Shape::Mesh(_) => Layout::Coseg,
+            Shape::Cloud(_) => Layout::ShapenetPart,
+        });
+        let written: Vec<i32> = elements.iter().map(|l| l + layout.first_label()).collect();
+        let seg = dir.join(format!("{}.seg", shape.shape_id));
+        write_seg(&seg, &written)?;
+        files.push(seg);
+        let mut seen: BTreeMap<i32, usize> = BTreeMap::new();
+        for &l in &written {
+            *seen.entry(l).or_default() += 1;
+        }
+        for (l, n) in seen {
+            let entry = stats.entry(l).or_default();
+            entry.0 += n;
+            entry.1 += 1;
+        }
+        if options.ply {
+            let ply = dir.join(format!("{}.ply", shape.shape_id));
+            let names = |l: i32| options.names.name(l - layout.first_label()).map(str::to_string);
+            write_atomically(&ply, coloured_ply(&geometry, &written, &names).as_bytes())?;
+            files.push(ply);
+        }
+    }
+    let labels: Vec<ExportedLabel> = stats
+        .into_iter()
+        .map(|(id, (elements, shapes))| ExportedLabel {
+            id,
+            name: options.names.name(id - options.layout.map_or(1, Layout::first_label)).map(str::to_string),
+            elements,
+            shapes,
+        })
+        .collect();
+    let summary =
+        ExportedCategory { category: name, shapes: files.len() / if options.ply { 2 } else { 1 }, files, labels };
+    let json = serde_json::to_vec_pretty(&summary).unwrap_or_default();
+    write_atomically(&dir.join("labels.json"), &json)?;
+    Ok(summary)
+}
+
+/// An ASCII PLY of the original geometry, coloured by element label: a mesh's triangles
+/// carry their face's colour and label, a cloud's points theirs. Label names go in comments.
+pub fn coloured_ply(geometry: &Shape, labels: &[i32], name: &dyn Fn(i32) -> Option<String>) -> String {
+    let mut used: Vec<i32> = labels.to_vec();
+    used.sort_unstable();
+    used.dedup();
+    let mut header = String::from("ply\nformat ascii 1.0\ncomment coseg label transfer\n");
+    for l in &used {
+        let [r, g, b] = label_colour(*l);
+        let _ = writeln!(header, "comment label {l} {} rgb {r} {g} {b}", name(*l).unwrap_or_default());
+    }
+    let mut out = header;
+    match geometry {
+        Shape::Mesh(mesh) => {
+            let _ = write!(
+                out,
+                "element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+                 element face {}\nproperty list uchar int vertex_indices\nproperty uchar red\nproperty uchar green\n\
+                 property uchar blue\nproperty int label\nend_header\n",
+                mesh.vertices().len(),
+                mesh.triangles().len()
+            );
+            for v in mesh.vertices() {
+                let _ = writeln!(out, "{} {} {}", v[0], v[1], v[2]);
+            }
+            for (t, &face) in mesh.triangles().iter().zip(mesh.triangle_face()) {
+                let l = labels.get(face as usize).copied().unwrap_or(0);
+                let [r, g, b] = label_colour(l);
+                let _ = writeln!(out, "3 {} {} {} {r} {g} {b} {l}", t[0], t[1], t[2]);
+            }
+        }
+        Shape::Cloud(cloud) => {
+            let _ = write!(
+                out,
+                "element vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n\
+                 property uchar green\nproperty uchar blue\nproperty int label\nend_header\n",
+                cloud.points.len()
+            );
+            for (p, &l) in cloud.points.iter().zip(labels) {
+                let [r, g, b] = label_colour(l);
+                let _ = writeln!(out, "{} {} {} {r} {g} {b} {l}", p[0], p[1], p[2]);
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_files_are_checked_line_by_line() {
+        let names = LabelNames::parse("# parts\n0 back rest\n3 legs\n", "n.txt").unwrap();
+        assert_eq!((names.name(0), names.name(3)), (Some("back rest"), Some("legs")));
+        let err = LabelNames::parse("0 back\nx seat\n", "n.txt").unwrap_err().to_string();
+        assert_eq!(err, "n.txt:2: 'x' is not a label id");
+        let err = LabelNames::parse("0 back\n0 seat\n", "n.txt").unwrap_err().to_string();
+        assert_eq!(err, "n.txt:2: label 0 is named twice");
+        assert!(LabelNames::parse("7\n", "n.txt").is_err());
+    }
+}

@@ -1,0 +1,54 @@
+//! Every shipped job file reads, names presets that exist and published tables that ship; the
+//! benchmark jobs find their category (and their prior's) in `../shared/data`.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use coseg_dataflow::Job;
+use coseg_ingest::{Format, discover};
+use coseg_tests::{repo_root, shared_data};
+
+fn job_files(dir: &str) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(repo_root().join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn shipped_jobs_read_and_benchmarks_find_their_data() {
+    let root = repo_root();
+    let published: Vec<String> = coseg_eval::published_tables().into_iter().map(|t| t.id).collect();
+    let benchmarks = job_files("pipelines/benchmarks");
+    let names: Vec<String> = benchmarks.iter().map(|p| p.file_stem().unwrap().to_string_lossy().into_owned()).collect();
+    assert_eq!(
+        names,
+        ["coseg-chairs", "coseg-tele-aliens", "lpsb-airplane", "lpsb-chair", "lpsb-table", "shapenet-cap"]
+    );
+    for file in job_files("pipelines").into_iter().chain(benchmarks.iter().cloned()) {
+        let job = Job::from_file(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        assert!(root.join(&job.cosegment.config).is_file(), "{}: {:?}", file.display(), job.cosegment.config);
+        assert!(root.join(&job.prior.config).is_file(), "{}: {:?}", file.display(), job.prior.config);
+        for id in &job.evaluate.published {
+            assert!(published.contains(id), "{}: no published table '{id}'", file.display());
+        }
+    }
+    if shared_data("").is_none() {
+        return;
+    }
+    for file in &benchmarks {
+        let job = Job::from_file(file).unwrap();
+        let input = root.join(&job.input.path);
+        let shapes = discover(Format::parse(&job.input.format).unwrap(), &input).unwrap();
+        for category in &job.input.categories {
+            let n = shapes.iter().filter(|s| &s.category == category).count();
+            assert!(n >= 5, "{}: {n} shapes of '{category}' in {}", file.display(), input.display());
+        }
+        let prior_input = root.join(job.prior.path.as_deref().unwrap());
+        let prior_shapes =
+            discover(Format::parse(job.prior.format.as_deref().unwrap()).unwrap(), &prior_input).unwrap();
+        let prior_category = job.prior.category.as_deref().unwrap();
+        assert!(prior_shapes.iter().any(|s| s.category == prior_category), "{}", file.display());
+    }
+}
