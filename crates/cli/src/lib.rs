@@ -31,6 +31,8 @@ enum Command {
     Eval(commands::eval::EvalArgs),
     /// Write a result's labels back onto the source meshes and clouds (.seg, coloured PLY).
     Export(commands::export::ExportArgs),
+    /// Write a static HTML report of a job's output: renders, metrics, losses, stitching.
+    Report(commands::report::ReportArgs),
     /// Run a benchmark job and write benchmark.md and benchmark.json beside published figures.
     Benchmark(commands::benchmark::BenchmarkArgs),
     /// Run a whole job: ingest, priors, overlapping batches, stitching, evaluation.
@@ -55,6 +57,7 @@ pub fn run() -> ExitCode {
         Command::Cosegment(args) => commands::cosegment::run(args, &progress),
         Command::Eval(args) => commands::eval::run(args),
         Command::Export(args) => commands::export::run(args),
+        Command::Report(args) => commands::report::run(args, &progress),
         Command::Benchmark(args) => commands::benchmark::run(args, &progress),
         Command::Run(args) => commands::run::run(args, &progress),
         Command::Prior(args) => commands::prior::run(args, &progress),

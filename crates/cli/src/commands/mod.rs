@@ -5,5 +5,6 @@ pub mod eval;
 pub mod export;
 pub mod ingest;
 pub mod prior;
+pub mod report;
 pub mod run;
 pub mod synth;

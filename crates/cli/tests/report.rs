@@ -1,0 +1,200 @@
+//! After a job: `coseg benchmark` (its Markdown and JSON beside the published figures),
+//! `coseg eval --on faces`, `coseg export` (labels back onto the source meshes) and
+//! `coseg report`, opened in headless Chromium to check that every image loads.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+use common::{coseg, ok, walk};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn benchmark_job(dir: &Path, published: &str) -> PathBuf {
+    let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+    let text = format!(
+        r#"
+name = "tiny-benchmark"
+out = "{out}"
+[synth]
+categories = ["chair"]
+shapes = 8
+[input]
+format = "coseg"
+path = "{{out}}/raw/coseg"
+points = 256
+[prior]
+format = "components"
+path = "{{out}}/raw/components/{{category}}"
+config = "{repo}/crates/prior/tests/fixtures/prior-tiny.toml"
+epochs = 1
+[cosegment]
+config = "{repo}/configs/coseg-fast.toml"
+k = 3
+epochs = 2
+[batches]
+strategy = "chain"
+size = 5
+overlap = 2
+[evaluate]
+on = "faces"
+published = [{published}]
+"#,
+        out = dir.join("unused").display()
+    );
+    let file = dir.join(format!("bench-{}.toml", published.len()));
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+/// Chromium from Debian's package (scripts/test.sh installs it).
+fn chromium() -> PathBuf {
+    for candidate in ["/usr/bin/chromium", "/usr/bin/chromium-browser"] {
+        if Path::new(candidate).exists() {
+            return candidate.into();
+        }
+    }
+    panic!("headless Chromium is needed (apt-get install chromium; scripts/test.sh does it)");
+}
+
+fn headless(profile: &Path) -> Command {
+    let mut c = Command::new(chromium());
+    // Without the networking flags Chromium keeps trying hosts this machine cannot reach.
+    c.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--allow-file-access-from-files",
+        "--virtual-time-budget=10000",
+    ])
+    .arg(format!("--user-data-dir={}", profile.display()));
+    c
+}
+
+#[test]
+fn benchmark_eval_export_and_a_report_that_chromium_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = dir.path().join("bench");
+    let job = benchmark_job(dir.path(), "\"adacoseg-coseg\"");
+    let printed = ok(&["benchmark", job.to_str().unwrap(), "--out", bench.to_str().unwrap()]);
+
+    // benchmark.md and .json: ours, and the paper's figures beside them.
+    let md = std::fs::read_to_string(bench.join("benchmark.md")).unwrap();
+    assert_eq!(printed, md);
+    for expected in ["# Benchmark tiny-benchmark", "mesh faces", "| AdaCoSeg | 0.0550 |", "| Sidi et al. | 0.1350 |"] {
+        assert!(md.contains(expected), "{expected} missing from\n{md}");
+    }
+    assert!(md.contains("| **coseg (this run, mesh faces)** |"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(bench.join("benchmark.json")).unwrap()).unwrap();
+    let chair = &json["categories"]["chair"];
+    let ri_error = chair["ri_error"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&ri_error));
+    for field in ["accuracy", "miou", "majority_accuracy", "majority_miou", "parts_per_shape", "job_seconds"] {
+        assert!(chair[field].as_f64().is_some_and(|v| v >= 0.0), "{field}: {chair}");
+    }
+    assert_eq!(chair["published"]["AdaCoSeg"].as_f64(), Some(0.055));
+    assert_eq!((chair["shapes"].as_u64(), chair["batches"].as_u64()), (Some(8), Some(2)));
+
+    // The same figure from `coseg eval` on faces.
+    let run = bench.join("run");
+    let final_chair = run.join("final/chair");
+    let truth = run.join("dataset");
+    let eval = ok(&[
+        "eval",
+        "--pred",
+        final_chair.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--on",
+        "faces",
+        "--json",
+    ]);
+    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval["categories"]["chair"]["ri_error"].as_f64(), Some(ri_error));
+    assert_eq!(eval["categories"]["chair"]["elements"], "faces");
+    let area = ok(&[
+        "eval",
+        "--pred",
+        final_chair.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--on",
+        "faces",
+        "--area-weighted",
+        "--json",
+    ]);
+    assert!(area.contains("\"area_weighted\":true"), "{area}");
+
+    // Export: a .seg per source mesh with a label per face, names in the PLY and labels.json.
+    let export = dir.path().join("export");
+    ok(&["export", run.to_str().unwrap(), "--out", export.to_str().unwrap(), "--names", "back,seat,legs"]);
+    let segs: Vec<PathBuf> =
+        walk(&export.join("chair")).into_iter().filter(|p| p.extension().is_some_and(|e| e == "seg")).collect();
+    assert_eq!(segs.len(), 8);
+    let raw = run.join("raw/coseg/chair/shapes");
+    for seg in &segs {
+        let id = seg.file_stem().unwrap().to_str().unwrap();
+        let off = std::fs::read_to_string(raw.join(format!("{id}.off"))).unwrap();
+        let faces: usize = off.lines().nth(1).unwrap().split_whitespace().nth(1).unwrap().parse().unwrap();
+        let labels: Vec<i32> = std::fs::read_to_string(seg).unwrap().lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(labels.len(), faces, "{id}: one label per face");
+        assert!(labels.iter().all(|l| (1..=3).contains(l)), "COSEG labels count from 1");
+    }
+    let ply =
+        std::fs::read_to_string(export.join(format!("chair/{}.ply", segs[0].file_stem().unwrap().to_str().unwrap())))
+            .unwrap();
+    assert!(ply.contains("element face") && ply.lines().any(|l| l.starts_with("comment label ") && l.contains("back")));
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(export.join("chair/labels.json")).unwrap()).unwrap();
+    assert!(labels["labels"].as_array().unwrap().iter().any(|l| l["name"] == "back"));
+    let names = dir.path().join("names.txt");
+    std::fs::write(&names, "0 back\nseat\n").unwrap();
+    let bad = coseg(&[
+        "export",
+        run.to_str().unwrap(),
+        "--out",
+        export.to_str().unwrap(),
+        "--names-file",
+        names.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains(&format!("{}:2:", names.display())), "{err}");
+
+    // The report, loaded in headless Chromium: every image must load.
+    let report = dir.path().join("report");
+    let printed = ok(&["report", run.to_str().unwrap(), "--out", report.to_str().unwrap(), "--size", "120"]);
+    let images = walk(&report.join("images")).len();
+    assert_eq!(images, 8 * 3, "{printed}");
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    for expected in ["co-segmentation loss per epoch", "prior training loss per epoch", "Stitching", "agreement"] {
+        assert!(html.contains(expected), "{expected}");
+    }
+    let page = format!("file://{}", report.join("index.html").display());
+    let dom = headless(&dir.path().join("profile")).arg("--dump-dom").arg(&page).output().unwrap();
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    assert!(
+        dom.contains(&format!("data-images-loaded=\"{images}/{images}\"")),
+        "not every image loaded:\n{}",
+        &dom[..dom.len().min(2000)]
+    );
+    // Keep a screenshot where a person can look at it.
+    let kept = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-screenshot.png");
+    let shot = headless(&dir.path().join("profile2"))
+        .arg(format!("--screenshot={}", kept.display()))
+        .arg("--window-size=1280,1600")
+        .arg(&page)
+        .output()
+        .unwrap();
+    assert!(kept.metadata().is_ok_and(|m| m.len() > 1000), "{}", String::from_utf8_lossy(&shot.stderr));
+
+    // Bad input: an unknown published table, a folder that is no job output.
+    let unknown = benchmark_job(dir.path(), "\"no-such-table\"");
+    let out = coseg(&["benchmark", unknown.to_str().unwrap(), "--out", dir.path().join("b2").to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no table 'no-such-table'"));
+    let out = coseg(&["report", dir.path().to_str().unwrap(), "--out", report.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no summary.json"));
+}
