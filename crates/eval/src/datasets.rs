@@ -326,3 +326,115 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
     }
     Ok(EvalReport { categories })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coseg_store::{DatasetWriter, Location, Manifest};
+
+    fn seg(
+        shape: &str,
+        id: &str,
+        kind: SegmentationKind,
+        labels: Vec<i32>,
+        names: Option<&[&str]>,
+    ) -> SegmentationRecord {
+        SegmentationRecord {
+            category: "Chair".into(),
+            shape_id: shape.into(),
+            segmentation_id: id.into(),
+            kind,
+            point_labels: labels,
+            element_labels: None,
+            label_names: names.map(|n| n.iter().map(|s| s.to_string()).collect()),
+            provenance: None,
+        }
+    }
+
+    fn dataset(url: &str, shapes: &[&str], segs: Vec<SegmentationRecord>) -> Dataset {
+        let at = Location::parse(url).unwrap();
+        let mut w = DatasetWriter::create(&at).unwrap();
+        for s in shapes {
+            let mut shape = ShapeRecord::example("Chair", s);
+            shape.points = vec![[0.0; 3]; 4];
+            shape.source_index = vec![0, 1, 2, 3];
+            shape.element_count = 4;
+            w.add_shape(shape).unwrap();
+        }
+        for s in segs {
+            w.add_segmentation(s).unwrap();
+        }
+        w.commit(Manifest::default()).unwrap();
+        Dataset::open(&at).unwrap()
+    }
+
+    const GT: SegmentationKind = SegmentationKind::GroundTruth;
+    const PRED: SegmentationKind = SegmentationKind::Predicted;
+
+    #[test]
+    fn named_parts_are_one_label_space_and_partial_coverage_is_reported() {
+        // Labeled PSB style: the same parts, numbered per mesh in file order.
+        let truth = dataset(
+            "memory://eval-ds/names-truth",
+            &["a", "b", "c"],
+            vec![
+                seg("a", "gt", GT, vec![0, 0, 1, 1], Some(&["seat", "back"])),
+                seg("b", "gt", GT, vec![1, 1, 0, 0], Some(&["back", "seat"])),
+                seg("c", "gt", GT, vec![0, 0, 0, 0], Some(&["seat"])),
+            ],
+        );
+        // A consistent prediction: 5 = seat, 6 = back on both shapes.
+        let pred = dataset(
+            "memory://eval-ds/names-pred",
+            &["a", "b"],
+            vec![seg("a", "p", PRED, vec![5, 5, 6, 6], None), seg("b", "p", PRED, vec![5, 5, 6, 6], None)],
+        );
+        let report = evaluate(&pred, &truth, &EvalOptions::default()).unwrap();
+        let chair = &report.categories["Chair"];
+        // Without renumbering by name, shape b's ids would be swapped and accuracy 0.5.
+        assert_eq!((chair.accuracy, chair.miou), (Some(1.0), Some(1.0)));
+        let names: Vec<_> = chair.per_part.iter().map(|p| p.name.clone().unwrap()).collect();
+        assert_eq!(names, ["back", "seat"]);
+        assert_eq!((chair.shapes, chair.truth_shapes, chair.missing.clone()), (2, 3, vec!["c".to_string()]));
+        assert_eq!((chair.labels_used, chair.parts_per_shape, chair.ri_error), (2, 2.0, 0.0));
+    }
+
+    #[test]
+    fn psb_protocol_averages_over_every_human_segmentation() {
+        let human = SegmentationKind::Human;
+        let truth = dataset(
+            "memory://eval-ds/psb-truth",
+            &["1"],
+            vec![seg("1", "h0", human, vec![0, 0, 1, 1], None), seg("1", "h1", human, vec![0, 0, 0, 0], None)],
+        );
+        let pred = dataset("memory://eval-ds/psb-pred", &["1"], vec![seg("1", "p", PRED, vec![3, 3, 4, 4], None)]);
+        let chair = &evaluate(&pred, &truth, &EvalOptions::default()).unwrap().categories["Chair"];
+        // Against h0: 0; against h1: 4 of 6 pairs differ. Mean 1/3.
+        assert!((chair.ri_error - (0.0 + 4.0 / 6.0) / 2.0).abs() < 1e-12);
+        assert_eq!((chair.protocol.as_str(), chair.per_shape[0].truths), ("psb-humans", 2));
+        assert_eq!(chair.accuracy, None, "human segmentations are not consistent: no category-wide map");
+    }
+
+    #[test]
+    fn mismatches_name_the_shapes() {
+        let truth = dataset("memory://eval-ds/bad-truth", &["a"], vec![seg("a", "gt", GT, vec![0, 0, 1, 1], None)]);
+        let pred = dataset(
+            "memory://eval-ds/bad-pred",
+            &["a", "zz"],
+            vec![seg("a", "p", PRED, vec![0, 0, 1, 1], None), seg("zz", "p", PRED, vec![0, 0, 1, 1], None)],
+        );
+        let err = evaluate(&pred, &truth, &EvalOptions::default()).unwrap_err().to_string();
+        assert!(err.contains("[\"zz\"]") && err.contains("not in the ground truth"), "{err}");
+        let short = dataset("memory://eval-ds/short-pred", &["a"], vec![seg("a", "p", PRED, vec![0, 0, 1], None)]);
+        let err = evaluate(&short, &truth, &EvalOptions::default()).unwrap_err().to_string();
+        assert_eq!(err, "shape 'a' (Chair): the prediction has 3 points, the ground truth 4");
+        // Faces need per-face truth (and a readable source).
+        let faces = EvalOptions { elements: Elements::Faces, ..EvalOptions::default() };
+        let ok_pred = dataset("memory://eval-ds/ok-pred", &["a"], vec![seg("a", "p", PRED, vec![0, 0, 1, 1], None)]);
+        let err = evaluate(&ok_pred, &truth, &faces).unwrap_err().to_string();
+        assert!(err.contains("shape 'a'") && err.contains("example://a"), "{err}");
+        let empty = dataset("memory://eval-ds/empty-pred", &["a"], vec![]);
+        let err = evaluate(&empty, &truth, &EvalOptions::default()).unwrap_err().to_string();
+        assert!(err.contains("no segmentation of kind 'predicted'"), "{err}");
+    }
+}
