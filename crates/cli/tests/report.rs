@@ -9,37 +9,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn benchmark_job(dir: &Path, published: &str) -> PathBuf {
-    let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
-    let text = format!(
-        r#"
-name = "tiny-benchmark"
-out = "{out}"
-[synth]
-categories = ["chair"]
-shapes = 8
-[input]
-format = "coseg"
-path = "{{out}}/raw/coseg"
-points = 256
-[prior]
-format = "components"
-path = "{{out}}/raw/components/{{category}}"
-config = "{repo}/crates/prior/tests/fixtures/prior-tiny.toml"
-epochs = 1
-[cosegment]
-config = "{repo}/configs/coseg-fast.toml"
-k = 3
-epochs = 2
-[batches]
-strategy = "chain"
-size = 5
-overlap = 2
-[evaluate]
-on = "faces"
-published = [{published}]
-"#,
-        out = dir.join("unused").display()
-    );
+    let evaluate = format!("[evaluate]\non = \"faces\"\npublished = [{published}]");
+    let text = common::tiny_job_text(&dir.join("unused"), 8, &evaluate)
+        .replace("name = \"tiny\"", "name = \"tiny-benchmark\"");
     let file = dir.join(format!("bench-{}.toml", published.len()));
     std::fs::write(&file, text).unwrap();
     file
@@ -103,31 +75,15 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     let run = bench.join("run");
     let final_chair = run.join("final/chair");
     let truth = run.join("dataset");
-    let eval = ok(&[
-        "eval",
-        "--pred",
-        final_chair.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--on",
-        "faces",
-        "--json",
-    ]);
-    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    let eval_json = |extra: &[&str]| -> serde_json::Value {
+        let pred = ["eval", "--pred", final_chair.to_str().unwrap(), "--truth", truth.to_str().unwrap()];
+        serde_json::from_str(&ok(&[&pred[..], &["--on", "faces", "--json"], extra].concat())).unwrap()
+    };
+    let eval = eval_json(&[]);
     assert_eq!(eval["categories"]["chair"]["ri_error"].as_f64(), Some(ri_error));
     assert_eq!(eval["categories"]["chair"]["elements"], "faces");
-    let area = ok(&[
-        "eval",
-        "--pred",
-        final_chair.to_str().unwrap(),
-        "--truth",
-        truth.to_str().unwrap(),
-        "--on",
-        "faces",
-        "--area-weighted",
-        "--json",
-    ]);
-    assert!(area.contains("\"area_weighted\":true"), "{area}");
+    let area = eval_json(&["--area-weighted"]);
+    assert_eq!(area["categories"]["chair"]["area_weighted"], true);
 
     // Export: a .seg per source mesh with a label per face, names in the PLY and labels.json.
     let export = dir.path().join("export");

@@ -13,35 +13,7 @@ fn job(dir: &Path) -> std::path::PathBuf {
 
 /// The tiny job with `batches` lines appended to its `[batches]` table.
 fn job_with(dir: &Path, batches: &str) -> std::path::PathBuf {
-    let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
-    let text = format!(
-        r#"
-name = "tiny"
-out = "{out}"
-[synth]
-categories = ["chair"]
-shapes = 10
-[input]
-format = "coseg"
-path = "{{out}}/raw/coseg"
-points = 256
-[prior]
-format = "components"
-path = "{{out}}/raw/components/{{category}}"
-config = "{repo}/crates/prior/tests/fixtures/prior-tiny.toml"
-epochs = 1
-[cosegment]
-config = "{repo}/configs/coseg-fast.toml"
-k = 3
-epochs = 2
-[batches]
-strategy = "chain"
-size = 5
-overlap = 2
-{batches}
-"#,
-        out = dir.join("job").display()
-    );
+    let text = common::tiny_job_text(&dir.join("job"), 10, batches);
     let file = dir.join("tiny.toml");
     std::fs::write(&file, text).unwrap();
     file

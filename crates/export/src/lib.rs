@@ -239,16 +239,10 @@ pub fn coloured_ply(geometry: &Shape, labels: &[i32], name: &dyn Fn(i32) -> Opti
             }
         }
         Shape::Cloud(cloud) => {
-            let _ = write!(
-                out,
-                "element vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n\
-                 property uchar green\nproperty uchar blue\nproperty int label\nend_header\n",
-                cloud.points.len()
-            );
-            for (p, &l) in cloud.points.iter().zip(labels) {
-                let [r, g, b] = label_colour(l);
-                let _ = writeln!(out, "{} {} {} {r} {g} {b} {l}", p[0], p[1], p[2]);
-            }
+            // The same file `coseg cosegment` writes for its sampled points, with our header lines.
+            let points = coseg_ingest::formats::ply::coloured_points_ply(&cloud.points, labels);
+            let body = points.strip_prefix("ply\nformat ascii 1.0\n").unwrap_or(&points);
+            out.push_str(body);
         }
     }
     out

@@ -31,3 +31,37 @@ pub fn ok(args: &[&str]) -> String {
     assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
+
+/// A tiny whole job on `shapes` synthetic chairs (256 points, prior-tiny, 2 epochs, chains
+/// of 5 overlapping by 2) writing to `out`; `tail` is appended after its `[batches]` lines.
+pub fn tiny_job_text(out: &Path, shapes: usize, tail: &str) -> String {
+    let repo = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+    format!(
+        r#"
+name = "tiny"
+out = "{out}"
+[synth]
+categories = ["chair"]
+shapes = {shapes}
+[input]
+format = "coseg"
+path = "{{out}}/raw/coseg"
+points = 256
+[prior]
+format = "components"
+path = "{{out}}/raw/components/{{category}}"
+config = "{repo}/crates/prior/tests/fixtures/prior-tiny.toml"
+epochs = 1
+[cosegment]
+config = "{repo}/configs/coseg-fast.toml"
+k = 3
+epochs = 2
+[batches]
+strategy = "chain"
+size = 5
+overlap = 2
+{tail}
+"#,
+        out = out.display()
+    )
+}
