@@ -84,6 +84,11 @@ pub struct HeadConfig {
     /// Hidden widths between the concatenated features and the 2-way output.
     pub layers: Vec<usize>,
     pub dropout: f64,
+    /// Also give the head each point's own MSG feature (which sees the noisy indicator in the
+    /// point's neighbourhood), not only the part's foreground average: a local vote against
+    /// scattered flips. Off in the paper's and the authors' presets.
+    #[serde(default)]
+    pub point_features: bool,
 }
 
 /// How the clean indicator is corrupted during training.

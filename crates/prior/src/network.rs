@@ -135,6 +135,7 @@ pub struct PartPrior {
     head: SharedMlp,
     dropout: f64,
     classifier: nn::Conv2D,
+    point_features: bool,
 }
 
 /// The whole-shape encoder (SSG or MRG PointNet++ down to a group-all level and back to
@@ -250,9 +251,18 @@ impl PartPrior {
         let msg = SetAbstraction::new(&(vs / "msg"), 1, &scales);
         let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
         let shape = ShapeEncoderNet::new(vs, config);
-        let head = SharedMlp::new(&(vs / "head"), shape.out + msg_fp.out, &config.head.layers);
+        let local = if config.head.point_features { msg_fp.out } else { 0 };
+        let head = SharedMlp::new(&(vs / "head"), shape.out + msg_fp.out + local, &config.head.layers);
         let classifier = nn::conv2d(vs / "classifier", head.out, 2, 1, Default::default());
-        Self { msg, msg_fp, shape, head, dropout: config.head.dropout, classifier }
+        Self {
+            msg,
+            msg_fp,
+            shape,
+            head,
+            dropout: config.head.dropout,
+            classifier,
+            point_features: config.head.point_features,
+        }
     }
 
     /// The whole-shape features `[B, C, N]`: they depend on the shape alone, so a frozen
@@ -284,7 +294,12 @@ impl PartPrior {
         // Foreground average of the MSG features: the part's descriptor, tiled over points.
         let weight_sum = mask.sum_dim_intlist(&[2i64][..], true, Kind::Float).clamp_min(1e-6);
         let descriptor = (&msg_features * &mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
-        let x = Tensor::cat(&[shape.shallow_clone(), descriptor.expand([b, msg_features.size()[1], n], false)], 1);
+        let tiled = descriptor.expand([b, msg_features.size()[1], n], false);
+        let x = if self.point_features {
+            Tensor::cat(&[shape.shallow_clone(), tiled, msg_features.shallow_clone()], 1)
+        } else {
+            Tensor::cat(&[shape.shallow_clone(), tiled], 1)
+        };
         let hidden = self.head.forward_t(&x.unsqueeze(-1), train).dropout(self.dropout, train);
         let log_probs = hidden.apply(&self.classifier).squeeze_dim(-1).log_softmax(1, Kind::Float);
         PriorOutput { log_probs, msg_features }
@@ -327,7 +342,7 @@ mod tests {
 
     #[test]
     fn every_preset_builds_and_gives_per_point_outputs() {
-        for name in ["prior-authors", "prior-paper", "prior-fast"] {
+        for name in ["prior-authors", "prior-paper", "prior-fast", "prior-fast-local"] {
             let config = preset(name);
             let vs = nn::VarStore::new(Device::Cpu);
             let prior = PartPrior::new(&vs.root(), &config);
