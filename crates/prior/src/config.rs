@@ -250,7 +250,7 @@ mod tests {
     #[test]
     fn every_shipped_preset_is_valid_and_the_authors_sizes_are_read_from_it() {
         let presets = presets();
-        assert_eq!(presets.len(), 3, "prior-authors, prior-fast, prior-paper");
+        assert_eq!(presets.len(), 4, "prior-authors, prior-fast-local, prior-fast, prior-paper");
         for (file, text) in &presets {
             PriorConfig::from_toml_str(text, file).unwrap();
         }
@@ -259,8 +259,11 @@ mod tests {
         assert_eq!(authors.msg.scales.iter().map(|s| s.radius).collect::<Vec<_>>(), vec![0.05, 0.1, 0.2]);
         assert_eq!(authors.shape_encoder.levels()[2].mlp, vec![256, 256, 1024]);
         assert_eq!(authors.training.noise, Noise::Jitter { max: 0.05 });
-        let paper = PriorConfig::from_toml_str(&presets[2].1, &presets[2].0).unwrap();
+        let paper = PriorConfig::from_toml_str(&presets[3].1, &presets[3].0).unwrap();
         assert!(paper.shape_encoder.is_mrg());
+        assert!(!paper.head.point_features && !authors.head.point_features, "both keep the published head");
+        let local = PriorConfig::from_toml_str(&presets[1].1, &presets[1].0).unwrap();
+        assert!(local.head.point_features);
     }
 
     #[test]
