@@ -144,18 +144,20 @@ fn export_category(
     out: &Path,
     options: &ExportOptions,
 ) -> Result<ExportedCategory, ExportError> {
-    let mut predictions: BTreeMap<String, Vec<i32>> = BTreeMap::new();
+    let mut found: BTreeMap<String, Vec<Vec<i32>>> = BTreeMap::new();
     for s in data.read_segmentations(category)? {
-        if s.kind != SegmentationKind::Predicted
-            || options.segmentation.as_ref().is_some_and(|id| *id != s.segmentation_id)
+        if s.kind == SegmentationKind::Predicted
+            && options.segmentation.as_ref().is_none_or(|id| *id == s.segmentation_id)
         {
-            continue;
-        }
-        if predictions.insert(s.shape_id.clone(), s.point_labels).is_some() {
-            let count = 2;
-            return Err(ExportError::Ambiguous { data: data.location().url().to_string(), shape: s.shape_id, count });
+            found.entry(s.shape_id).or_default().push(s.point_labels);
         }
     }
+    if let Some((shape, list)) = found.iter().find(|(_, list)| list.len() > 1) {
+        let (data, shape, count) = (data.location().url().to_string(), shape.clone(), list.len());
+        return Err(ExportError::Ambiguous { data, shape, count });
+    }
+    let predictions: BTreeMap<String, Vec<i32>> =
+        found.into_iter().filter_map(|(shape, mut list)| list.pop().map(|l| (shape, l))).collect();
     if predictions.is_empty() {
         return Err(ExportError::NoPredictions { data: data.location().url().to_string(), category: category.into() });
     }
@@ -261,5 +263,35 @@ mod tests {
         let err = LabelNames::parse("0 back\n0 seat\n", "n.txt").unwrap_err().to_string();
         assert_eq!(err, "n.txt:2: label 0 is named twice");
         assert!(LabelNames::parse("7\n", "n.txt").is_err());
+    }
+
+    #[test]
+    fn several_predictions_of_one_shape_need_a_choice() {
+        use coseg_store::{DatasetWriter, Location, Manifest, SegmentationRecord, ShapeRecord};
+        let at = Location::parse("memory://export/ambiguous").unwrap();
+        let mut w = DatasetWriter::create(&at).unwrap();
+        w.add_shape(ShapeRecord::example("Chair", "1")).unwrap();
+        for id in ["a", "b", "c"] {
+            w.add_segmentation(SegmentationRecord {
+                category: "Chair".into(),
+                shape_id: "1".into(),
+                segmentation_id: id.into(),
+                kind: SegmentationKind::Predicted,
+                point_labels: vec![0, 1],
+                element_labels: None,
+                label_names: None,
+                provenance: None,
+            })
+            .unwrap();
+        }
+        w.commit(Manifest::default()).unwrap();
+        let data = Dataset::open(&at).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let err = export(&data, out.path(), &ExportOptions::default()).unwrap_err().to_string();
+        assert!(err.contains("shape '1' has 3 predicted segmentations"), "{err}");
+        // Choosing one gets past the check (the example shape's source cannot be read).
+        let one = ExportOptions { segmentation: Some("b".into()), ..ExportOptions::default() };
+        let err = export(&data, out.path(), &one).unwrap_err().to_string();
+        assert!(err.contains("example://1"), "{err}");
     }
 }
