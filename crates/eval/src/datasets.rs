@@ -103,25 +103,21 @@ fn by_shape(
     Ok(out)
 }
 
-/// Exactly one segmentation per shape, or an error naming the shape that has several.
-fn one_per_shape(
+/// An error naming the first shape with several segmentations, where one is expected.
+fn check_one_per_shape(
     data: &Dataset,
     kind: SegmentationKind,
-    segs: BTreeMap<String, Vec<SegmentationRecord>>,
-) -> Result<BTreeMap<String, SegmentationRecord>, EvalError> {
-    segs.into_iter()
-        .map(|(shape, mut list)| {
-            if list.len() > 1 {
-                return Err(EvalError::Ambiguous {
-                    data: data.location().url().to_string(),
-                    shape,
-                    count: list.len(),
-                    kind: kind.as_str().to_string(),
-                });
-            }
-            Ok((shape, list.remove(0)))
-        })
-        .collect()
+    segs: &BTreeMap<String, Vec<SegmentationRecord>>,
+) -> Result<(), EvalError> {
+    match segs.iter().find(|(_, list)| list.len() > 1) {
+        Some((shape, list)) => Err(EvalError::Ambiguous {
+            data: data.location().url().to_string(),
+            shape: shape.clone(),
+            count: list.len(),
+            kind: kind.as_str().to_string(),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Ground truth named per part (Labeled PSB numbers a mesh's parts in the order its file
@@ -225,7 +221,9 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
         let Ok(truth_category) = truth.category(&category) else { continue };
         let truth_name = truth_category.name.clone();
         let predicted = by_shape(pred, &category, SegmentationKind::Predicted, options.segmentation.as_deref())?;
-        let predicted = one_per_shape(pred, SegmentationKind::Predicted, predicted)?;
+        check_one_per_shape(pred, SegmentationKind::Predicted, &predicted)?;
+        let predicted: BTreeMap<String, SegmentationRecord> =
+            predicted.into_iter().filter_map(|(shape, mut list)| list.pop().map(|s| (shape, s))).collect();
         if predicted.is_empty() {
             return Err(EvalError::NoSegmentations {
                 data: pred.location().url().to_string(),
@@ -239,7 +237,7 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
             truths = by_shape(truth, &truth_name, SegmentationKind::Human, None)?;
             protocol = "psb-humans";
         } else {
-            one_per_shape(truth, SegmentationKind::GroundTruth, truths.clone())?;
+            check_one_per_shape(truth, SegmentationKind::GroundTruth, &truths)?;
         }
         if truths.is_empty() {
             return Err(EvalError::NoSegmentations {
@@ -433,6 +431,15 @@ mod tests {
         let ok_pred = dataset("memory://eval-ds/ok-pred", &["a"], vec![seg("a", "p", PRED, vec![0, 0, 1, 1], None)]);
         let err = evaluate(&ok_pred, &truth, &faces).unwrap_err().to_string();
         assert!(err.contains("shape 'a'") && err.contains("example://a"), "{err}");
+        let two = dataset(
+            "memory://eval-ds/two-pred",
+            &["a"],
+            vec![seg("a", "p", PRED, vec![0, 0, 1, 1], None), seg("a", "q", PRED, vec![0, 1, 1, 1], None)],
+        );
+        let err = evaluate(&two, &truth, &EvalOptions::default()).unwrap_err().to_string();
+        assert!(err.contains("shape 'a' has 2 segmentations of kind 'predicted'"), "{err}");
+        let q = EvalOptions { segmentation: Some("q".into()), ..EvalOptions::default() };
+        assert!((evaluate(&two, &truth, &q).unwrap().categories["Chair"].ri_error - 0.5).abs() < 1e-12);
         let empty = dataset("memory://eval-ds/empty-pred", &["a"], vec![]);
         let err = evaluate(&empty, &truth, &EvalOptions::default()).unwrap_err().to_string();
         assert!(err.contains("no segmentation of kind 'predicted'"), "{err}");
