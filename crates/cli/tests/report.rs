@@ -69,6 +69,7 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
         assert!(chair[field].as_f64().is_some_and(|v| v >= 0.0), "{field}: {chair}");
     }
     assert_eq!(chair["published"]["AdaCoSeg"].as_f64(), Some(0.055));
+    assert_eq!(json["published"][0]["id"], "adacoseg-coseg");
     assert_eq!((chair["shapes"].as_u64(), chair["batches"].as_u64()), (Some(8), Some(2)));
 
     // The same figure from `coseg eval` on faces.

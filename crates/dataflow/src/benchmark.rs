@@ -45,6 +45,8 @@ pub struct BenchmarkReport {
     pub area_weighted: bool,
     pub job_seconds: f64,
     pub categories: BTreeMap<String, BenchmarkCategory>,
+    /// The published tables the job names (`published` in `benchmark.json`).
+    #[serde(rename = "published")]
     pub tables: Vec<PublishedTable>,
 }
 

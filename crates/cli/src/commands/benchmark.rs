@@ -30,14 +30,7 @@ pub fn run(args: BenchmarkArgs, progress: &crate::progress::Progress) -> anyhow:
     let report = coseg_dataflow::run_benchmark(&job, &options, job_events(&bar))?;
     bar.finish_and_clear();
     let markdown = report.markdown();
-    let json = serde_json::to_string_pretty(&serde_json::json!({
-        "name": report.name,
-        "elements": report.elements,
-        "area_weighted": report.area_weighted,
-        "job_seconds": report.job_seconds,
-        "categories": report.categories,
-        "published": report.tables,
-    }))?;
+    let json = serde_json::to_string_pretty(&report)?;
     // Only process 0 of a cluster job writes the report (every process holds the same one).
     if args.cluster.process_index() == 0 {
         for (name, text) in [("benchmark.md", &markdown), ("benchmark.json", &json)] {
