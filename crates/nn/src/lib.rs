@@ -17,6 +17,16 @@ pub use optim::Adam;
 
 use tch::{Device, Kind, Tensor};
 
+/// The allocator every coseg binary declares as `#[global_allocator]`. It replaces `malloc`
+/// for the whole process, libtorch included, and keeps the pages it frees (set in
+/// `.cargo/config.toml`). With glibc's allocator, each training step handed its large
+/// activation buffers back to the kernel and faulted them in, zeroed, on the next step: a
+/// prior-authors step of 16 × 2048 points took 8.8 s, of which most was the kernel clearing
+/// pages; with this allocator it takes about 2.7 s. The cost is that a process keeps its peak
+/// memory until it exits.
+#[cfg(target_os = "linux")]
+pub use tikv_jemallocator::Jemalloc as TensorAllocator;
+
 pub use tch;
 
 #[derive(Debug, thiserror::Error)]

@@ -37,7 +37,7 @@ impl SharedMlp {
     }
 
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
-        self.layers.iter().fold(x.shallow_clone(), |x, (conv, bn)| x.apply(conv).apply_t(bn, train).relu())
+        self.layers.iter().fold(x.shallow_clone(), |x, (conv, bn)| x.apply(conv).apply_t(bn, train).relu_())
     }
 }
 
@@ -93,7 +93,7 @@ impl SetAbstraction {
                     Some(f) => Tensor::cat(&[rel, gather_groups(f, idx, m, scale.samples)], 1),
                     None => rel,
                 };
-                scale.mlp.forward_t(&grouped, train).amax([3], false)
+                scale.mlp.forward_t(&grouped, train).max_dim(3, false).0
             })
             .collect();
         Tensor::cat(&pooled, 1)
