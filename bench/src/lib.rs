@@ -31,18 +31,20 @@ pub fn sphere_mesh(faces: usize) -> TriangleMesh {
 }
 
 /// Times prior training steps as `coseg prior train` runs them (batch assembly, noise,
-/// forward, backward, Adam, and the per-epoch checkpoint), on a batch of `batch` parts of
-/// sphere shapes: `steps` epochs of one step each after one warm-up epoch. Returns the median
-/// milliseconds per step and the milliseconds to compute one shape's grouping plan.
-pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyhow::Result<(f64, f64)> {
+/// forward, backward, Adam, and the per-epoch checkpoint), on a batch of `batch` parts drawn
+/// from `shapes` sphere shapes (`batch / shapes` parts each, so one batch per epoch):
+/// `steps` epochs of one step each after one warm-up epoch. `shapes = batch` is the authors'
+/// case, every sample of another shape. Returns the median milliseconds per step and the
+/// milliseconds to compute one shape's grouping plan.
+pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, steps: usize) -> anyhow::Result<(f64, f64)> {
     use coseg_store::Location;
     let text = std::fs::read_to_string(preset)?;
     let mut config = coseg_prior::PriorConfig::from_toml_str(&text, &preset.display().to_string())?;
     config.training.batch = batch;
+    config.training.shapes_per_batch = Some(shapes.clamp(1, batch));
     coseg_nn::Runtime::cpu_or_all_cores(None);
-    // Two parts (cap and rest) per shape: batch / 2 shapes give one batch per epoch.
-    let shapes = batch.div_ceil(2);
-    let (dataset, plan_seconds) = sphere_dataset("bench-prior-step", shapes, &config)?;
+    let shapes = shapes.clamp(1, batch);
+    let (dataset, plan_seconds) = sphere_dataset("bench-prior-step", shapes, batch / shapes, &config)?;
     let out = Location::parse("memory://bench-prior-step/prior")?;
     let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(steps + 1) };
     let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
@@ -52,11 +54,13 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, steps: usize) -> anyho
 }
 
 /// A dataset of `shapes` spheres (category "sphere") sampled to the preset's point count, each
-/// with one two-part human segmentation (cap and rest). Returns it and the total seconds spent
-/// computing the shapes' grouping plans.
+/// with one human segmentation that gives `parts` training samples: `parts` bands of equal
+/// area along y, or for `parts = 1` a cap too small to train on and the rest. Returns it and
+/// the total seconds spent computing the shapes' grouping plans.
 pub fn sphere_dataset(
     name: &str,
     shapes: usize,
+    parts: usize,
     config: &coseg_prior::PriorConfig,
 ) -> anyhow::Result<(coseg_store::Dataset, f64)> {
     use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
@@ -69,7 +73,14 @@ pub fn sphere_dataset(
         let started = std::time::Instant::now();
         coseg_prior::GroupingPlan::compute(&points, config)?;
         plan_seconds += started.elapsed().as_secs_f64();
-        let labels: Vec<i32> = points.iter().map(|p| i32::from(p[1] > 0.3)).collect();
+        // A sphere's area is uniform in y, so equal steps in y give equal-area bands.
+        let labels: Vec<i32> = points
+            .iter()
+            .map(|p| match parts {
+                0 | 1 => i32::from(p[1] > 0.98),
+                n => (((p[1] + 1.0) / 2.0 * n as f32) as i32).clamp(0, n as i32 - 1),
+            })
+            .collect();
         let mut record = ShapeRecord::example("sphere", &format!("s{i}"));
         record.element_count = config.points as u32;
         record.source_index = vec![0; config.points];
@@ -102,7 +113,7 @@ pub fn coseg_run(
     let prior_config = coseg_prior::PriorConfig::from_file(prior_preset)?;
     let config = coseg_cosegment::CosegConfig::from_file(coseg_preset)?;
     coseg_nn::Runtime::cpu_or_all_cores(None);
-    let (dataset, _) = sphere_dataset("bench-coseg", shapes, &prior_config)?;
+    let (dataset, _) = sphere_dataset("bench-coseg", shapes, 2, &prior_config)?;
     let mut vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
     let network = coseg_prior::PartPrior::new(&vs.root(), &prior_config);
     coseg_nn::seeded_init(&vs, 0);

@@ -54,11 +54,15 @@ enum Bench {
         presets: Vec<PathBuf>,
         #[arg(long, default_value_t = 16)]
         batch: usize,
+        /// Distinct shapes per batch, one row per value: the batch (every sample of another
+        /// shape, as in the authors' code) and a preset's `shapes_per_batch`.
+        #[arg(long, value_delimiter = ',', default_value = "16,4")]
+        shapes: Vec<usize>,
         #[arg(long, default_value_t = 5)]
         steps: usize,
     },
     /// (internal) Time prior steps of one preset and print `ms_per_step peak_kib plan_ms`.
-    PriorStepOnce { preset: PathBuf, batch: usize, steps: usize },
+    PriorStepOnce { preset: PathBuf, batch: usize, shapes: usize, steps: usize },
     /// Co-segmentation: seconds per optimisation step, whole-run seconds and peak memory (each
     /// configuration in its own process).
     CosegStep {
@@ -101,6 +105,10 @@ fn peak_rss_kib() -> anyhow::Result<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:")).context("no VmHWM in /proc/self/status")?;
     Ok(line.split_whitespace().nth(1).context("malformed VmHWM")?.parse()?)
 }
+
+#[cfg(target_os = "linux")]
+#[global_allocator]
+static ALLOCATOR: coseg_nn::TensorAllocator = coseg_nn::TensorAllocator;
 
 fn main() -> anyhow::Result<()> {
     match Args::parse().command {
@@ -167,33 +175,35 @@ fn main() -> anyhow::Result<()> {
             let per = start.elapsed().as_secs_f64() / repeat as f64;
             println!("grouping ({}): {:.1} ms per shape of {} points", config.name, per * 1e3, config.points);
         }
-        Bench::PriorStep { presets, batch, steps } => {
+        Bench::PriorStep { presets, batch, shapes, steps } => {
             let exe = std::env::current_exe()?;
             println!(
-                "| preset | batch | fwd+bwd+Adam ms/step | samples/s | grouping ms/shape (once) | peak RSS MiB |\n|---|---|---|---|---|---|"
+                "| preset | batch | shapes in it | fwd+bwd+Adam ms/step | samples/s | grouping ms/shape (once) | peak RSS MiB |\n|---|---|---|---|---|---|---|"
             );
             for preset in presets {
-                let output = Command::new(&exe)
-                    .arg("prior-step-once")
-                    .arg(&preset)
-                    .args([batch.to_string(), steps.to_string()])
-                    .output()?;
-                if !output.status.success() {
-                    bail!("{}: {}", preset.display(), String::from_utf8_lossy(&output.stderr));
+                for &distinct in &shapes {
+                    let output = Command::new(&exe)
+                        .arg("prior-step-once")
+                        .arg(&preset)
+                        .args([batch.to_string(), distinct.to_string(), steps.to_string()])
+                        .output()?;
+                    if !output.status.success() {
+                        bail!("{}: {}", preset.display(), String::from_utf8_lossy(&output.stderr));
+                    }
+                    let text = String::from_utf8_lossy(&output.stdout);
+                    let f: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()?;
+                    let [ms, kib, plan_ms] = f[..] else { bail!("unexpected output {text}") };
+                    println!(
+                        "| {} | {batch} | {distinct} | {ms:.0} | {:.1} | {plan_ms:.1} | {:.0} |",
+                        preset.display(),
+                        batch as f64 / (ms / 1e3),
+                        kib / 1024.0
+                    );
                 }
-                let text = String::from_utf8_lossy(&output.stdout);
-                let f: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()?;
-                let [ms, kib, plan_ms] = f[..] else { bail!("unexpected output {text}") };
-                println!(
-                    "| {} | {batch} | {ms:.0} | {:.1} | {plan_ms:.1} | {:.0} |",
-                    preset.display(),
-                    batch as f64 / (ms / 1e3),
-                    kib / 1024.0
-                );
             }
         }
-        Bench::PriorStepOnce { preset, batch, steps } => {
-            let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, steps)?;
+        Bench::PriorStepOnce { preset, batch, shapes, steps } => {
+            let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, shapes, steps)?;
             println!("{ms} {} {plan_ms}", peak_rss_kib()?);
         }
         Bench::CosegStep { runs } => {

@@ -116,6 +116,12 @@ pub struct TrainingConfig {
     /// slat: not the parts co-segmentation looks for, and a few points carry no shape).
     #[serde(default = "default_min_part")]
     pub min_part: f64,
+    /// When set, each batch takes its samples from about this many shapes (runs of
+    /// `batch / shapes_per_batch` parts of one shape, the runs shuffled), so the whole-shape
+    /// encoder, which sees the shape but not the part, runs once per distinct shape instead of
+    /// once per sample. Unset: samples are shuffled freely, as the authors' code does.
+    #[serde(default)]
+    pub shapes_per_batch: Option<usize>,
 }
 
 fn default_min_part() -> f64 {
@@ -227,6 +233,11 @@ impl PriorConfig {
         if t.batch == 0 || t.epochs == 0 || t.learning_rate <= 0.0 || t.class_weights.iter().any(|w| *w <= 0.0) {
             return Err("training needs batch, epochs, learning_rate and class_weights all positive".into());
         }
+        if let Some(s) = t.shapes_per_batch
+            && (s == 0 || s > t.batch)
+        {
+            return Err(format!("training.shapes_per_batch must be in 1..={} (the batch)", t.batch));
+        }
         Ok(())
     }
 }
@@ -278,6 +289,8 @@ mod tests {
             (text.replace("kind = \"ssg\"", "kind = \"mrg\""), "needs raw_mlp"),
             (text.replace("dropout = 0.1", "dropout = 1.5"), "head.dropout"),
             (text.replace("batch = 16", "batch = 16\nbogus = 1"), "unknown field"),
+            (text.replace("batch = 16", "batch = 16\nshapes_per_batch = 0"), "shapes_per_batch must be in 1..=16"),
+            (text.replace("batch = 16", "batch = 16\nshapes_per_batch = 17"), "shapes_per_batch must be in 1..=16"),
         ];
         for (bad, expected) in cases {
             let err = PriorConfig::from_toml_str(&bad, &file).unwrap_err().to_string();

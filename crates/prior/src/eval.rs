@@ -6,7 +6,7 @@ use coseg_store::Dataset;
 use serde::Serialize;
 
 use crate::noise::{corrupt, iou};
-use crate::train::batch_tensors;
+use crate::train::TrainingBatch;
 use crate::{Noise, PriorError, TrainedPrior, TrainingSet};
 
 /// The noise evaluation uses when the preset trains with soft jitter (a jittered indicator
@@ -81,10 +81,10 @@ pub fn evaluate(
     for (done, chunk) in chunks.iter().enumerate() {
         let noisy: Vec<Vec<f32>> =
             chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &options.noise, &mut rng)).collect();
-        let (batch, indicator, _) = batch_tensors(&set, &plans, chunk, &noisy, prior.vs.device());
-        let out = coseg_nn::tch::no_grad(|| prior.network.forward_t(&batch, &indicator, false));
+        let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, prior.vs.device());
+        let out = coseg_nn::tch::no_grad(|| batch.forward(&prior.network, false));
         let predicted: Vec<i64> = Vec::<i64>::try_from(out.log_probs.argmax(1, false).flatten(0, -1))?;
-        let n = batch.points as usize;
+        let n = batch.rows.points as usize;
         for (row, &i) in chunk.iter().enumerate() {
             let clean = &set.samples[i].indicator;
             let noisy_part: Vec<bool> = noisy[row].iter().map(|&x| x > 0.5).collect();

@@ -277,6 +277,22 @@ impl PartPrior {
         self.forward_with_shape(plans, indicator, &shape, train)
     }
 
+    /// As `forward_t` for a batch whose rows repeat shapes: the whole-shape encoder runs once
+    /// per distinct shape (`shapes`, a batch of those) and its features are copied to the
+    /// rows, `shape_rows[b]` being row b's index into `shapes`. Gradients from the copies of a
+    /// shape add up. Batch norm in the shape encoder then sees each distinct shape once.
+    pub fn forward_shared(
+        &self,
+        rows: &PlanBatch,
+        shapes: &PlanBatch,
+        shape_rows: &Tensor,
+        indicator: &Tensor,
+        train: bool,
+    ) -> PriorOutput {
+        let shape = self.shape.forward_t(shapes, train).index_select(0, shape_rows);
+        self.forward_with_shape(rows, indicator, &shape, train)
+    }
+
     /// As `forward_t`, with the whole-shape features `[B, C, N]` given.
     pub fn forward_with_shape(
         &self,
@@ -359,6 +375,37 @@ mod tests {
             assert_eq!(out.log_probs.size(), vec![2, 2, config.points as i64], "{name}");
             assert_eq!(out.msg_features.size()[1], *config.msg.propagation.last().unwrap() as i64, "{name}");
         }
+    }
+
+    #[test]
+    fn a_shape_encoded_once_for_repeated_rows_gives_what_each_row_would() {
+        // Rows 0, 2 and 3 are shape 0, row 1 is shape 1; each row has its own indicator.
+        let config = preset("prior-fast-local");
+        let vs = nn::VarStore::new(Device::Cpu);
+        let prior = PartPrior::new(&vs.root(), &config);
+        let shapes: Vec<(Vec<[f32; 3]>, Vec<bool>)> = (0..2).map(|s| sphere(config.points, 20 + s)).collect();
+        let plans: Vec<GroupingPlan> = shapes.iter().map(|(p, _)| GroupingPlan::compute(p, &config).unwrap()).collect();
+        let stack = |rows: &[usize]| {
+            PlanBatch::new(
+                &rows.iter().map(|&r| &shapes[r].0[..]).collect::<Vec<_>>(),
+                &rows.iter().map(|&r| &plans[r]).collect::<Vec<_>>(),
+                Device::Cpu,
+            )
+        };
+        let rows = stack(&[0, 1, 0, 0]);
+        let distinct = stack(&[0, 1]);
+        let shape_rows = Tensor::from_slice(&[0i64, 1, 0, 0]);
+        let indicator = Tensor::rand([4, config.points as i64], (Kind::Float, Device::Cpu));
+        let each = prior.forward_t(&rows, &indicator, false);
+        let shared = prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, false);
+        let gap = (&each.log_probs - &shared.log_probs).abs().max().double_value(&[]);
+        assert!(gap < 1e-5, "largest difference {gap}");
+        // In training, the gradient of a shared encoding is the sum over its rows.
+        let loss = prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, true).log_probs.mean(Kind::Float);
+        loss.backward();
+        let grads: f64 =
+            vs.trainable_variables().iter().map(|v| v.grad().abs().sum(Kind::Double).double_value(&[])).sum();
+        assert!(grads.is_finite() && grads > 0.0);
     }
 
     /// A tiny preset so that a real training run fits in a unit test.

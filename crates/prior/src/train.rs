@@ -68,23 +68,77 @@ pub fn held_out_shapes(mut ids: Vec<String>, fraction: f64, seed: u64) -> Vec<St
     held
 }
 
-/// One batch's inputs: plans, noisy indicators `[B, N]` and clean labels `[B, N]`.
-pub(crate) fn batch_tensors(
+/// One batch's inputs: per row (sample) its shape's plans, per distinct shape its plans
+/// again (the whole-shape encoder runs on those), the row → distinct shape map, noisy
+/// indicators `[B, N]` and clean labels `[B, N]`.
+pub(crate) struct TrainingBatch {
+    pub rows: PlanBatch,
+    pub shapes: PlanBatch,
+    pub shape_rows: Tensor,
+    pub indicator: Tensor,
+    pub clean: Tensor,
+}
+
+impl TrainingBatch {
+    pub(crate) fn new(
+        set: &TrainingSet,
+        plans: &[GroupingPlan],
+        chunk: &[usize],
+        noisy: &[Vec<f32>],
+        device: Device,
+    ) -> Self {
+        let samples: Vec<&crate::PartSample> = chunk.iter().map(|&i| &set.samples[i]).collect();
+        let rows: Vec<usize> = samples.iter().map(|s| s.shape).collect();
+        let mut distinct: Vec<usize> = Vec::new();
+        let shape_rows: Vec<i64> = rows
+            .iter()
+            .map(|&shape| {
+                let at = distinct.iter().position(|&d| d == shape).unwrap_or_else(|| {
+                    distinct.push(shape);
+                    distinct.len() - 1
+                });
+                at as i64
+            })
+            .collect();
+        let batch = PlanBatch::for_shapes(&set.shapes, plans, &rows, device);
+        let (b, n) = (batch.batch, batch.points);
+        let flat_noisy: Vec<f32> = noisy.iter().flatten().copied().collect();
+        let flat_clean: Vec<i64> = samples.iter().flat_map(|s| s.indicator.iter().map(|&c| i64::from(c))).collect();
+        Self {
+            shapes: PlanBatch::for_shapes(&set.shapes, plans, &distinct, device),
+            rows: batch,
+            shape_rows: Tensor::from_slice(&shape_rows).to_device(device),
+            indicator: Tensor::from_slice(&flat_noisy).view([b, n]).to_device(device),
+            clean: Tensor::from_slice(&flat_clean).view([b, n]).to_device(device),
+        }
+    }
+
+    pub(crate) fn forward(&self, network: &PartPrior, train: bool) -> crate::network::PriorOutput {
+        network.forward_shared(&self.rows, &self.shapes, &self.shape_rows, &self.indicator, train)
+    }
+}
+
+/// One epoch's sample order. Free: a shuffle of every sample. With `shapes_per_batch`: each
+/// shape's samples shuffled and cut into runs of `batch / shapes_per_batch`, the runs of all
+/// shapes shuffled and laid end to end, so a batch of `batch` consecutive samples spans about
+/// `shapes_per_batch` shapes. Every sample appears once either way.
+pub(crate) fn epoch_order(
     set: &TrainingSet,
-    plans: &[GroupingPlan],
-    chunk: &[usize],
-    noisy: &[Vec<f32>],
-    device: Device,
-) -> (PlanBatch, Tensor, Tensor) {
-    let samples: Vec<&crate::PartSample> = chunk.iter().map(|&i| &set.samples[i]).collect();
-    let rows: Vec<usize> = samples.iter().map(|s| s.shape).collect();
-    let batch = PlanBatch::for_shapes(&set.shapes, plans, &rows, device);
-    let (b, n) = (batch.batch, batch.points);
-    let flat_noisy: Vec<f32> = noisy.iter().flatten().copied().collect();
-    let flat_clean: Vec<i64> = samples.iter().flat_map(|s| s.indicator.iter().map(|&c| i64::from(c))).collect();
-    let indicator = Tensor::from_slice(&flat_noisy).view([b, n]).to_device(device);
-    let clean = Tensor::from_slice(&flat_clean).view([b, n]).to_device(device);
-    (batch, indicator, clean)
+    batch: usize,
+    shapes_per_batch: Option<usize>,
+    rng: &mut SeededRng,
+) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..set.samples.len()).collect();
+    rng.shuffle(&mut order);
+    let Some(per_batch) = shapes_per_batch else { return order };
+    let run = batch.div_ceil(per_batch.max(1)).max(1);
+    let mut by_shape: Vec<Vec<usize>> = vec![Vec::new(); set.shapes.len()];
+    for i in order {
+        by_shape[set.samples[i].shape].push(i);
+    }
+    let mut runs: Vec<Vec<usize>> = by_shape.iter().flat_map(|s| s.chunks(run).map(<[usize]>::to_vec)).collect();
+    rng.shuffle(&mut runs);
+    runs.into_iter().flatten().collect()
 }
 
 /// Trains (or resumes training of) the prior of `options.category` from `dataset`, writing
@@ -173,16 +227,15 @@ pub fn train(
         // training runs per process (the CLI's case).
         seed_torch(derive_seed(t.seed, &format!("dropout-{epoch}")));
         let mut rng = SeededRng::new(derive_seed(t.seed, &format!("epoch-{epoch}")));
-        let mut order: Vec<usize> = (0..set.samples.len()).collect();
-        rng.shuffle(&mut order);
+        let order = epoch_order(&set, t.batch, t.shapes_per_batch, &mut rng);
         let mut total = 0.0;
         for (step, chunk) in order.chunks(t.batch).enumerate() {
             let noisy: Vec<Vec<f32>> =
                 chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
-            let (batch, indicator, clean) = batch_tensors(&set, &plans, chunk, &noisy, device);
-            let out = network.forward_t(&batch, &indicator, true);
+            let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, device);
+            let out = batch.forward(&network, true);
             let loss = out.log_probs.nll_loss_nd::<Tensor>(
-                &clean,
+                &batch.clean,
                 Some(class_weights.shallow_clone()),
                 tch::Reduction::Mean,
                 -100,
@@ -216,4 +269,60 @@ pub fn train(
         on_event(&TrainEvent::Epoch { epoch, loss, seconds });
     }
     Ok(TrainSummary { epochs_run: epochs.saturating_sub(resumed_from), resumed_from, metadata })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PartSample;
+    use coseg_store::ShapeRecord;
+
+    /// `parts[s]` samples of shape s.
+    fn set(parts: &[usize]) -> TrainingSet {
+        let shapes = (0..parts.len()).map(|s| ShapeRecord::example("chair", &format!("c{s}"))).collect();
+        let samples = parts
+            .iter()
+            .enumerate()
+            .flat_map(|(shape, &n)| {
+                (0..n).map(move |label| PartSample {
+                    shape,
+                    segmentation_id: "human-0".into(),
+                    label: label as i32,
+                    indicator: Vec::new(),
+                })
+            })
+            .collect();
+        TrainingSet { shapes, samples }
+    }
+
+    fn distinct_shapes(set: &TrainingSet, chunk: &[usize]) -> usize {
+        let mut shapes: Vec<usize> = chunk.iter().map(|&i| set.samples[i].shape).collect();
+        shapes.sort_unstable();
+        shapes.dedup();
+        shapes.len()
+    }
+
+    #[test]
+    fn shape_grouped_batches_hold_every_sample_once_and_few_shapes() {
+        let set = set(&[30, 17, 25, 8, 40, 12, 33, 21]);
+        let free = epoch_order(&set, 16, None, &mut SeededRng::new(3));
+        let grouped = epoch_order(&set, 16, Some(4), &mut SeededRng::new(3));
+        for order in [&free, &grouped] {
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..set.samples.len()).collect::<Vec<_>>());
+        }
+        // Runs of 4 parts of one shape: a batch of 16 meets at most 5 shapes (a run can
+        // straddle two batches, and a shape's last run can be short).
+        let most = grouped.chunks(16).map(|c| distinct_shapes(&set, c)).max().unwrap();
+        assert!(most <= 8, "{most}");
+        let mean_grouped: f64 =
+            grouped.chunks(16).map(|c| distinct_shapes(&set, c) as f64).sum::<f64>() / grouped.chunks(16).len() as f64;
+        let mean_free: f64 =
+            free.chunks(16).map(|c| distinct_shapes(&set, c) as f64).sum::<f64>() / free.chunks(16).len() as f64;
+        assert!(mean_grouped <= 5.0 && mean_free > 6.0, "grouped {mean_grouped}, free {mean_free}");
+        // Deterministic for a seed, different across seeds.
+        assert_eq!(grouped, epoch_order(&set, 16, Some(4), &mut SeededRng::new(3)));
+        assert_ne!(grouped, epoch_order(&set, 16, Some(4), &mut SeededRng::new(4)));
+    }
 }
