@@ -246,7 +246,16 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// `coseg run` of `job` as `processes` processes; wall seconds and the largest peak RSS (KiB).
-fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize, threads: usize) -> anyhow::Result<(f64, u64)> {
+/// With `one_core`, the (single) process is pinned to core 0, so it sees one core and gives
+/// libtorch one thread: the per-process baseline for how a job scales with processes.
+fn timed_job(
+    coseg: &Path,
+    job: &Path,
+    out: &Path,
+    processes: usize,
+    threads: usize,
+    one_core: bool,
+) -> anyhow::Result<(f64, u64)> {
     let dir = tempfile::tempdir()?;
     let hosts = dir.path().join("hosts");
     let ports: Vec<u16> = {
@@ -259,7 +268,11 @@ fn timed_job(coseg: &Path, job: &Path, out: &Path, processes: usize, threads: us
     let children: Vec<_> = (0..processes)
         .map(|i| {
             let mut command = Command::new("/usr/bin/time");
-            command.args(["-f", "peak_kib %M"]).arg(coseg).arg("run").arg(job).arg("--out").arg(out);
+            command.args(["-f", "peak_kib %M"]);
+            if one_core {
+                command.args(["taskset", "-c", "0"]);
+            }
+            command.arg(coseg).arg("run").arg(job).arg("--out").arg(out);
             command.args(["-w", &threads.to_string()]);
             if processes > 1 {
                 command.args(["-n", &processes.to_string(), "-p", &i.to_string(), "-h"]).arg(&hosts);
@@ -289,7 +302,7 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
     // One prior, trained once on 20 synthetic chairs, given to every job below.
     let prior_job = settings.write_job(dir.path(), "prior", 20, None, None)?;
     let prior_out = dir.path().join("prior-out");
-    let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1, 1)?;
+    let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1, 1, false)?;
     let given = prior_out.join("priors/chair");
     println!("prior: trained in {prior_s:.1} s (20 synthetic chairs, {})", settings.prior.display());
     println!(
@@ -301,22 +314,30 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
         let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: n, seed: 0 };
         coseg_synth::generate(&raw, &options)?;
         let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given), Some(&raw))?;
-        let mut one = 0.0;
-        // One process with one worker (libtorch gets every core), the same process with one
-        // worker per process of the cluster run, and the cluster run itself.
-        for (p, w) in [(1, 1), (1, processes), (processes, 1)] {
-            let out = dir.path().join(format!("out-{n}-{p}-{w}"));
-            let (secs, kib) = timed_job(&coseg, &job, &out, p, w)?;
+        let (mut all_cores, mut one_core) = (0.0, 0.0);
+        // One process with one worker (libtorch gets every core); the same pinned to one core
+        // (how much one process does on one core: the baseline a cluster scales from); one
+        // process with one worker per process of the cluster run; and the cluster run itself.
+        for (p, w, pinned) in [(1, 1, false), (1, 1, true), (1, processes, false), (processes, 1, false)] {
+            let out = dir.path().join(format!("out-{n}-{p}-{w}-{pinned}"));
+            let (secs, kib) = timed_job(&coseg, &job, &out, p, w, pinned)?;
             let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json"))?)?;
             let batches = summary["categories"][0]["batches"].as_u64().unwrap_or(0);
-            let speedup = if (p, w) == (1, 1) {
-                one = secs;
-                String::new()
-            } else {
-                format!(" ({:.2}× over 1 × 1)", one / secs)
+            let speedup = match (p, w, pinned) {
+                (1, 1, false) => {
+                    all_cores = secs;
+                    String::new()
+                }
+                (1, 1, true) => {
+                    one_core = secs;
+                    String::new()
+                }
+                (1, _, _) => format!(" ({:.2}× over 1 × 1)", all_cores / secs),
+                _ => format!(" ({:.2}× over 1 × 1, {:.2}× over 1 × 1 on one core)", all_cores / secs, one_core / secs),
             };
+            let setting = if pinned { format!("{p} × {w}, one core") } else { format!("{p} × {w}") };
             println!(
-                "| {n} | {p} × {w} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |",
+                "| {n} | {setting} | {batches} | {secs:.1}{speedup} | {:.3} | {:.0} |",
                 secs / n as f64,
                 kib as f64 / 1024.0
             );
