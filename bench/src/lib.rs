@@ -31,26 +31,30 @@ pub fn sphere_mesh(faces: usize) -> TriangleMesh {
 }
 
 /// Times prior training steps as `coseg prior train` runs them (batch assembly, noise,
-/// forward, backward, Adam, and the per-epoch checkpoint), on a batch of `batch` parts drawn
-/// from `shapes` sphere shapes (`batch / shapes` parts each, so one batch per epoch):
-/// `steps` epochs of one step each after one warm-up epoch. `shapes = batch` is the authors'
-/// case, every sample of another shape. Returns the median milliseconds per step and the
-/// milliseconds to compute one shape's grouping plan.
-pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, steps: usize) -> anyhow::Result<(f64, f64)> {
+/// forward, backward, Adam, and the checkpoint written after each epoch), on batches of
+/// `batch` parts, each drawn from `shapes` sphere shapes (`batch / shapes` parts per shape),
+/// `STEPS_PER_EPOCH` batches per epoch (real categories have dozens: the PSB chairs 52), for
+/// `epochs` epochs after one warm-up epoch. `shapes = batch` is the authors' case, every
+/// sample of another shape. Returns the median milliseconds per step and the milliseconds to
+/// compute one shape's grouping plan.
+pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, epochs: usize) -> anyhow::Result<(f64, f64)> {
     use coseg_store::Location;
+    const STEPS_PER_EPOCH: usize = 4;
     let text = std::fs::read_to_string(preset)?;
     let mut config = coseg_prior::PriorConfig::from_toml_str(&text, &preset.display().to_string())?;
-    config.training.batch = batch;
-    config.training.shapes_per_batch = Some(shapes.clamp(1, batch));
-    coseg_nn::Runtime::cpu_or_all_cores(None);
     let shapes = shapes.clamp(1, batch);
-    let (dataset, plan_seconds) = sphere_dataset("bench-prior-step", shapes, batch / shapes, &config)?;
+    config.training.batch = batch;
+    config.training.shapes_per_batch = Some(shapes);
+    coseg_nn::Runtime::cpu_or_all_cores(None);
+    let (dataset, plan_seconds) =
+        sphere_dataset("bench-prior-step", shapes * STEPS_PER_EPOCH, batch / shapes, &config)?;
     let out = Location::parse("memory://bench-prior-step/prior")?;
-    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(steps + 1) };
+    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(epochs + 1) };
     let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
     let mut times: Vec<f64> = summary.metadata.epoch_seconds[1..].to_vec();
     times.sort_by(f64::total_cmp);
-    Ok((times[times.len() / 2] * 1e3, plan_seconds / shapes as f64 * 1e3))
+    let per_step = times[times.len() / 2] / STEPS_PER_EPOCH as f64;
+    Ok((per_step * 1e3, plan_seconds / (shapes * STEPS_PER_EPOCH) as f64 * 1e3))
 }
 
 /// A dataset of `shapes` spheres (category "sphere") sampled to the preset's point count, each

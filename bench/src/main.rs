@@ -58,11 +58,12 @@ enum Bench {
         /// shape, as in the authors' code) and a preset's `shapes_per_batch`.
         #[arg(long, value_delimiter = ',', default_value = "16,4")]
         shapes: Vec<usize>,
-        #[arg(long, default_value_t = 5)]
-        steps: usize,
+        /// Timed epochs (of 4 steps each, after a warm-up epoch); the median is reported.
+        #[arg(long, default_value_t = 3)]
+        epochs: usize,
     },
     /// (internal) Time prior steps of one preset and print `ms_per_step peak_kib plan_ms`.
-    PriorStepOnce { preset: PathBuf, batch: usize, shapes: usize, steps: usize },
+    PriorStepOnce { preset: PathBuf, batch: usize, shapes: usize, epochs: usize },
     /// Co-segmentation: seconds per optimisation step, whole-run seconds and peak memory (each
     /// configuration in its own process).
     CosegStep {
@@ -175,7 +176,7 @@ fn main() -> anyhow::Result<()> {
             let per = start.elapsed().as_secs_f64() / repeat as f64;
             println!("grouping ({}): {:.1} ms per shape of {} points", config.name, per * 1e3, config.points);
         }
-        Bench::PriorStep { presets, batch, shapes, steps } => {
+        Bench::PriorStep { presets, batch, shapes, epochs } => {
             let exe = std::env::current_exe()?;
             println!(
                 "| preset | batch | shapes in it | fwd+bwd+Adam ms/step | samples/s | grouping ms/shape (once) | peak RSS MiB |\n|---|---|---|---|---|---|---|"
@@ -185,7 +186,7 @@ fn main() -> anyhow::Result<()> {
                     let output = Command::new(&exe)
                         .arg("prior-step-once")
                         .arg(&preset)
-                        .args([batch.to_string(), distinct.to_string(), steps.to_string()])
+                        .args([batch.to_string(), distinct.to_string(), epochs.to_string()])
                         .output()?;
                     if !output.status.success() {
                         bail!("{}: {}", preset.display(), String::from_utf8_lossy(&output.stderr));
@@ -202,8 +203,8 @@ fn main() -> anyhow::Result<()> {
                 }
             }
         }
-        Bench::PriorStepOnce { preset, batch, shapes, steps } => {
-            let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, shapes, steps)?;
+        Bench::PriorStepOnce { preset, batch, shapes, epochs } => {
+            let (ms, plan_ms) = coseg_bench::prior_step(&preset, batch, shapes, epochs)?;
             println!("{ms} {} {plan_ms}", peak_rss_kib()?);
         }
         Bench::CosegStep { runs } => {
