@@ -18,9 +18,11 @@
 //! ```
 
 mod plan;
+mod propagation;
 mod stitching;
 
 pub use plan::{OverlapPlan, Strategy, similarity_order};
+pub use propagation::MapPropagation;
 pub use stitching::{BatchLabels, Overlap, Stitched, best_assignment, stitch, stitch_with_fixed};
 
 #[derive(Debug, thiserror::Error)]

@@ -1,13 +1,14 @@
 //! Stitching batches into one label space. Two batches that share shapes are matched by
-//! maximum label agreement over the shared points (Hungarian). A spanning tree over the most
-//! confident overlaps gives every batch a first map into the category's labels; then every
+//! maximum label agreement over the shared points (Hungarian). Composing the matchings along
+//! each batch's most confident path from batch 0 (`MapPropagation`, a differential dataflow)
+//! gives every batch a first map into the category's labels; then every
 //! batch's map is re-chosen against the votes of all its overlaps until nothing changes, so a
 //! single wrong match on a tree edge is outvoted by the other overlaps.
 use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
 use serde::Serialize;
 
-use crate::{OverlapPlan, StitchError};
+use crate::{MapPropagation, OverlapPlan, StitchError};
 
 /// Overlaps whose agreement after stitching falls below this are flagged.
 pub const LOW_AGREEMENT: f64 = 0.7;
@@ -119,8 +120,9 @@ pub fn stitch_with_fixed(
             }
         }
     }
-    // Spanning tree over the most confident overlaps (Prim from batch 0), maps along it.
-    let mut maps: Vec<Option<Vec<usize>>> = vec![None; n];
+    // First maps: composed along the most confident paths from the roots (the fixed
+    // batches, or batch 0), by the differential dataflow of `MapPropagation`.
+    let mut propagation = MapPropagation::new();
     let is_fixed = |b: usize| fixed.get(b).is_some_and(Option::is_some);
     for (b, map) in fixed.iter().enumerate().take(n) {
         if let Some(map) = map {
@@ -129,48 +131,22 @@ pub fn stitch_with_fixed(
             if sorted != (0..k).collect::<Vec<_>>() {
                 return Err(StitchError::FixedMap { batch: b, map: map.clone(), k });
             }
-            maps[b] = Some(map.clone());
+            propagation.add_root(b, map);
         }
     }
     // Without fixed maps, batch 0's labels are the category's and batch 0 is never re-picked.
-    let any_fixed = maps.iter().any(Option::is_some);
+    let any_fixed = (0..n).any(is_fixed);
     if !any_fixed {
-        maps[0] = Some((0..k).collect());
+        propagation.add_root(0, &(0..k).collect::<Vec<_>>());
     }
-    let agreement_of = |counts: &[i64]| {
-        let m = best_assignment(counts, k);
-        let agree: i64 = (0..k).map(|i| counts[i * k + m[i]]).sum();
-        (m, agree)
-    };
-    while maps.iter().any(Option::is_none) {
-        let mut best: Option<(i64, usize, Vec<usize>)> = None;
-        for (a, b, counts, _, _) in &edges {
-            let (from, to, forward) = match (&maps[*a], &maps[*b]) {
-                (Some(_), None) => (*a, *b, true),
-                (None, Some(_)) => (*b, *a, false),
-                _ => continue,
-            };
-            let (m, agree) = agreement_of(counts);
-            if best.as_ref().is_none_or(|(s, _, _)| agree > *s) {
-                // m: label of a → label of b. map_to(l_to) = map_from(label of `from` matched to l_to).
-                let from_map = maps[from].clone().unwrap_or_default();
-                let mut to_map = vec![0usize; k];
-                for la in 0..k {
-                    if forward {
-                        to_map[m[la]] = from_map[la];
-                    } else {
-                        to_map[la] = from_map[m[la]];
-                    }
-                }
-                best = Some((agree, to, to_map));
-            }
-        }
-        match best {
-            Some((_, to, map)) => maps[to] = Some(map),
-            None => break, // unreachable for a validated plan
-        }
+    for (a, b, counts, _, _) in &edges {
+        let matching = best_assignment(counts, k);
+        let agree: i64 = (0..k).map(|i| counts[i * k + matching[i]]).sum();
+        propagation.add_overlap(*a, *b, &matching, agree);
     }
-    let mut maps: Vec<Vec<usize>> = maps.into_iter().map(|m| m.unwrap_or_else(|| (0..k).collect())).collect();
+    propagation.settle();
+    // A validated plan is connected, so every batch has a map; the identity is a fallback.
+    let mut maps: Vec<Vec<usize>> = (0..n).map(|b| propagation.map(b).unwrap_or_else(|| (0..k).collect())).collect();
 
     // Synchronisation: every batch but the first re-picks its map against the votes of all its overlaps.
     for _ in 0..SYNC_ROUNDS {
