@@ -261,7 +261,7 @@ mod tests {
     #[test]
     fn every_shipped_preset_is_valid_and_the_authors_sizes_are_read_from_it() {
         let presets = presets();
-        assert_eq!(presets.len(), 4, "prior-authors, prior-fast-local, prior-fast, prior-paper");
+        assert_eq!(presets.len(), 5, "prior-authors, prior-fast-local, prior-fast, prior-paper-fast, prior-paper");
         for (file, text) in &presets {
             PriorConfig::from_toml_str(text, file).unwrap();
         }
@@ -270,8 +270,21 @@ mod tests {
         assert_eq!(authors.msg.scales.iter().map(|s| s.radius).collect::<Vec<_>>(), vec![0.05, 0.1, 0.2]);
         assert_eq!(authors.shape_encoder.levels()[2].mlp, vec![256, 256, 1024]);
         assert_eq!(authors.training.noise, Noise::Jitter { max: 0.05 });
-        let paper = PriorConfig::from_toml_str(&presets[3].1, &presets[3].0).unwrap();
+        let paper = PriorConfig::from_toml_str(&presets[4].1, &presets[4].0).unwrap();
+        assert_eq!(paper.name, "prior-paper");
         assert!(paper.shape_encoder.is_mrg());
+        // prior-paper-fast is prior-paper's network and noise with a faster schedule.
+        let paper_fast = PriorConfig::from_toml_str(&presets[3].1, &presets[3].0).unwrap();
+        assert_eq!(paper_fast.name, "prior-paper-fast");
+        for (fast, published) in [
+            (format!("{:?}", paper_fast.msg), format!("{:?}", paper.msg)),
+            (format!("{:?}", paper_fast.shape_encoder), format!("{:?}", paper.shape_encoder)),
+            (format!("{:?}", paper_fast.head), format!("{:?}", paper.head)),
+            (format!("{:?}", paper_fast.training.noise), format!("{:?}", paper.training.noise)),
+        ] {
+            assert_eq!(fast, published);
+        }
+        assert_eq!((paper_fast.training.epochs, paper_fast.training.shapes_per_batch), (6, Some(4)));
         assert!(!paper.head.point_features && !authors.head.point_features, "both keep the published head");
         let local = PriorConfig::from_toml_str(&presets[1].1, &presets[1].0).unwrap();
         assert!(local.head.point_features);
