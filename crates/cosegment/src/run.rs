@@ -71,7 +71,7 @@ pub(crate) fn select_shapes(
     if !same_category(&name, &prior.metadata.category) {
         return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: name }.into());
     }
-    let mut shapes = dataset.read_shapes(&name)?;
+    let shapes = if ids.is_empty() { dataset.read_shapes(&name)? } else { dataset.read_shapes_of(&name, ids)? };
     if !ids.is_empty() {
         let missing: Vec<String> =
             ids.iter().filter(|id| !shapes.iter().any(|s| &s.shape_id == *id)).cloned().collect();
@@ -82,7 +82,6 @@ pub(crate) fn select_shapes(
                 shapes: missing,
             });
         }
-        shapes.retain(|s| ids.contains(&s.shape_id));
     }
     if shapes.len() < 2 {
         return Err(CosegError::TooFewShapes { category: name, shapes: shapes.len() });

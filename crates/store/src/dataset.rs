@@ -85,8 +85,36 @@ fn to_parquet(batch: &arrow::array::RecordBatch, url: &str) -> Result<Bytes, Sto
 }
 
 fn from_parquet(bytes: Bytes, url: &str) -> Result<Vec<arrow::array::RecordBatch>, StoreError> {
+    from_parquet_where(bytes, url, None)
+}
+
+/// Decodes a part; with `ids`, only the rows whose `shape_id` is one of them: the filter
+/// reads that column first and decodes the others for the matching rows only.
+fn from_parquet_where(
+    bytes: Bytes,
+    url: &str,
+    ids: Option<&std::collections::BTreeSet<String>>,
+) -> Result<Vec<arrow::array::RecordBatch>, StoreError> {
+    use arrow::array::{Array, AsArray, BooleanArray};
+    use parquet::arrow::ProjectionMask;
+    use parquet::arrow::arrow_reader::{ArrowPredicateFn, RowFilter};
+
     let parquet_err = |source| StoreError::Parquet { url: url.to_string(), source };
-    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(parquet_err)?.build().map_err(parquet_err)?;
+    let mut builder = ParquetRecordBatchReaderBuilder::try_new(bytes).map_err(parquet_err)?;
+    if let Some(ids) = ids {
+        let ids = ids.clone();
+        let mask = ProjectionMask::columns(builder.parquet_schema(), ["shape_id"]);
+        let predicate = ArrowPredicateFn::new(mask, move |batch| {
+            let column = batch.column(0);
+            let Some(strings) = column.as_string_opt::<i32>() else {
+                // Not a string column: keep every row, and let decoding report the schema error.
+                return Ok(BooleanArray::from(vec![true; column.len()]));
+            };
+            Ok(strings.iter().map(|id| Some(id.is_some_and(|id| ids.contains(id)))).collect())
+        });
+        builder = builder.with_row_filter(RowFilter::new(vec![Box::new(predicate)]));
+    }
+    let reader = builder.build().map_err(parquet_err)?;
     reader.collect::<Result<Vec<_>, _>>().map_err(|source| StoreError::Arrow { url: url.to_string(), source })
 }
 
@@ -312,6 +340,22 @@ impl Dataset {
         self.read_parts(&parts, shapes_from_batch, each)
     }
 
+    /// The shapes of a category whose ids are in `ids`, in the dataset's order. Only their
+    /// rows are decoded, so a batch of a large category does not decode the whole category.
+    pub fn read_shapes_of(&self, category: &str, ids: &[String]) -> Result<Vec<ShapeRecord>, StoreError> {
+        let wanted: std::collections::BTreeSet<String> = ids.iter().cloned().collect();
+        let mut rows = Vec::new();
+        for rel in &self.category(category)?.shape_parts {
+            let url = self.root.child(rel).url().to_string();
+            let bytes =
+                self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
+            for batch in from_parquet_where(bytes, &url, Some(&wanted))? {
+                rows.extend(shapes_from_batch(&batch, &url)?);
+            }
+        }
+        Ok(rows)
+    }
+
     pub fn read_shapes(&self, category: &str) -> Result<Vec<ShapeRecord>, StoreError> {
         let mut all = Vec::new();
         self.for_each_shapes(category, |rows| {
@@ -375,6 +419,13 @@ mod tests {
             s
         });
         assert_eq!(ds.read_segmentations("Chair").unwrap()[5], seg("Chair", "005"));
+        // Some shapes, from several parts, in the dataset's order; unknown ids are absent.
+        let ids: Vec<String> = ["250", "007", "008", "nope", "120"].map(String::from).to_vec();
+        let some = ds.read_shapes_of("chair", &ids).unwrap();
+        assert_eq!(some.iter().map(|s| s.shape_id.as_str()).collect::<Vec<_>>(), ["007", "008", "120", "250"]);
+        assert_eq!(some[1], shapes[8]);
+        assert_eq!(some[3], shapes[250]);
+        assert!(ds.read_shapes_of("chair", &[]).unwrap().is_empty());
         assert!(root.list(STAGING).unwrap().is_empty());
         assert!(!dir.path().join(STAGING).exists(), "empty staging folders are removed");
     }
