@@ -1,11 +1,15 @@
 //! Workers and processes of a job, mapped onto timely's communication: one process with
 //! `threads` workers, or `processes` processes that find each other through a hostfile (one
 //! `host:port` per line, process `i` listens on line `i`).
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use timely::CommunicationConfig;
 use timely::communication::AllocatorBuilder;
+use timely::communication::allocator::ProcessBuilder;
+use timely::communication::allocator::zero_copy::initialize::initialize_networking_from_sockets;
 
 use crate::JobError;
 
@@ -111,21 +115,90 @@ impl Cluster {
     /// Connects the processes (with a timeout) and returns timely's allocators.
     pub(crate) fn connect(&self) -> Result<Communication, JobError> {
         let config = self.config()?;
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let _ = tx.send(config.try_build());
-        });
-        match rx.recv_timeout(self.connect_timeout) {
-            Ok(Ok(communication)) => Ok(communication),
-            Ok(Err(message)) => Err(Self::error(message)),
-            Err(_) => Err(Self::error(format!(
-                "process {} of {}: not every process connected within {} s",
-                self.process,
-                self.processes,
-                self.connect_timeout.as_secs()
-            ))),
+        let CommunicationConfig::Cluster { threads, process, addresses, .. } = config else {
+            return config.try_build().map_err(Self::error);
+        };
+        // The sockets are made here rather than by timely, whose connection loops sleep a
+        // whole second between tries on both sides: a second of every job's start.
+        let timeout = self.timed_out();
+        let sockets = connect_sockets(&addresses, process, self.connect_timeout).map_err(|e| match e {
+            SocketError::TimedOut => timeout,
+            SocketError::Io(e) => Self::error(format!("process {process}: {e}")),
+        })?;
+        let hooks = timely::communication::Hooks::default();
+        let local = ProcessBuilder::new_typed_vector(threads, hooks.refill.clone(), hooks.spill.clone());
+        let (builders, guard) = initialize_networking_from_sockets(local, sockets, process, threads, hooks)
+            .map_err(|e| Self::error(format!("process {process}: failed to initialize networking: {e}")))?;
+        Ok((builders.into_iter().map(AllocatorBuilder::Tcp).collect(), Box::new(guard)))
+    }
+
+    fn timed_out(&self) -> JobError {
+        Self::error(format!(
+            "process {} of {}: not every process connected within {} s",
+            self.process,
+            self.processes,
+            self.connect_timeout.as_secs()
+        ))
+    }
+}
+
+enum SocketError {
+    TimedOut,
+    Io(std::io::Error),
+}
+
+/// One socket per other process, in process order (`None` at `me`), as timely's own
+/// `create_sockets` makes them (the same handshake: a connecting process sends its index as a
+/// big-endian u64), but retrying every 20 ms until `timeout`.
+fn connect_sockets(addresses: &[String], me: usize, timeout: Duration) -> Result<Vec<Option<TcpStream>>, SocketError> {
+    const RETRY: Duration = Duration::from_millis(20);
+    let deadline = Instant::now() + timeout;
+    let io = SocketError::Io;
+    // Listen first, so that the processes after this one can connect while it connects.
+    let listener = TcpListener::bind(&addresses[me]).map_err(io)?;
+    listener.set_nonblocking(true).map_err(io)?;
+    let mut sockets: Vec<Option<TcpStream>> = (0..addresses.len()).map(|_| None).collect();
+    for (index, address) in addresses.iter().enumerate().take(me) {
+        let mut stream = loop {
+            match TcpStream::connect(address) {
+                Ok(stream) => break stream,
+                Err(_) if Instant::now() < deadline => std::thread::sleep(RETRY),
+                Err(_) => return Err(SocketError::TimedOut),
+            }
+        };
+        stream.set_nodelay(true).map_err(io)?;
+        stream.write_all(&(me as u64).to_be_bytes()).map_err(io)?;
+        sockets[index] = Some(stream);
+    }
+    let mut awaited = addresses.len() - me - 1;
+    while awaited > 0 {
+        match listener.accept() {
+            Ok((mut stream, _)) => {
+                stream.set_nonblocking(false).map_err(io)?;
+                stream.set_nodelay(true).map_err(io)?;
+                let mut index = [0u8; 8];
+                stream.read_exact(&mut index).map_err(io)?;
+                let index = u64::from_be_bytes(index) as usize;
+                match sockets.get_mut(index) {
+                    Some(slot @ None) if index > me => *slot = Some(stream),
+                    _ => {
+                        return Err(SocketError::Io(std::io::Error::other(format!(
+                            "a peer announced itself as process {index}"
+                        ))));
+                    }
+                }
+                awaited -= 1;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                if Instant::now() >= deadline {
+                    return Err(SocketError::TimedOut);
+                }
+                std::thread::sleep(RETRY);
+            }
+            Err(e) => return Err(io(e)),
         }
     }
+    Ok(sockets)
 }
 
 #[cfg(test)]

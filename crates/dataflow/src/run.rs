@@ -291,6 +291,14 @@ pub fn run(
     let out_dir = options.out.clone().unwrap_or_else(|| job.out.clone());
     coseg_store::Location::parse(&out_dir)?;
     let presets = Presets::read(job)?;
+    // rayon (grouping plans in the batches) gets this process's share of the host's cores, as
+    // libtorch does: a pool over every core in each process oversubscribes the host, and
+    // rayon's idle threads spin before they sleep, taking time from the other processes (on
+    // 2,000 synthetic chairs, 2 processes: batches 31–33 s without this, 26.5 s with it).
+    let share = options.cluster.torch_threads() * options.cluster.threads.max(1);
+    if rayon::ThreadPoolBuilder::new().num_threads(share).build_global().is_err() {
+        tracing::debug!(share, "rayon's pool was already built; keeping it");
+    }
     let (builders, others) = options.cluster.connect()?;
     let (job, options) = (job.clone(), options.clone());
     let guards = timely::execute::execute_from(builders, others, timely::WorkerConfig::default(), move |worker| {

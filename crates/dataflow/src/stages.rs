@@ -164,13 +164,16 @@ impl Stages {
         let mut skipped = at.exists("_manifest.json")?;
         if !skipped {
             let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
-            ingest(
-                format("input", &self.job.input.format)?,
-                Path::new(&input),
-                &at,
-                &self.input_options(),
-                &mut |_| {},
-            )?;
+            let (input_format, options) = (format("input", &self.job.input.format)?, self.input_options());
+            let at = &at;
+            let run = || ingest(input_format, Path::new(&input), at, &options, &mut |_| {});
+            // The job's other workers wait while one ingests: the sampling gets every core of
+            // the host, not this process's share (`run` sizes the global pool to that share).
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            match rayon::ThreadPoolBuilder::new().num_threads(cores).build() {
+                Ok(pool) => pool.install(run)?,
+                Err(_) => run()?,
+            };
         }
         if let Some(url) = self.add.clone() {
             skipped &= !self.merge_added(&url)?;
