@@ -120,9 +120,8 @@ impl Cluster {
         };
         // The sockets are made here rather than by timely, whose connection loops sleep a
         // whole second between tries on both sides: a second of every job's start.
-        let timeout = self.timed_out();
         let sockets = connect_sockets(&addresses, process, self.connect_timeout).map_err(|e| match e {
-            SocketError::TimedOut => timeout,
+            SocketError::TimedOut => self.timed_out(),
             SocketError::Io(e) => Self::error(format!("process {process}: {e}")),
         })?;
         let hooks = timely::communication::Hooks::default();

@@ -84,13 +84,9 @@ fn to_parquet(batch: &arrow::array::RecordBatch, url: &str) -> Result<Bytes, Sto
     Ok(Bytes::from(writer.into_inner().map_err(parquet_err)?))
 }
 
-fn from_parquet(bytes: Bytes, url: &str) -> Result<Vec<arrow::array::RecordBatch>, StoreError> {
-    from_parquet_where(bytes, url, None)
-}
-
 /// Decodes a part; with `ids`, only the rows whose `shape_id` is one of them: the filter
 /// reads that column first and decodes the others for the matching rows only.
-fn from_parquet_where(
+fn from_parquet(
     bytes: Bytes,
     url: &str,
     ids: Option<&std::collections::BTreeSet<String>>,
@@ -313,9 +309,11 @@ impl Dataset {
         })
     }
 
+    /// Decodes `parts` one at a time into `each`; with `ids`, only the rows of those shapes.
     fn read_parts<T>(
         &self,
         parts: &[String],
+        ids: Option<&std::collections::BTreeSet<String>>,
         decode: fn(&arrow::array::RecordBatch, &str) -> Result<Vec<T>, StoreError>,
         mut each: impl FnMut(Vec<T>) -> Result<(), StoreError>,
     ) -> Result<(), StoreError> {
@@ -323,7 +321,7 @@ impl Dataset {
             let url = self.root.child(rel).url().to_string();
             let bytes =
                 self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
-            for batch in from_parquet(bytes, &url)? {
+            for batch in from_parquet(bytes, &url, ids)? {
                 each(decode(&batch, &url)?)?;
             }
         }
@@ -337,22 +335,19 @@ impl Dataset {
         each: impl FnMut(Vec<ShapeRecord>) -> Result<(), StoreError>,
     ) -> Result<(), StoreError> {
         let parts = self.category(category)?.shape_parts.clone();
-        self.read_parts(&parts, shapes_from_batch, each)
+        self.read_parts(&parts, None, shapes_from_batch, each)
     }
 
     /// The shapes of a category whose ids are in `ids`, in the dataset's order. Only their
     /// rows are decoded, so a batch of a large category does not decode the whole category.
     pub fn read_shapes_of(&self, category: &str, ids: &[String]) -> Result<Vec<ShapeRecord>, StoreError> {
         let wanted: std::collections::BTreeSet<String> = ids.iter().cloned().collect();
+        let parts = self.category(category)?.shape_parts.clone();
         let mut rows = Vec::new();
-        for rel in &self.category(category)?.shape_parts {
-            let url = self.root.child(rel).url().to_string();
-            let bytes =
-                self.root.get(rel)?.ok_or_else(|| StoreError::NotADataset { url: url.clone(), file: rel.clone() })?;
-            for batch in from_parquet_where(bytes, &url, Some(&wanted))? {
-                rows.extend(shapes_from_batch(&batch, &url)?);
-            }
-        }
+        self.read_parts(&parts, Some(&wanted), shapes_from_batch, |some| {
+            rows.extend(some);
+            Ok(())
+        })?;
         Ok(rows)
     }
 
@@ -368,7 +363,7 @@ impl Dataset {
     pub fn read_segmentations(&self, category: &str) -> Result<Vec<SegmentationRecord>, StoreError> {
         let parts = self.category(category)?.segmentation_parts.clone();
         let mut all = Vec::new();
-        self.read_parts(&parts, segmentations_from_batch, |rows| {
+        self.read_parts(&parts, None, segmentations_from_batch, |rows| {
             all.extend(rows);
             Ok(())
         })?;
