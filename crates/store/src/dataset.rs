@@ -342,22 +342,25 @@ impl Dataset {
     /// rows are decoded, so a batch of a large category does not decode the whole category.
     pub fn read_shapes_of(&self, category: &str, ids: &[String]) -> Result<Vec<ShapeRecord>, StoreError> {
         let wanted: std::collections::BTreeSet<String> = ids.iter().cloned().collect();
+        self.collect_shapes(category, Some(&wanted))
+    }
+
+    pub fn read_shapes(&self, category: &str) -> Result<Vec<ShapeRecord>, StoreError> {
+        self.collect_shapes(category, None)
+    }
+
+    fn collect_shapes(
+        &self,
+        category: &str,
+        ids: Option<&std::collections::BTreeSet<String>>,
+    ) -> Result<Vec<ShapeRecord>, StoreError> {
         let parts = self.category(category)?.shape_parts.clone();
         let mut rows = Vec::new();
-        self.read_parts(&parts, Some(&wanted), shapes_from_batch, |some| {
+        self.read_parts(&parts, ids, shapes_from_batch, |some| {
             rows.extend(some);
             Ok(())
         })?;
         Ok(rows)
-    }
-
-    pub fn read_shapes(&self, category: &str) -> Result<Vec<ShapeRecord>, StoreError> {
-        let mut all = Vec::new();
-        self.for_each_shapes(category, |rows| {
-            all.extend(rows);
-            Ok(())
-        })?;
-        Ok(all)
     }
 
     pub fn read_segmentations(&self, category: &str) -> Result<Vec<SegmentationRecord>, StoreError> {
