@@ -56,6 +56,20 @@ fn cosegment_synthetic_chairs_and_score_them() {
         std::fs::read(dir.path().join("again/ply/chair/3.ply")).unwrap()
     );
 
+    // Started from pred's classifier with no training, the same shapes get pred's labels:
+    // the whole classifier (batch-norm statistics included) was carried over.
+    assert!(dir.path().join("pred/classifier.ot").exists());
+    let args = ["cosegment", "--prior", &p("prior"), "--data", &p("data"), "--category", "chair", "--config", FAST];
+    let text = ok(&[&args[..], &["--out", &p("warm"), "--k", "4", "--init", &p("pred"), "--epochs", "0"]].concat());
+    assert!(text.contains("6 shapes of 'chair'"), "{text}");
+    for shape in 0..6 {
+        let ply = |out: &str| std::fs::read(dir.path().join(format!("{out}/ply/chair/{shape}.ply"))).unwrap();
+        assert_eq!(ply("pred"), ply("warm"), "shape {shape}");
+    }
+    let warm: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("warm/cosegment.json")).unwrap()).unwrap();
+    assert!(warm["provenance"]["init"].as_str().unwrap().ends_with("pred"), "{warm}");
+
     let json = ok(&["eval", "--pred", &p("pred"), "--truth", &p("data"), "--json"]);
     let report: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
     let chair = &report["categories"]["chair"];
@@ -95,6 +109,13 @@ fn cosegment_synthetic_chairs_and_score_them() {
     fails(&["--category", "chair", "--shapes", "0"], "at least 2 shapes; category 'chair' gives 1");
     fails(&["--category", "table"], "trained on category 'chair', the shapes are 'table'");
     fails(&["--category", "chair", "--shapes", "0,nope"], "has no shapes [\"nope\"]");
+    // A classifier of another K, or a folder with none (a baseline's), is refused by name.
+    fails(&["--category", "chair", "--k", "3", "--init", &p("pred")], "classifier.ot: cannot start from it");
+    fails(&["--category", "chair", "--k", "3", "--init", &p("pred")], "another K or prior preset");
+    fails(
+        &["--category", "chair", "--init", &p("km")],
+        "km/classifier.ot: cannot start from it: no trained classifier",
+    );
     // Every ablation switch and paper/code variant runs, and changes the labels or the loss.
     let base = std::fs::read_to_string(dir.path().join("pred/cosegment.json")).unwrap();
     let base: serde_json::Value = serde_json::from_str(&base).unwrap();

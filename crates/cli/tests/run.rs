@@ -221,3 +221,51 @@ fn added_shapes_join_as_new_batches_and_old_labels_keep_their_ids() {
     assert!(!refused.status.success() && err.contains("shape '3' of chair is already in the job"), "{err}");
     assert_eq!(final_labels(&out), after, "a refused add loses nothing");
 }
+
+/// The tiny job with `warm` as its `[cosegment]` warm-start line.
+fn warm_job(dir: &Path, name: &str, warm: &str) -> std::path::PathBuf {
+    let text = common::tiny_job_text(&dir.join("job"), 10, "");
+    let text = text.replace("epochs = 2\n[batches]", &format!("epochs = 2\n{warm}\n[batches]"));
+    assert!(text.contains(warm));
+    let file = dir.join(name);
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
+#[test]
+fn warm_started_batches_start_from_batch_zero_and_share_its_label_space() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    // Without fine-tuning, every batch labels its shapes with batch 0's classifier: the
+    // overlaps agree on every point, whatever the classifier learnt.
+    let frozen = warm_job(dir.path(), "frozen.toml", "warm_start = { epochs = 0 }");
+    let text = ok(&["run", frozen.to_str().unwrap()]);
+    assert!(text.contains("| chair | 10 | 3 (0) |"), "{text}");
+    let stitch: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
+    for overlap in stitch["overlaps"].as_array().unwrap() {
+        assert_eq!(overlap["agreement"].as_f64().unwrap(), 1.0, "{overlap}");
+    }
+    assert_eq!(stitch["consistency"].as_f64().unwrap(), 1.0);
+    let provenance = |key: &str| -> serde_json::Value {
+        let at = out.join("batches/chair").join(key).join("cosegment.json");
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(at).unwrap()).unwrap()["provenance"].clone()
+    };
+    let keys: Vec<String> =
+        stitch["batch_keys"].as_array().unwrap().iter().map(|k| k.as_str().unwrap().into()).collect();
+    assert!(provenance(&keys[0])["init"].is_null());
+    for key in &keys[1..] {
+        let init = provenance(key)["init"].as_str().unwrap().to_string();
+        assert!(init.ends_with(&format!("batches/chair/{}", keys[0])), "{init}");
+    }
+
+    // Fine-tuning them instead keeps batch 0 (its key does not depend on the others) and
+    // recomputes only the warm-started batches.
+    let tuned = warm_job(dir.path(), "tuned.toml", "warm_start = { epochs = 1 }");
+    let text = ok(&["run", tuned.to_str().unwrap()]);
+    assert!(text.contains("| chair | 10 | 3 (1) |"), "{text}");
+    let stitch: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
+    assert_eq!(stitch["batch_keys"][0].as_str().unwrap(), keys[0]);
+    assert_ne!(stitch["batch_keys"][1].as_str().unwrap(), keys[1]);
+}

@@ -21,6 +21,18 @@ pub struct CosegConfig {
 pub struct ClassifierConfig {
     /// Hidden widths between the backbone's per-point features and the K-way output.
     pub head: Vec<usize>,
+    /// Scales every MLP width of the backbone (the prior preset's whole-shape encoder). Its
+    /// levels stay the prior's, so it still reuses the shapes' grouping plans.
+    #[serde(default = "full_width")]
+    pub backbone_width: f64,
+    /// Drops the raw-point branches of an MRG backbone (single-scale grouping, as the
+    /// authors' classifier).
+    #[serde(default)]
+    pub backbone_single_scale: bool,
+}
+
+fn full_width() -> f64 {
+    1.0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -113,6 +125,9 @@ impl CosegConfig {
         if config.classifier.head.is_empty() || config.classifier.head.contains(&0) {
             return bad("classifier.head must be a non-empty list of positive widths");
         }
+        if !(config.classifier.backbone_width > 0.0 && config.classifier.backbone_width <= 4.0) {
+            return bad("classifier.backbone_width must be in (0, 4]");
+        }
         let s = &config.schedule;
         if s.minibatch < 2 || s.epochs == 0 || s.learning_rate <= 0.0 {
             return bad("schedule needs minibatch >= 2, epochs >= 1 and learning_rate > 0");
@@ -150,5 +165,8 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.starts_with("x.toml") && err.contains("sigma3"), "{err}");
+        let zero = text.replace("head = [64, 16]", "head = [64, 16]\nbackbone_width = 0.0");
+        let err = CosegConfig::from_toml_str(&zero, "x.toml").unwrap_err().to_string();
+        assert_eq!(err, "x.toml: classifier.backbone_width must be in (0, 4]");
     }
 }

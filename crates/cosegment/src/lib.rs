@@ -25,7 +25,7 @@ mod run;
 pub use config::{Ablation, ClassifierConfig, CosegConfig, Descriptor, LossConfig, Rank, Recompose, Schedule, Sharpen};
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
-pub use run::{CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result};
+pub use run::{CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CosegError {
@@ -43,6 +43,8 @@ pub enum CosegError {
     TooFewShapes { category: String, shapes: usize },
     #[error("{data}: category '{category}' has no shapes {shapes:?}")]
     UnknownShapes { data: String, category: String, shapes: Vec<String> },
+    #[error("{file}: cannot start from it: {message}")]
+    Init { file: String, message: String },
     #[error("cannot write the result: {message}")]
     Output { message: String },
     #[error(transparent)]

@@ -9,7 +9,8 @@ use coseg_prior::{PartPrior, PlanBatch, PriorConfig, ShapeEncoderNet};
 use crate::{CosegConfig, Descriptor, Rank, Recompose};
 
 /// The K-way classifier: the prior preset's whole-shape encoder as backbone (so it reuses the
-/// shapes' grouping plans), then a shared MLP head and a K-way output.
+/// shapes' grouping plans), narrowed as the preset says, then a shared MLP head and a K-way
+/// output.
 #[derive(Debug)]
 pub struct PartClassifier {
     backbone: ShapeEncoderNet,
@@ -19,7 +20,12 @@ pub struct PartClassifier {
 
 impl PartClassifier {
     pub fn new(vs: &nn::Path, prior: &PriorConfig, config: &CosegConfig) -> Self {
-        let backbone = ShapeEncoderNet::new(&(vs / "backbone"), prior);
+        let c = &config.classifier;
+        let encoder = PriorConfig {
+            shape_encoder: prior.shape_encoder.narrowed(c.backbone_width, c.backbone_single_scale),
+            ..prior.clone()
+        };
+        let backbone = ShapeEncoderNet::new(&(vs / "backbone"), &encoder);
         let head = SharedMlp::new(&(vs / "head"), backbone.out, &config.classifier.head);
         let out = nn::conv2d(vs / "out", head.out, config.k as i64, 1, Default::default());
         Self { backbone, head, out }

@@ -21,7 +21,16 @@ pub struct CosegOptions {
     pub k: Option<usize>,
     /// Overrides the preset's epochs.
     pub epochs: Option<usize>,
+    /// Overrides the preset's learning rate.
+    pub learning_rate: Option<f64>,
+    /// A finished co-segmentation (a `write_result` folder) whose trained classifier starts
+    /// this one instead of a random one: the new shapes start in its label space. Its K and
+    /// its prior's preset must be this run's.
+    pub init: Option<Location>,
 }
+
+/// The trained classifier's weights beside a result (libtorch's tensor archive).
+pub const CLASSIFIER_FILE: &str = "classifier.ot";
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum CosegEvent {
@@ -58,6 +67,11 @@ pub struct CosegResult {
     pub seconds: f64,
     /// Set when the loss became NaN: the labels are those of the last good step.
     pub stopped: Option<String>,
+    /// The result whose classifier started this one (`CosegOptions::init`).
+    pub init: Option<String>,
+    /// The trained classifier (empty for the baselines, which have none).
+    #[serde(skip)]
+    pub classifier: Vec<u8>,
 }
 
 /// The shapes of a set: the category's, or the listed ones; errors name what is wrong.
@@ -195,7 +209,10 @@ pub fn cosegment(
     let vs = nn::VarStore::new(device);
     let classifier = PartClassifier::new(&vs.root(), &prior.config, &config);
     seeded_init(&vs, seed);
-    let mut adam = Adam::new(&vs, config.schedule.learning_rate);
+    if let Some(init) = &options.init {
+        load_classifier(&vs, init)?;
+    }
+    let mut adam = Adam::new(&vs, options.learning_rate.unwrap_or(config.schedule.learning_rate));
     let k = config.k;
     let minibatch = config.schedule.minibatch.min(shapes.len());
     let steps_per_epoch = shapes.len().div_ceil(minibatch);
@@ -288,7 +305,50 @@ pub fn cosegment(
     let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, k, seed, started);
     result.epoch_losses = epoch_losses;
     result.stopped = stopped;
+    result.init = options.init.as_ref().map(|l| l.url().to_string());
+    let mut weights = Vec::new();
+    vs.save_to_stream(&mut weights)?;
+    result.classifier = weights;
     Ok(result)
+}
+
+/// Copies the classifier of the finished result at `init` into `vs`. Every variable must be
+/// there with this run's shape: a classifier of another K or another prior preset is refused,
+/// not half-loaded.
+fn load_classifier(vs: &nn::VarStore, init: &Location) -> Result<(), CosegError> {
+    let file = init.child(CLASSIFIER_FILE).url().to_string();
+    let refuse = |message: String| CosegError::Init { file: file.clone(), message };
+    let bytes = init.get(CLASSIFIER_FILE)?.ok_or_else(|| refuse("no trained classifier there".into()))?;
+    let stored: std::collections::HashMap<String, Tensor> =
+        Tensor::load_multi_from_stream_with_device(std::io::Cursor::new(bytes.to_vec()), vs.device())
+            .map_err(|e| refuse(format!("not a classifier archive: {e}")))?
+            .into_iter()
+            .collect();
+    let variables = vs.variables();
+    for (name, var) in &variables {
+        let Some(saved) = stored.get(name) else {
+            return Err(refuse(format!("no weights for '{name}': made with another prior preset")));
+        };
+        if saved.size() != var.size() {
+            return Err(refuse(format!(
+                "'{name}' has shape {:?}, this run needs {:?} (another K or prior preset)",
+                saved.size(),
+                var.size()
+            )));
+        }
+    }
+    if let Some(extra) = stored.keys().find(|name| !variables.contains_key(*name)) {
+        return Err(refuse(format!("weights '{extra}' belong to no layer of this classifier")));
+    }
+    coseg_nn::tch::no_grad(|| {
+        for (name, var) in &variables {
+            if let Some(saved) = stored.get(name) {
+                var.shallow_clone().f_copy_(saved)?;
+            }
+        }
+        Ok::<(), coseg_nn::tch::TchError>(())
+    })?;
+    Ok(())
 }
 
 impl CosegResult {
@@ -316,6 +376,8 @@ impl CosegResult {
             seed,
             seconds: started.elapsed().as_secs_f64(),
             stopped: None,
+            init: None,
+            classifier: Vec::new(),
         }
     }
 }
@@ -340,6 +402,9 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
     }
     let manifest = Manifest { produced_by: provenance.clone(), ..Manifest::default() };
     writer.commit(manifest)?;
+    if !result.classifier.is_empty() {
+        out.put(CLASSIFIER_FILE, result.classifier.clone().into())?;
+    }
     let category_key = result.category.to_lowercase();
     for (shape, labels) in result.shapes.iter().zip(&result.labels) {
         let ply = coseg_ingest::formats::ply::coloured_points_ply(&shape.points, labels);

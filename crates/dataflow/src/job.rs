@@ -94,6 +94,23 @@ pub struct CosegStage {
     pub config: PathBuf,
     pub k: Option<usize>,
     pub epochs: Option<usize>,
+    /// Co-segment each category's batch 0 first and start every other batch from its
+    /// trained classifier, so that all batches start in one label space (the stitch then
+    /// confirms the labels instead of reconciling independent ones).
+    pub warm_start: Option<WarmStart>,
+}
+
+/// How the batches after a category's first one are trained when they start from its
+/// classifier.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WarmStart {
+    /// Epochs of fine-tuning per batch (0: label with the first batch's classifier as is).
+    pub epochs: usize,
+    /// The fine-tuning's learning rate; default a tenth of the preset's. A fresh Adam's
+    /// first steps move every weight by about the learning rate, which at the preset's rate
+    /// undoes what batch 0 learnt before the batch settles again.
+    pub learning_rate: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -2,8 +2,10 @@
 //! runs them (categories' priors and stitches, and batches, round-robin over all workers of
 //! all processes), and every outcome is broadcast back, so each worker sees the whole
 //! job's progress. Timely epochs are the stages: epoch 1 generates data, 2 ingests, 3 trains
-//! the priors and fixes the batch plans, 4 co-segments the batches, 5 stitches and
-//! evaluates; an epoch starts once every outcome of the one before has arrived everywhere.
+//! the priors and fixes the batch plans, 4 co-segments each category's batch 0 when the
+//! others start from its classifier (`warm_start`), 5 co-segments the (other) batches, 6
+//! stitches and evaluates; an epoch starts once every outcome of the one before has arrived
+//! everywhere.
 use std::cell::RefCell;
 use std::rc::Rc;
 use std::sync::Arc;
@@ -130,8 +132,9 @@ fn event_of(outcome: &Outcome) -> Option<JobEvent> {
     })
 }
 
-/// The tasks of stage `stage`, from the outcomes so far (worker 0 only sends them).
-fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
+/// The tasks of stage `stage`, from the outcomes so far (worker 0 only sends them); with
+/// `warm_start`, batch 0 of every category runs in a stage of its own before the others.
+fn tasks(stage: usize, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
     let categories: Vec<String> = outcomes
         .iter()
         .find_map(|o| match &o.result {
@@ -143,7 +146,13 @@ fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
         0 => vec![Task::Synth],
         1 => vec![Task::Ingest],
         2 => categories.into_iter().enumerate().map(|(slot, category)| Task::Prior { category, slot }).collect(),
-        3 => {
+        3 | 4 => {
+            let first = match (stage, warm_start) {
+                (3, false) => return Vec::new(),
+                (3, true) => 0..1,
+                (_, true) => 1..usize::MAX,
+                (_, false) => 0..usize::MAX,
+            };
             let mut slot = 0;
             let mut tasks = Vec::new();
             for category in &categories {
@@ -156,19 +165,19 @@ fn tasks(stage: usize, outcomes: &[Outcome]) -> Vec<Task> {
                         _ => None,
                     })
                     .unwrap_or(0);
-                for index in 0..batches {
+                for index in (0..batches).filter(|i| first.contains(i)) {
                     tasks.push(Task::Batch { category: category.clone(), index, batches, slot });
                     slot += 1;
                 }
             }
             tasks
         }
-        4 => categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect(),
+        5 => categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect(),
         _ => Vec::new(),
     }
 }
 
-const STAGES: usize = 5;
+const STAGES: usize = 6;
 
 fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
     panic
@@ -259,7 +268,7 @@ fn work(
 
     for stage in 0..STAGES {
         if index == 0 {
-            for task in tasks(stage, &outcomes.borrow()) {
+            for task in tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some()) {
                 input.send(task);
             }
         }
@@ -332,14 +341,15 @@ mod tests {
             Task::Ingest,
             Report::Ingest { skipped: false, categories: vec!["chair".into(), "table".into()] },
         )];
-        assert_eq!(tasks(2, &outcomes).len(), 2);
+        assert_eq!(tasks(2, &outcomes, false).len(), 2);
         outcomes
             .push(done(Task::Prior { category: "chair".into(), slot: 0 }, Report::Prior { skipped: true, batches: 3 }));
         outcomes.push(done(
             Task::Prior { category: "table".into(), slot: 1 },
             Report::Prior { skipped: false, batches: 2 },
         ));
-        let batches = tasks(3, &outcomes);
+        assert!(tasks(3, &outcomes, false).is_empty(), "no first-batch stage without warm_start");
+        let batches = tasks(4, &outcomes, false);
         // Slots run across categories, so the batches of small categories spread over workers too.
         let slots: Vec<usize> =
             batches.iter().map(|t| if let Task::Batch { slot, .. } = t { *slot } else { 99 }).collect();
@@ -347,12 +357,20 @@ mod tests {
         assert_eq!(batches.iter().map(Task::route).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert!(matches!(&batches[3], Task::Batch { category, index: 0, batches: 2, .. } if category == "table"));
         // Categories spread over the workers; a category's prior and stitch go to the same one.
-        let priors: Vec<u64> = tasks(2, &outcomes).iter().map(Task::route).collect();
+        let priors: Vec<u64> = tasks(2, &outcomes, false).iter().map(Task::route).collect();
         assert_eq!(priors, vec![0, 1]);
-        let stitches = tasks(4, &outcomes);
+        let stitches = tasks(5, &outcomes, false);
         assert_eq!(stitches.iter().map(Task::route).collect::<Vec<_>>(), priors);
         assert!(matches!(&stitches[1], Task::Stitch { category, .. } if category == "table"));
-        assert!(tasks(5, &outcomes).is_empty());
+        assert!(tasks(6, &outcomes, false).is_empty());
+
+        // With warm_start, every category's batch 0 runs a stage before its other batches.
+        let index_of =
+            |t: &Task| if let Task::Batch { category, index, .. } = t { (category.clone(), *index) } else { panic!() };
+        let first: Vec<(String, usize)> = tasks(3, &outcomes, true).iter().map(index_of).collect();
+        assert_eq!(first, vec![("chair".into(), 0), ("table".into(), 0)]);
+        let rest: Vec<(String, usize)> = tasks(4, &outcomes, true).iter().map(index_of).collect();
+        assert_eq!(rest, vec![("chair".into(), 1), ("chair".into(), 2), ("table".into(), 1)]);
     }
 
     #[test]

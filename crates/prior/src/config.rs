@@ -76,6 +76,32 @@ impl ShapeEncoder {
     pub fn is_mrg(&self) -> bool {
         matches!(self, ShapeEncoder::Mrg { .. })
     }
+
+    /// The same levels (so the same grouping plans) with every MLP width scaled by `width`
+    /// (at least 1 channel each), and with MRG's raw-point branches dropped when
+    /// `single_scale`: a cheaper encoder of the same shapes, e.g. a classifier's backbone.
+    pub fn narrowed(&self, width: f64, single_scale: bool) -> ShapeEncoder {
+        let scale = |w: &usize| ((*w as f64 * width).round() as usize).max(1);
+        let widths = |ws: &[usize]| ws.iter().map(scale).collect::<Vec<_>>();
+        let levels = self
+            .levels()
+            .iter()
+            .map(|l| SaLevel {
+                mlp: widths(&l.mlp),
+                raw_mlp: l.raw_mlp.as_deref().map(widths).filter(|_| !single_scale),
+                ..l.clone()
+            })
+            .collect();
+        let propagation = self.propagation().iter().map(|p| widths(p)).collect();
+        let out = match self {
+            ShapeEncoder::Ssg { out, .. } | ShapeEncoder::Mrg { out, .. } => scale(out),
+        };
+        if single_scale || !self.is_mrg() {
+            ShapeEncoder::Ssg { levels, propagation, out }
+        } else {
+            ShapeEncoder::Mrg { levels, propagation, out }
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -309,5 +335,23 @@ mod tests {
             let err = PriorConfig::from_toml_str(&bad, &file).unwrap_err().to_string();
             assert!(err.starts_with(&file) && err.contains(expected), "{err}");
         }
+    }
+
+    #[test]
+    fn a_narrowed_encoder_keeps_the_levels_and_scales_the_widths() {
+        let presets = presets();
+        let paper = PriorConfig::from_toml_str(&presets[4].1, &presets[4].0).unwrap();
+        assert!(paper.shape_encoder.is_mrg());
+        let half = paper.shape_encoder.narrowed(0.5, true);
+        assert!(!half.is_mrg());
+        for (full, narrow) in paper.shape_encoder.levels().iter().zip(half.levels()) {
+            assert_eq!((narrow.centroids, narrow.radius, narrow.samples), (full.centroids, full.radius, full.samples));
+            assert_eq!(narrow.mlp, full.mlp.iter().map(|w| w / 2).collect::<Vec<_>>());
+            assert_eq!(narrow.raw_mlp, None);
+        }
+        assert_eq!(half.propagation()[2], vec![64, 64, 64]);
+        assert!(matches!(half, ShapeEncoder::Ssg { out: 64, .. }));
+        // Full width, MRG kept: the same encoder.
+        assert_eq!(paper.shape_encoder.narrowed(1.0, false), paper.shape_encoder);
     }
 }

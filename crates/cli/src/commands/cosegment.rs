@@ -39,6 +39,14 @@ pub struct CosegmentArgs {
     /// Train this many epochs instead of the preset's.
     #[arg(long)]
     epochs: Option<usize>,
+    /// Train with this learning rate instead of the preset's (lower it with `--init`, or
+    /// the first steps undo what the classifier had learnt).
+    #[arg(long)]
+    learning_rate: Option<f64>,
+    /// Start from the classifier of a finished co-segmentation (its `--out`) instead of a
+    /// random one, so that these shapes start in its label space (same K and prior preset).
+    #[arg(long)]
+    init: Option<String>,
     /// Run a baseline instead of co-segmentation.
     #[arg(long, value_enum)]
     baseline: Option<BaselineArg>,
@@ -54,8 +62,14 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
     let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
     let out = Location::parse(&args.out)?;
-    let options =
-        CosegOptions { category: args.category.clone(), shapes: args.shapes.clone(), k: args.k, epochs: args.epochs };
+    let options = CosegOptions {
+        category: args.category.clone(),
+        shapes: args.shapes.clone(),
+        k: args.k,
+        epochs: args.epochs,
+        learning_rate: args.learning_rate,
+        init: args.init.as_deref().map(Location::parse).transpose()?,
+    };
     let result = match args.baseline {
         Some(kind) => {
             let kind = match kind {
@@ -95,6 +109,7 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
         "prior": args.prior,
         "data": args.data,
         "category": result.category,
+        "init": result.init,
     });
     coseg_cosegment::write_result(&result, &out, &provenance)?;
     let labels: Vec<String> =
