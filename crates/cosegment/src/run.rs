@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use coseg_geometry::{SeededRng, derive_seed};
 use coseg_nn::tch::{Kind, Tensor, nn};
-use coseg_nn::{Adam, seeded_init};
+use coseg_nn::{Adam, WeightMismatch, seeded_init};
 use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_category};
 use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
 use serde::Serialize;
@@ -324,31 +324,13 @@ fn load_classifier(vs: &nn::VarStore, init: &Location) -> Result<(), CosegError>
             .map_err(|e| refuse(format!("not a classifier archive: {e}")))?
             .into_iter()
             .collect();
-    let variables = vs.variables();
-    for (name, var) in &variables {
-        let Some(saved) = stored.get(name) else {
-            return Err(refuse(format!("no weights for '{name}': made with another prior preset")));
-        };
-        if saved.size() != var.size() {
-            return Err(refuse(format!(
-                "'{name}' has shape {:?}, this run needs {:?} (another K or prior preset)",
-                saved.size(),
-                var.size()
-            )));
+    coseg_nn::load_exact(vs, &stored).map_err(|mismatch| match mismatch {
+        WeightMismatch::Torch(e) => CosegError::Torch(e),
+        WeightMismatch::Missing { .. } | WeightMismatch::Extra { .. } => {
+            refuse(format!("{mismatch}: made with another prior preset"))
         }
-    }
-    if let Some(extra) = stored.keys().find(|name| !variables.contains_key(*name)) {
-        return Err(refuse(format!("weights '{extra}' belong to no layer of this classifier")));
-    }
-    coseg_nn::tch::no_grad(|| {
-        for (name, var) in &variables {
-            if let Some(saved) = stored.get(name) {
-                var.shallow_clone().f_copy_(saved)?;
-            }
-        }
-        Ok::<(), coseg_nn::tch::TchError>(())
-    })?;
-    Ok(())
+        WeightMismatch::Shape { .. } => refuse(format!("{mismatch} (another K or prior preset)")),
+    })
 }
 
 impl CosegResult {

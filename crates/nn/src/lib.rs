@@ -12,8 +12,10 @@ pub mod pointnet;
 
 mod init;
 mod optim;
+mod weights;
 pub use init::seeded_init;
 pub use optim::Adam;
+pub use weights::{WeightMismatch, load_exact};
 
 use tch::{Device, Kind, Tensor};
 

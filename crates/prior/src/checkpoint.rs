@@ -4,6 +4,7 @@
 //! atomic put: a reader sees the previous epoch's checkpoint or the new one, never a mix.
 use std::collections::HashMap;
 
+use coseg_nn::WeightMismatch;
 use coseg_nn::tch::{Device, Kind, Tensor, nn};
 use coseg_store::Location;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -123,41 +124,24 @@ impl Checkpoint {
     /// must be present with its shape, and no stored weight may be left over: weights of
     /// another preset are refused, not half-loaded.
     pub fn load_weights(&self, vs: &nn::VarStore, file: &str) -> Result<(), PriorError> {
-        let variables = vs.variables();
-        for (name, var) in &variables {
-            let stored = self
-                .tensors
-                .get(&format!("{WEIGHTS}{name}"))
-                .ok_or_else(|| corrupt(file, format!("no weights for '{name}': made by another preset or damaged")))?;
-            if stored.size() != var.size() {
-                return Err(corrupt(
-                    file,
-                    format!(
-                        "'{name}' has shape {:?}, preset '{}' needs {:?}",
-                        stored.size(),
-                        self.config.name,
-                        var.size()
-                    ),
-                ));
+        let weights: HashMap<String, Tensor> = self
+            .tensors
+            .iter()
+            .filter_map(|(name, t)| name.strip_prefix(WEIGHTS).map(|n| (n.to_string(), t.shallow_clone())))
+            .collect();
+        let preset = &self.config.name;
+        coseg_nn::load_exact(vs, &weights).map_err(|mismatch| match mismatch {
+            WeightMismatch::Missing { name } => {
+                corrupt(file, format!("no weights for '{name}': made by another preset or damaged"))
             }
-        }
-        if let Some(extra) =
-            self.tensors.keys().filter_map(|k| k.strip_prefix(WEIGHTS)).find(|k| !variables.contains_key(*k))
-        {
-            return Err(corrupt(
-                file,
-                format!("weights '{extra}' belong to no layer of preset '{}'", self.config.name),
-            ));
-        }
-        coseg_nn::tch::no_grad(|| {
-            for (name, var) in &variables {
-                if let Some(stored) = self.tensors.get(&format!("{WEIGHTS}{name}")) {
-                    var.shallow_clone().f_copy_(stored)?;
-                }
+            WeightMismatch::Shape { name, stored, needed } => {
+                corrupt(file, format!("'{name}' has shape {stored:?}, preset '{preset}' needs {needed:?}"))
             }
-            Ok::<(), coseg_nn::tch::TchError>(())
-        })?;
-        Ok(())
+            WeightMismatch::Extra { name } => {
+                corrupt(file, format!("weights '{name}' belong to no layer of preset '{preset}'"))
+            }
+            WeightMismatch::Torch(e) => PriorError::Torch(e),
+        })
     }
 
     /// The network's current weights as checkpoint tensors.
