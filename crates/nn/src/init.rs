@@ -38,6 +38,19 @@ pub fn seeded_init(vs: &nn::VarStore, seed: u64) {
     });
 }
 
+/// Inverted dropout (zero with probability `p`, scale the rest by `1 / (1 − p)`) whose mask
+/// comes from `seed`, not from libtorch's process-wide generator: networks trained side by
+/// side on the threads of one process (a job's workers) stay reproducible.
+pub fn seeded_dropout(x: &Tensor, p: f64, seed: u64) -> Tensor {
+    if p <= 0.0 {
+        return x.shallow_clone();
+    }
+    let mut rng = SeededRng::new(seed);
+    let scale = (1.0 / (1.0 - p)) as f32;
+    let mask: Vec<f32> = (0..x.numel()).map(|_| if rng.chance(p) { 0.0 } else { scale }).collect();
+    x * Tensor::from_slice(&mask).view(x.size().as_slice()).to_device(x.device()).to_kind(x.kind())
+}
+
 fn fill_uniform(target: &Tensor, bound: f64, seed: u64) {
     let mut rng = SeededRng::new(seed);
     let values: Vec<f32> = (0..target.numel()).map(|_| rng.range_f64(-bound, bound) as f32).collect();
@@ -67,5 +80,20 @@ mod tests {
         assert_ne!(a.0, build(1, 8).0);
         assert!(a.0.iter().all(|w| w.abs() <= 0.5), "fan_in 4 → bound 0.5");
         assert_eq!(a.2, 8.0, "batch norm scales stay 1");
+    }
+
+    #[test]
+    fn seeded_dropout_depends_on_its_seed_alone() {
+        let x = Tensor::ones([4, 1000], (Kind::Float, Device::Cpu));
+        let draw = |torch_seed: i64, seed: u64| {
+            tch::manual_seed(torch_seed);
+            Vec::<f32>::try_from(seeded_dropout(&x, 0.25, seed).flatten(0, -1)).unwrap()
+        };
+        let a = draw(1, 7);
+        assert_eq!(a, draw(2, 7));
+        assert_ne!(a, draw(1, 8));
+        let dropped = a.iter().filter(|&&v| v == 0.0).count() as f64 / a.len() as f64;
+        assert!((dropped - 0.25).abs() < 0.03, "{dropped}");
+        assert!(a.iter().all(|&v| v == 0.0 || (v - 4.0 / 3.0).abs() < 1e-6));
     }
 }

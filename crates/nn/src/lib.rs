@@ -13,7 +13,7 @@ pub mod pointnet;
 mod init;
 mod optim;
 mod weights;
-pub use init::seeded_init;
+pub use init::{seeded_dropout, seeded_init};
 pub use optim::Adam;
 pub use weights::{WeightMismatch, load_exact};
 

@@ -2,7 +2,9 @@
 //! shape and the noisy indicator. Its per-point features, averaged over the foreground, are
 //! the part's descriptor, which is concatenated with every point's whole-shape feature (SSG
 //! or MRG) and classified as foreground or background.
+use coseg_geometry::derive_seed;
 use coseg_nn::pointnet::{FeaturePropagation, GroupAll, Interpolation, SetAbstraction, SharedMlp};
+use coseg_nn::seeded_dropout;
 use coseg_nn::tch::{self, Device, Kind, Tensor, nn};
 
 use crate::{GroupingPlan, PriorConfig, ShapeEncoder};
@@ -134,6 +136,8 @@ pub struct PartPrior {
     shape: ShapeEncoderNet,
     head: SharedMlp,
     dropout: f64,
+    /// The dropout masks' seed and how many masks were drawn from it (`seed_dropout`).
+    dropout_draws: std::cell::Cell<(u64, u64)>,
     classifier: nn::Conv2D,
     point_features: bool,
 }
@@ -260,6 +264,7 @@ impl PartPrior {
             shape,
             head,
             dropout: config.head.dropout,
+            dropout_draws: std::cell::Cell::new((0, 0)),
             classifier,
             point_features: config.head.point_features,
         }
@@ -316,13 +321,27 @@ impl PartPrior {
         } else {
             Tensor::cat(&[shape.shallow_clone(), tiled], 1)
         };
-        let hidden = self.head.forward_t(&x.unsqueeze(-1), train).dropout(self.dropout, train);
+        let mut hidden = self.head.forward_t(&x.unsqueeze(-1), train);
+        if train {
+            let (seed, drawn) = self.dropout_draws.get();
+            self.dropout_draws.set((seed, drawn + 1));
+            hidden = seeded_dropout(&hidden, self.dropout, derive_seed(seed, &format!("dropout-{drawn}")));
+        }
         let log_probs = hidden.apply(&self.classifier).squeeze_dim(-1).log_softmax(1, Kind::Float);
         PriorOutput { log_probs, msg_features }
     }
 }
 
-/// Seeds libtorch's generator; training and co-segmentation call this with the preset seed.
+impl PartPrior {
+    /// Restarts the dropout masks of training forwards from `seed`. They come from this
+    /// network's own seeded draws, not libtorch's process-wide generator, so priors trained at
+    /// once on a job's workers are each reproducible.
+    pub fn seed_dropout(&self, seed: u64) {
+        self.dropout_draws.set((seed, 0));
+    }
+}
+
+/// Seeds libtorch's process-wide generator (tests that draw random tensors).
 pub fn seed_torch(seed: u64) {
     tch::manual_seed(seed as i64);
 }
@@ -410,6 +429,28 @@ mod tests {
 
     /// A tiny preset so that a real training run fits in a unit test.
     const TINY: &str = include_str!("../tests/fixtures/prior-tiny.toml");
+
+    #[test]
+    fn training_forwards_draw_their_dropout_from_the_network_seed_not_from_torch() {
+        assert!(TINY.contains("dropout = 0.0"));
+        let config = PriorConfig::from_toml_str(&TINY.replace("dropout = 0.0", "dropout = 0.5"), "tiny.toml").unwrap();
+        let vs = nn::VarStore::new(Device::Cpu);
+        let prior = PartPrior::new(&vs.root(), &config);
+        let (points, part) = sphere(config.points, 3);
+        let plan = GroupingPlan::compute(&points, &config).unwrap();
+        let batch = PlanBatch::new(&[&points[..]], &[&plan], Device::Cpu);
+        let indicator = Tensor::from_slice(&part.iter().map(|&b| f32::from(u8::from(b))).collect::<Vec<_>>())
+            .view([1, config.points as i64]);
+        // Another worker's training reseeding libtorch between the two forwards changes nothing.
+        let run = |torch_seed: i64, seed: u64| {
+            prior.seed_dropout(seed);
+            seed_torch(torch_seed as u64);
+            Vec::<f32>::try_from(prior.forward_t(&batch, &indicator, true).log_probs.flatten(0, -1)).unwrap()
+        };
+        let a = run(1, 9);
+        assert_eq!(a, run(2, 9));
+        assert_ne!(a, run(1, 10), "another seed, other masks");
+    }
 
     #[test]
     fn training_denoises_a_part() {

@@ -12,7 +12,7 @@ use coseg_store::{Dataset, Location};
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
 use crate::noise::corrupt;
-use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, grouping_plans, seed_torch};
+use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, grouping_plans};
 
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -223,9 +223,8 @@ pub fn train(
 
     for epoch in resumed_from..epochs {
         let started = Instant::now();
-        // Dropout draws from libtorch's process-wide generator: deterministic as long as one
-        // training runs per process (the CLI's case).
-        seed_torch(derive_seed(t.seed, &format!("dropout-{epoch}")));
+        // Reseeded per epoch, so a resumed run draws the masks an uninterrupted one does.
+        network.seed_dropout(derive_seed(t.seed, &format!("dropout-{epoch}")));
         let mut rng = SeededRng::new(derive_seed(t.seed, &format!("epoch-{epoch}")));
         let order = epoch_order(&set, t.batch, t.shapes_per_batch, &mut rng);
         let mut total = 0.0;
