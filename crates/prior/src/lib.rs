@@ -31,7 +31,7 @@ pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata
 pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation, grouping_plans};
-pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet, seed_torch};
+pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
 pub use samples::{PartSample, TrainingSet};
 pub use train::{TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 

@@ -5,7 +5,7 @@
 use coseg_geometry::derive_seed;
 use coseg_nn::pointnet::{FeaturePropagation, GroupAll, Interpolation, SetAbstraction, SharedMlp};
 use coseg_nn::seeded_dropout;
-use coseg_nn::tch::{self, Device, Kind, Tensor, nn};
+use coseg_nn::tch::{Device, Kind, Tensor, nn};
 
 use crate::{GroupingPlan, PriorConfig, ShapeEncoder};
 
@@ -341,16 +341,12 @@ impl PartPrior {
     }
 }
 
-/// Seeds libtorch's process-wide generator (tests that draw random tensors).
-pub fn seed_torch(seed: u64) {
-    tch::manual_seed(seed as i64);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::noise::{corrupt, iou};
     use coseg_geometry::SeededRng;
+    use coseg_nn::tch;
 
     fn preset(name: &str) -> PriorConfig {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{name}.toml"));
@@ -444,7 +440,7 @@ mod tests {
         // Another worker's training reseeding libtorch between the two forwards changes nothing.
         let run = |torch_seed: i64, seed: u64| {
             prior.seed_dropout(seed);
-            seed_torch(torch_seed as u64);
+            tch::manual_seed(torch_seed);
             Vec::<f32>::try_from(prior.forward_t(&batch, &indicator, true).log_probs.flatten(0, -1)).unwrap()
         };
         let a = run(1, 9);
@@ -454,7 +450,7 @@ mod tests {
 
     #[test]
     fn training_denoises_a_part() {
-        seed_torch(0);
+        tch::manual_seed(0);
         let config = PriorConfig::from_toml_str(TINY, "tiny.toml").unwrap();
         let vs = nn::VarStore::new(Device::Cpu);
         let prior = PartPrior::new(&vs.root(), &config);
