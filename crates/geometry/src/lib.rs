@@ -22,6 +22,7 @@
 //! # Ok::<(), coseg_geometry::GeometryError>(())
 //! ```
 
+mod adjacency;
 mod descriptor;
 mod error;
 mod fps;
@@ -31,6 +32,7 @@ mod normalize;
 mod rng;
 mod sample;
 
+pub use adjacency::{FaceAdjacency, FaceNeighbor, MeshEdges};
 pub use descriptor::global_descriptor;
 pub use error::GeometryError;
 pub use fps::farthest_point_sampling;

@@ -10,8 +10,8 @@ use crate::IngestError;
 use crate::formats::complementme::{self, ComplementMe};
 use crate::formats::{self, extension, labels_txt, points, seg};
 
-/// The collection layouts `coseg ingest --format` accepts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The collection layouts `coseg ingest --format` and a job's `[input] format` accept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
     /// `shapes/<id>.off` + `gt/<id>.seg` (one label per face).
     Coseg,
@@ -22,15 +22,19 @@ pub enum Format {
     /// ShapeNet part v0 or v0_normal, found through `synsetoffset2category.txt`.
     ShapenetPart,
     /// ComplementMe component arrays per synset.
+    #[value(name = "complementme")]
     ComplementMe,
     /// A folder per shape holding one mesh per component.
     Components,
     /// A folder of unlabeled meshes (category = folder name).
     Meshes,
+    /// MeshCNN's copies of the COSEG sets: `<set>/{train,test}/<stem>.obj` +
+    /// `<set>/seg/<stem>.eseg` (one label per edge; category = set folder).
+    Meshcnn,
 }
 
 impl Format {
-    pub const ALL: [Format; 7] = [
+    pub const ALL: [Format; 8] = [
         Format::Coseg,
         Format::LabeledPsb,
         Format::Psb,
@@ -38,6 +42,7 @@ impl Format {
         Format::ComplementMe,
         Format::Components,
         Format::Meshes,
+        Format::Meshcnn,
     ];
 
     pub fn name(self) -> &'static str {
@@ -49,6 +54,7 @@ impl Format {
             Format::ComplementMe => "complementme",
             Format::Components => "components",
             Format::Meshes => "meshes",
+            Format::Meshcnn => "meshcnn",
         }
     }
 
@@ -105,8 +111,18 @@ pub struct LoadedShape {
 
 #[derive(Debug, Clone)]
 enum LabelFile {
-    Seg { file: PathBuf, id: String, kind: SegmentationKind },
-    LabelsTxt { file: PathBuf },
+    Seg {
+        file: PathBuf,
+        id: String,
+        kind: SegmentationKind,
+    },
+    LabelsTxt {
+        file: PathBuf,
+    },
+    /// MeshCNN's labels per edge, turned into labels per face.
+    Eseg {
+        file: PathBuf,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -185,23 +201,32 @@ pub fn discover(format: Format, input: &Path) -> Result<Vec<SourceShape>, Ingest
         Format::ComplementMe => discover_complementme(input)?,
         Format::Components => discover_components(input)?,
         Format::Meshes => discover_meshes(input)?,
+        Format::Meshcnn => discover_meshcnn(input)?,
     };
     shapes.sort_by(id_order);
     Ok(shapes)
 }
 
-fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
-    let sets: Vec<PathBuf> = if input.join("shapes").is_dir() {
+/// The collection's set folders: `input` itself when it is one, else the folders in it that
+/// are; none is an error saying what was expected.
+fn set_folders(input: &Path, is_set: impl Fn(&Path) -> bool, expected: &str) -> Result<Vec<PathBuf>, IngestError> {
+    let sets: Vec<PathBuf> = if is_set(input) {
         vec![input.to_path_buf()]
     } else {
-        list_dir(input)?.into_iter().filter(|d| d.join("shapes").is_dir()).collect()
+        list_dir(input)?.into_iter().filter(|d| is_set(d)).collect()
     };
     if sets.is_empty() {
-        return Err(IngestError::layout(
-            input,
-            "no COSEG set here (expected shapes/ and gt/, or folders holding them)",
-        ));
+        return Err(IngestError::layout(input, expected));
     }
+    Ok(sets)
+}
+
+fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let sets = set_folders(
+        input,
+        |d| d.join("shapes").is_dir(),
+        "no COSEG set here (expected shapes/ and gt/, or folders holding them)",
+    )?;
     let mut out = Vec::new();
     for set in sets {
         let category = folder_name(&set);
@@ -216,6 +241,36 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     }
     Ok(out)
 }
+
+/// A MeshCNN set folder, or a folder of them; the splits `train` and `test` where present.
+fn discover_meshcnn(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
+    let sets = set_folders(
+        input,
+        |d| d.join("seg").is_dir() && MESHCNN_SPLITS.iter().any(|s| d.join(s).is_dir()),
+        "no MeshCNN set here (expected seg/ and train/ or test/, or folders holding them)",
+    )?;
+    let mut out = Vec::new();
+    for set in sets {
+        let category = folder_name(&set);
+        for split in MESHCNN_SPLITS {
+            let dir = set.join(split);
+            if !dir.is_dir() {
+                continue;
+            }
+            for file in list_dir(&dir)?.into_iter().filter(|f| extension(f) == "obj") {
+                let eseg = formats::eseg::eseg_path(&file).unwrap_or_else(|| set.join("seg"));
+                let label = LabelFile::Eseg { file: eseg.clone() };
+                let mut shape = SourceShape::labelled_mesh(&category, file, eseg, label, "edge label file is missing");
+                shape.split = Some(split.to_string());
+                out.push(shape);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The split folders of a MeshCNN set.
+const MESHCNN_SPLITS: [&str; 2] = ["train", "test"];
 
 fn discover_labeled_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let has_off = |d: &Path| list_dir(d).map(|e| e.iter().any(|f| extension(f) == "off")).unwrap_or(false);
@@ -353,18 +408,11 @@ pub fn read_shapenet_splits(dir: &Path) -> Result<std::collections::HashMap<(Str
 }
 
 fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
-    let is_set = |d: &Path| d.join(complementme::POINT_CLOUDS).is_file();
-    let dirs: Vec<PathBuf> = if is_set(input) {
-        vec![input.to_path_buf()]
-    } else {
-        list_dir(input)?.into_iter().filter(|d| is_set(d)).collect()
-    };
-    if dirs.is_empty() {
-        return Err(IngestError::layout(
-            input,
-            format!("no ComplementMe components here (no {})", complementme::POINT_CLOUDS),
-        ));
-    }
+    let dirs = set_folders(
+        input,
+        |d| d.join(complementme::POINT_CLOUDS).is_file(),
+        &format!("no ComplementMe components here (no {})", complementme::POINT_CLOUDS),
+    )?;
     let mut out = Vec::new();
     for dir in dirs {
         let data = Arc::new(ComplementMe::open(&dir)?);
@@ -483,6 +531,19 @@ impl SourceShape {
                             labels: seg::read_seg(file, count, what)?,
                             names: None,
                         }),
+                        LabelFile::Eseg { file: eseg } => {
+                            let Shape::Mesh(mesh) = &shape else {
+                                return Err(IngestError::parse(file, None, "MeshCNN edge labels need a mesh"));
+                            };
+                            let edges = formats::eseg::meshcnn_edges(file, mesh)?;
+                            let edge_labels = formats::eseg::read_eseg(eseg, &edges)?;
+                            Ok(ElementSegmentation {
+                                id: "gt".into(),
+                                kind: SegmentationKind::GroundTruth,
+                                labels: formats::eseg::face_labels_from_edges(&edges, &edge_labels, count),
+                                names: None,
+                            })
+                        }
                         LabelFile::LabelsTxt { file } => {
                             let (labels, names) = labels_txt::read_labels_txt(file, count)?;
                             Ok(ElementSegmentation {

@@ -40,6 +40,7 @@ use rayon::prelude::*;
 
 pub use collections::{ElementSegmentation, Format, LoadedShape, SourceShape, discover, psb_category};
 pub use error::IngestError;
+pub use formats::eseg::face_labels_from_edges;
 
 /// What to do with an input that cannot be read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -204,6 +205,21 @@ pub fn read_source_geometry(uri: &str) -> Result<coseg_geometry::Shape, IngestEr
         "txt" => formats::points::read_normal_txt(path).map(|(cloud, _)| coseg_geometry::Shape::Cloud(cloud)),
         _ => formats::read_shape(path),
     }
+}
+
+/// The MeshCNN labels per edge of a mesh read from `uri` (`<set>/<split>/<stem>.obj`, its
+/// labels in `<set>/seg/<stem>.eseg`), with the mesh's edges in MeshCNN's order.
+pub fn read_source_edge_labels(
+    uri: &str,
+    mesh: &coseg_geometry::TriangleMesh,
+) -> Result<(coseg_geometry::MeshEdges, Vec<i32>), IngestError> {
+    let path = Path::new(uri);
+    let eseg = formats::eseg::eseg_path(path)
+        .filter(|f| f.is_file())
+        .ok_or_else(|| IngestError::layout(path, "no MeshCNN edge labels (<set>/seg/<stem>.eseg) beside this mesh"))?;
+    let edges = formats::eseg::meshcnn_edges(path, mesh)?;
+    let labels = formats::eseg::read_eseg(&eseg, &edges)?;
+    Ok((edges, labels))
 }
 
 /// Loads one shape, samples it and maps its per-element labels to the sampled points.

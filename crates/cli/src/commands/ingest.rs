@@ -5,31 +5,6 @@ use coseg_ingest::{Format, IngestOptions, IngestProgress, OnError};
 use coseg_store::Location;
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum FormatArg {
-    Coseg,
-    LabeledPsb,
-    Psb,
-    ShapenetPart,
-    Complementme,
-    Components,
-    Meshes,
-}
-
-impl From<FormatArg> for Format {
-    fn from(f: FormatArg) -> Self {
-        match f {
-            FormatArg::Coseg => Format::Coseg,
-            FormatArg::LabeledPsb => Format::LabeledPsb,
-            FormatArg::Psb => Format::Psb,
-            FormatArg::ShapenetPart => Format::ShapenetPart,
-            FormatArg::Complementme => Format::ComplementMe,
-            FormatArg::Components => Format::Components,
-            FormatArg::Meshes => Format::Meshes,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum OnErrorArg {
     /// Stop at the first bad input, writing nothing.
     Fail,
@@ -41,7 +16,7 @@ enum OnErrorArg {
 pub struct IngestArgs {
     /// Layout of the input collection.
     #[arg(long, value_enum)]
-    format: FormatArg,
+    format: Format,
     /// The collection: a folder, `file://…`, or an object-store URL (`s3://bucket/prefix`).
     input: String,
     /// Where to write the dataset: a folder, `file://…`, `s3://bucket/prefix` or `memory://…`.
@@ -109,15 +84,14 @@ pub fn run(args: IngestArgs, progress: &crate::progress::Progress) -> anyhow::Re
         split: args.split,
     };
     let bar = progress.bar(0, "ingest");
-    let summary =
-        coseg_ingest::ingest(args.format.into(), Path::new(&input), &out, &options, &mut |event| match event {
-            IngestProgress::Found(n) => bar.set_length(n as u64),
-            IngestProgress::Shape { shape_id, .. } => {
-                bar.set_message(shape_id);
-                bar.inc(1);
-            }
-        })
-        .with_context(|| format!("ingest of {} failed; {} was left as it was", args.input, args.out))?;
+    let summary = coseg_ingest::ingest(args.format, Path::new(&input), &out, &options, &mut |event| match event {
+        IngestProgress::Found(n) => bar.set_length(n as u64),
+        IngestProgress::Shape { shape_id, .. } => {
+            bar.set_message(shape_id);
+            bar.inc(1);
+        }
+    })
+    .with_context(|| format!("ingest of {} failed; {} was left as it was", args.input, args.out))?;
     bar.finish_and_clear();
     println!(
         "ingest: {} shapes × {} points, {} segmentations → {}",

@@ -1,5 +1,6 @@
 //! File formats: each module reads (and where coseg writes it, writes) one format.
 pub mod complementme;
+pub mod eseg;
 pub mod labels_txt;
 pub mod obj;
 pub mod off;
