@@ -71,7 +71,7 @@ fn psb_prior_cosegments_coseg_chairs_and_the_rand_index_checks_out() {
         let shape = stored.iter().find(|r| r.shape_id == s.shape_id).unwrap();
         let mesh = coseg_ingest::read_source_geometry(&shape.source_uri).unwrap();
         let labels = &result.labels[result.shape_ids.iter().position(|id| *id == s.shape_id).unwrap()];
-        let on_mesh = coseg_eval::element_labels(shape, &mesh, labels).unwrap();
+        let on_mesh = coseg_eval::element_labels(shape, &mesh, labels, coseg_eval::FaceTransfer::default()).unwrap();
         let t = gt.iter().find(|g| g.shape_id == s.shape_id && g.kind == SegmentationKind::GroundTruth).unwrap();
         let truth_faces = t.element_labels.as_ref().unwrap();
         assert_eq!((s.points, on_mesh.len()), (truth_faces.len(), truth_faces.len()));

@@ -10,7 +10,7 @@ use coseg_eval::{Elements, EvalOptions, PublishedTable, published_key, published
 use coseg_store::{Dataset, Location};
 use serde::Serialize;
 
-use crate::{EvaluateOn, Job, JobError, JobEvent, RunOptions, run, stages::Stages};
+use crate::{Job, JobError, JobEvent, RunOptions, run, stages::Stages};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkCategory {
@@ -34,6 +34,8 @@ pub struct BenchmarkCategory {
     /// Wall time of the job that produced it (all its categories), seconds.
     pub job_seconds: f64,
     /// Published value per method, from the tables the benchmark names.
+    /// The job's warnings for the category (a collapse into one part, single-part shapes).
+    pub warnings: Vec<String>,
     pub published: BTreeMap<String, f64>,
 }
 
@@ -72,11 +74,9 @@ pub fn run_benchmark(
     let truth = Dataset::open(&root.child("dataset"))?;
     let eval = EvalOptions {
         segmentation: None,
-        elements: match job.evaluate.on {
-            EvaluateOn::Points => Elements::Points,
-            EvaluateOn::Faces => Elements::Faces,
-        },
+        elements: job.evaluate.on,
         area_weighted: job.evaluate.area_weighted,
+        transfer: job.evaluate.transfer,
     };
     let mut categories = BTreeMap::new();
     for c in &summary.categories {
@@ -107,6 +107,7 @@ pub fn run_benchmark(
                 consistency: c.consistency,
                 low_overlaps: c.low_overlaps,
                 job_seconds,
+                warnings: c.warnings.clone(),
                 published,
             },
         );
@@ -126,11 +127,7 @@ impl BenchmarkReport {
     /// coseg's row added where the metric matches.
     pub fn markdown(&self) -> String {
         let mut md = String::new();
-        let on = match (self.elements, self.area_weighted) {
-            (Elements::Points, _) => "sampled points",
-            (Elements::Faces, false) => "mesh faces",
-            (Elements::Faces, true) => "mesh faces, area-weighted",
-        };
+        let on = self.elements.describe(self.area_weighted);
         let _ = writeln!(md, "# Benchmark {}\n", self.name);
         let _ = writeln!(md, "Scored on {on}; the job took {:.1} s.\n", self.job_seconds);
         let _ = writeln!(
@@ -158,6 +155,9 @@ impl BenchmarkReport {
             );
             if !c.missing.is_empty() {
                 let _ = writeln!(md, "\n{name}: no prediction for {}\n", c.missing.join(", "));
+            }
+            for warning in &c.warnings {
+                let _ = writeln!(md, "\n**WARNING {name}: {warning}**\n");
             }
         }
         for table in &self.tables {

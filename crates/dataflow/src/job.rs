@@ -28,22 +28,17 @@ pub struct Job {
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvaluateStage {
-    /// `points` or `faces` (the source meshes' faces, the COSEG and PSB protocol).
+    /// `points`, `faces` (the source meshes' faces, the COSEG and PSB protocol) or `edges` (MeshCNN).
     #[serde(default)]
-    pub on: EvaluateOn,
+    pub on: coseg_eval::Elements,
+    /// How faces without a sampled point get their label (`surface` or `nearest`).
+    #[serde(default)]
+    pub transfer: coseg_eval::FaceTransfer,
     #[serde(default)]
     pub area_weighted: bool,
     /// Ids of tables in coseg-eval's `data/published.toml` (`adacoseg-coseg`, `psb-humans`).
     #[serde(default)]
     pub published: Vec<String>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum EvaluateOn {
-    #[default]
-    Points,
-    Faces,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -30,7 +30,7 @@ mod stages;
 
 pub use benchmark::{BenchmarkCategory, BenchmarkReport, run_benchmark};
 pub use cluster::Cluster;
-pub use job::{BatchStage, CosegStage, EvaluateOn, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
+pub use job::{BatchStage, CosegStage, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
 pub use run::{JobEvent, JobSummary, RunOptions, run};
 pub use stages::CategorySummary;
 

@@ -386,6 +386,8 @@ mod tests {
             ri_error: None,
             accuracy: None,
             miou: None,
+            parts_per_shape: 2.0,
+            warnings: Vec::new(),
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

@@ -38,6 +38,13 @@ pub struct CategorySummary {
     /// Mean IoU of the true parts under that map.
     #[serde(default)]
     pub miou: Option<f64>,
+    /// Mean number of parts per shape in the stitched labels.
+    #[serde(default)]
+    pub parts_per_shape: f64,
+    /// A collapse into one part, or many single-part shapes (`coseg_eval::part_counts`),
+    /// with the shapes concerned: printed by `run`, shown by `report`.
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
@@ -511,6 +518,9 @@ impl Stages {
         let mut used: Vec<i32> = stitched.labels.iter().flatten().copied().collect();
         used.sort_unstable();
         used.dedup();
+        let parts = coseg_eval::part_counts(
+            plan.shape_ids.iter().map(String::as_str).zip(stitched.labels.iter().map(Vec::as_slice)),
+        );
         Ok(CategorySummary {
             category: category.to_string(),
             shapes: plan.shape_ids.len(),
@@ -522,6 +532,8 @@ impl Stages {
             ri_error: score.map(|s| s.0),
             accuracy: score.and_then(|s| s.1),
             miou: score.and_then(|s| s.2),
+            parts_per_shape: parts.parts_per_shape,
+            warnings: parts.warnings,
         })
     }
 }

@@ -4,14 +4,14 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use coseg_store::{Dataset, SegmentationKind, SegmentationRecord, ShapeRecord};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::mapping::{LabelMapping, PartIou, PooledCounts};
-use crate::transfer::{element_labels, element_weights};
+use crate::transfer::{FaceTransfer, edge_labels, element_labels, element_weights};
 use crate::{Contingency, EvalError};
 
-/// What the labels are compared on.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+/// What the labels are compared on (`coseg eval --on`, a benchmark job's `[evaluate] on`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Elements {
     /// The sampled points both datasets label.
@@ -20,6 +20,21 @@ pub enum Elements {
     /// The source's elements after carrying the point labels back (mesh faces, or every
     /// point of an original cloud): the COSEG and PSB protocol.
     Faces,
+    /// The source mesh's edges, against MeshCNN's labels per edge (`.eseg`): each edge takes
+    /// its faces' label, as MeshCNN scores its sets.
+    Edges,
+}
+
+impl Elements {
+    /// What a score was computed on, in words.
+    pub fn describe(self, area_weighted: bool) -> &'static str {
+        match (self, area_weighted) {
+            (Elements::Points, _) => "sampled points",
+            (Elements::Faces, false) => "mesh faces",
+            (Elements::Faces, true) => "mesh faces, area-weighted",
+            (Elements::Edges, _) => "mesh edges (MeshCNN)",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -29,6 +44,8 @@ pub struct EvalOptions {
     pub elements: Elements,
     /// Weight faces by their area (only with `Elements::Faces`).
     pub area_weighted: bool,
+    /// How faces without a sampled point get a label (faces and edges).
+    pub transfer: FaceTransfer,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -182,14 +199,27 @@ fn scored_shape(
                 weights: None,
             })
         }
-        Elements::Faces => {
+        Elements::Faces | Elements::Edges => {
             let shape = shape.ok_or_else(|| EvalError::NoShape { category: category.to_string(), shape: id.into() })?;
             let geometry = coseg_ingest::read_source_geometry(&shape.source_uri).map_err(|e| EvalError::Geometry {
                 shape: id.to_string(),
                 uri: shape.source_uri.clone(),
                 message: e.to_string(),
             })?;
-            let faces = element_labels(shape, &geometry, &pred.point_labels)?;
+            let faces = element_labels(shape, &geometry, &pred.point_labels, options.transfer)?;
+            if options.elements == Elements::Edges {
+                let geometry_error = |message: String| EvalError::Geometry {
+                    shape: id.to_string(),
+                    uri: shape.source_uri.clone(),
+                    message,
+                };
+                let coseg_geometry::Shape::Mesh(mesh) = &geometry else {
+                    return Err(geometry_error("edges are scored on meshes, this is a point cloud".into()));
+                };
+                let (edges, truth) = coseg_ingest::read_source_edge_labels(&shape.source_uri, mesh)
+                    .map_err(|e| geometry_error(e.to_string()))?;
+                return Ok(Scored { pred: edge_labels(mesh, &edges, &faces), truths: vec![truth], weights: None });
+            }
             let mut out = Vec::with_capacity(truths.len());
             for t in truths {
                 let labels = t
@@ -257,7 +287,9 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
         let names = if protocol == "ground-truth" { consistent_by_name(&mut truths) } else { BTreeMap::new() };
         let shapes: HashMap<String, ShapeRecord> = match options.elements {
             Elements::Points => HashMap::new(),
-            Elements::Faces => pred.read_shapes(&category)?.into_iter().map(|s| (s.shape_id.clone(), s)).collect(),
+            Elements::Faces | Elements::Edges => {
+                pred.read_shapes(&category)?.into_iter().map(|s| (s.shape_id.clone(), s)).collect()
+            }
         };
         let mut per_shape = Vec::new();
         let mut missing = Vec::new();

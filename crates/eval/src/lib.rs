@@ -12,6 +12,7 @@
 //! # Ok::<(), coseg_eval::EvalError>(())
 //! ```
 
+mod collapse;
 mod contingency;
 mod datasets;
 mod humans;
@@ -19,12 +20,13 @@ mod mapping;
 mod published;
 mod transfer;
 
+pub use collapse::{COLLAPSE_SHARE, PartCounts, SINGLE_PART_SHARE, part_counts};
 pub use contingency::{Contingency, rand_index};
 pub use datasets::{CategoryScore, Elements, EvalOptions, EvalReport, MajorityScore, ShapeScore, evaluate};
 pub use humans::{HumanAgreement, HumanCategory, MeshAgreement, human_agreement};
 pub use mapping::{LabelMapping, MappedScore, PartIou, PooledCounts, label_map_accuracy};
 pub use published::{PublishedRow, PublishedTable, published_key, published_tables};
-pub use transfer::{element_centroids, element_labels, element_weights};
+pub use transfer::{FaceTransfer, edge_labels, element_centroids, element_labels, element_weights};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {

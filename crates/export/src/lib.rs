@@ -103,11 +103,13 @@ pub struct ExportOptions {
     /// The predicted segmentation to export, when shapes have several.
     pub segmentation: Option<String>,
     pub ply: bool,
+    /// How faces without a sampled point get their label.
+    pub transfer: coseg_eval::FaceTransfer,
 }
 
 impl Default for ExportOptions {
     fn default() -> Self {
-        Self { layout: None, names: LabelNames::default(), segmentation: None, ply: true }
+        Self { layout: None, names: LabelNames::default(), segmentation: None, ply: true, transfer: Default::default() }
     }
 }
 
@@ -168,7 +170,7 @@ fn export_category(
     for shape in data.read_shapes(category)? {
         let Some(labels) = predictions.get(&shape.shape_id) else { continue };
         let geometry = coseg_ingest::read_source_geometry(&shape.source_uri)?;
-        let elements = coseg_eval::element_labels(&shape, &geometry, labels)?;
+        let elements = coseg_eval::element_labels(&shape, &geometry, labels, options.transfer)?;
         let layout = options.layout.unwrap_or(match geometry {
             Shape::Mesh(_) => Layout::Coseg,
             Shape::Cloud(_) => Layout::ShapenetPart,

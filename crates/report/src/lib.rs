@@ -90,7 +90,7 @@ fn escape(text: &str) -> String {
 fn drawable(shape: &ShapeRecord, labels: &[i32]) -> (Drawable, bool) {
     let normalization = Normalization { center: shape.center, scale: shape.scale };
     if let Ok(geometry) = coseg_ingest::read_source_geometry(&shape.source_uri)
-        && let Ok(faces) = coseg_eval::element_labels(shape, &geometry, labels)
+        && let Ok(faces) = coseg_eval::element_labels(shape, &geometry, labels, coseg_eval::FaceTransfer::default())
     {
         match geometry {
             Shape::Mesh(mesh) => {
@@ -176,7 +176,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
          body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0}\
          td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}th{background:#f0f0f0}\
          .gallery{display:flex;flex-wrap:wrap;gap:12px}.shape{border:1px solid #ddd;padding:6px}\
-         .shape img{display:inline-block;margin:1px}.low{background:#fdd}.charts{display:flex;flex-wrap:wrap;gap:16px}\
+         .shape img{display:inline-block;margin:1px}.low{background:#fdd}.warning{background:#c00;color:#fff;font-weight:bold;padding:8px 12px;font-size:1.2em}.charts{display:flex;flex-wrap:wrap;gap:16px}\
          </style></head><body>",
     );
     let _ = write!(html, "<h1>coseg report</h1><p>Job output: <code>{}</code></p>", escape(run));
@@ -187,6 +187,9 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         let key = name.to_lowercase();
         report.categories += 1;
         let _ = write!(html, "<section id=\"{0}\"><h2>{0}</h2>", escape(&name));
+        for warning in c.get("warnings").and_then(|w| w.as_array()).into_iter().flatten().filter_map(|w| w.as_str()) {
+            let _ = write!(html, "<p class=\"warning\">Warning: {}</p>", escape(warning));
+        }
         let _ = write!(
             html,
             "<table><tr><th>shapes</th><th>batches (reused)</th><th>labels used</th><th>consistency</th>\

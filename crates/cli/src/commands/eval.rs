@@ -1,14 +1,5 @@
-use coseg_eval::{Elements, EvalOptions};
+use coseg_eval::{Elements, EvalOptions, FaceTransfer};
 use coseg_store::{Dataset, Location};
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum On {
-    /// The sampled points both datasets label.
-    Points,
-    /// The source meshes' faces (or an original cloud's points), after carrying the point
-    /// labels back: the COSEG and PSB protocol.
-    Faces,
-}
 
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
@@ -28,7 +19,10 @@ pub struct EvalArgs {
     segmentation: Option<String>,
     /// What to compare the labels on.
     #[arg(long, value_enum, default_value = "points")]
-    on: On,
+    on: Elements,
+    /// How faces without a sampled point get their label (with `--on faces` or `edges`).
+    #[arg(long, value_enum, default_value_t)]
+    transfer: FaceTransfer,
     /// Weight faces by their area (with `--on faces`).
     #[arg(long, requires = "on")]
     area_weighted: bool,
@@ -53,18 +47,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let (Some(pred), Some(truth)) = (&args.pred, &args.truth) else {
         anyhow::bail!("--pred and --truth are needed (or --humans)");
     };
-    if args.area_weighted && matches!(args.on, On::Points) {
+    if args.area_weighted && args.on != Elements::Faces {
         anyhow::bail!("--area-weighted weighs faces: use it with --on faces");
     }
     let pred = Dataset::open(&Location::parse(pred)?)?;
     let truth = Dataset::open(&Location::parse(truth)?)?;
     let options = EvalOptions {
         segmentation: args.segmentation.clone(),
-        elements: match args.on {
-            On::Points => Elements::Points,
-            On::Faces => Elements::Faces,
-        },
+        elements: args.on,
         area_weighted: args.area_weighted,
+        transfer: args.transfer,
     };
     let report = coseg_eval::evaluate(&pred, &truth, &options)?;
     if args.json {

@@ -37,6 +37,9 @@ pub struct ExportArgs {
     /// The predicted segmentation to export, when shapes have several.
     #[arg(long)]
     segmentation: Option<String>,
+    /// How the faces no sampled point landed on get their label.
+    #[arg(long, value_enum, default_value_t)]
+    transfer: coseg_eval::FaceTransfer,
 }
 
 /// The datasets of a result: the folder itself, or each `final/<category>` of a job's output.
@@ -82,6 +85,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         names,
         segmentation: args.segmentation.clone(),
         ply: !args.no_ply,
+        transfer: args.transfer,
     };
     println!("| category | shapes | label | name | elements | shapes with it |\n|---|---|---|---|---|---|");
     for at in datasets(&args.result)? {

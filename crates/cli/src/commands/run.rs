@@ -78,6 +78,11 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             c.category, c.shapes, c.batches, c.batches_reused, c.labels_used, c.consistency, c.low_overlaps
         );
     }
+    for c in &summary.categories {
+        for warning in &c.warnings {
+            eprintln!("WARNING {}: {warning}", c.category);
+        }
+    }
     Ok(())
 }
 
