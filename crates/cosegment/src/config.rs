@@ -70,7 +70,30 @@ pub struct LossConfig {
     /// Weight of the mean over points of `1 − max_k r_k` (points no refined part claims).
     pub completeness: f64,
     pub sharpen: Option<Sharpen>,
+    /// Which label pairs the contrastive term `min_{i≠j} r(M_i ⊕ M_j)` takes its minimum over.
+    #[serde(default)]
+    pub pairs: LabelPairs,
 }
+
+/// The pairs of labels the contrastive term compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LabelPairs {
+    /// Pairs of labels that some shape of the minibatch uses (on at least
+    /// [`USED_LABEL_SHARE`] of its points). An unused label's descriptors are zero rows, so a
+    /// pair with it has the other label's own low rank: with every pair, one unused label
+    /// pins the minimum there and the term rewards nothing, which filled K instead of
+    /// bounding it (Labeled PSB, K = 5 on shapes of 2 parts: all 5 labels used) or left the
+    /// demo's chairs (K = 4, mostly 3 parts) in one part.
+    #[default]
+    Used,
+    /// Every pair, as the authors' code (whose K is the set's exact part count).
+    All,
+}
+
+/// A label is in use in a minibatch when it wins this share of some shape's points (half of
+/// the smallest part the priors train on).
+pub const USED_LABEL_SHARE: f64 = 0.025;
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]

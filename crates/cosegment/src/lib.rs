@@ -22,7 +22,10 @@ mod kmeans;
 mod model;
 mod run;
 
-pub use config::{Ablation, ClassifierConfig, CosegConfig, Descriptor, LossConfig, Rank, Recompose, Schedule, Sharpen};
+pub use config::{
+    Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LossConfig, Rank, Recompose, Schedule, Sharpen,
+    USED_LABEL_SHARE,
+};
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
 pub use run::{CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result};

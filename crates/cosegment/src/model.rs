@@ -6,6 +6,7 @@ use coseg_nn::pointnet::SharedMlp;
 use coseg_nn::tch::{Kind, Tensor, nn};
 use coseg_prior::{PartPrior, PlanBatch, PriorConfig, ShapeEncoderNet};
 
+use crate::config::{LabelPairs, USED_LABEL_SHARE};
 use crate::{CosegConfig, Descriptor, Rank, Recompose};
 
 /// The K-way classifier: the prior preset's whole-shape encoder as backbone (so it reuses the
@@ -135,13 +136,20 @@ pub fn forward(
     let labels: Vec<Tensor> = (0..k).map(|i| descriptors.select(1, i)).collect(); // each [B, C]
     let ranks: Vec<Tensor> = labels.iter().map(|m| rank_of(m, config.loss.rank)).collect();
     let max_rank = Tensor::stack(&ranks, 0).max();
+    let used = match config.loss.pairs {
+        LabelPairs::All => vec![true; labels.len()],
+        LabelPairs::Used => used_labels(&parts),
+    };
     let mut pair_ranks = Vec::new();
     for i in 0..labels.len() {
         for j in i + 1..labels.len() {
-            pair_ranks.push(rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank));
+            if used[i] && used[j] {
+                pair_ranks.push(rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank));
+            }
         }
     }
-    let min_pair_rank = Tensor::stack(&pair_ranks, 0).min();
+    // Fewer than two labels in use: nothing is contrasted, and nothing is rewarded.
+    let min_pair_rank = if pair_ranks.is_empty() { max_rank.zeros_like() } else { Tensor::stack(&pair_ranks, 0).min() };
     let group = if config.ablation.contrastive { 1.0 + &max_rank - &min_pair_rank } else { 1.0 + &max_rank };
     let confidence = (-p.amax(&[1i64][..], false).mean(Kind::Float)).exp() * config.loss.confidence;
     let unclaimed: Tensor = 1.0 - refined.amax(&[1i64][..], false);
@@ -157,6 +165,19 @@ pub fn forward(
         completeness: value(&completeness),
     };
     Forward { loss, terms, parts }
+}
+
+/// For each label, whether it wins at least [`USED_LABEL_SHARE`] of some shape's points in
+/// `parts` (`[B, K, N]`).
+fn used_labels(parts: &Tensor) -> Vec<bool> {
+    let k = parts.size()[1];
+    let winners = parts.detach().argmax(1, false); // [B, N]
+    (0..k)
+        .map(|label| {
+            let share = winners.eq(label).to_kind(Kind::Float).mean_dim(&[1i64][..], false, Kind::Float);
+            share.max().double_value(&[]) >= USED_LABEL_SHARE
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -182,5 +203,23 @@ mod tests {
         assert!((s.iter().sum::<f32>() - 1.0).abs() < 1e-5);
         // 0.5⁸ : 0.3⁸ : (0.2 is under the threshold) → about 0.983 : 0.017 : 0.0003.
         assert!(s[0] > 0.98 && s[1] < 0.02 && s[2] < 1e-3, "{s:?}");
+    }
+
+    #[test]
+    fn a_label_is_used_when_it_wins_its_share_of_some_shape() {
+        // Two shapes of 100 points, K = 3: label 0 wins the first shape but for `wins` points
+        // that label 2 takes; label 1 wins the whole second shape.
+        let parts = |wins: usize| {
+            let mut p = vec![0.1f32; 2 * 3 * 100];
+            for n in 0..100 {
+                p[if n < 100 - wins { n } else { 200 + n }] = 0.8;
+                p[300 + 100 + n] = 0.8;
+            }
+            Tensor::from_slice(&p).view([2, 3, 100])
+        };
+        assert_eq!(used_labels(&parts(0)), vec![true, true, false]);
+        // 2% of one shape's points is under USED_LABEL_SHARE (2.5%); 3% is over it.
+        assert_eq!(used_labels(&parts(2)), vec![true, true, false]);
+        assert_eq!(used_labels(&parts(3)), vec![true, true, true]);
     }
 }
