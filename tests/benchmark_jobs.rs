@@ -24,7 +24,15 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
     let names: Vec<String> = benchmarks.iter().map(|p| p.file_stem().unwrap().to_string_lossy().into_owned()).collect();
     assert_eq!(
         names,
-        ["coseg-chairs", "coseg-tele-aliens", "lpsb-airplane", "lpsb-chair", "lpsb-table", "shapenet-cap"]
+        [
+            "coseg-chairs",
+            "coseg-tele-aliens",
+            "lpsb-airplane",
+            "lpsb-chair",
+            "lpsb-table",
+            "meshcnn-chairs",
+            "shapenet-cap"
+        ]
     );
     for file in job_files("pipelines").into_iter().chain(benchmarks.iter().cloned()) {
         let job = Job::from_file(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));

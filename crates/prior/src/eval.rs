@@ -42,13 +42,17 @@ pub struct EvalReport {
     pub shapes: usize,
 }
 
-/// True when two category names denote the same category ("Chair", "chairs").
+/// True when two category names denote the same category ("Chair", "chairs"), also where one
+/// is the other with a collection's prefix (MeshCNN's set `coseg_chairs` is of "Chair").
 pub fn same_category(a: &str, b: &str) -> bool {
     let norm = |s: &str| {
         let s = s.trim().to_lowercase();
         s.strip_suffix('s').map(str::to_string).unwrap_or(s)
     };
-    norm(a) == norm(b)
+    let (a, b) = (norm(a), norm(b));
+    let prefixed =
+        |long: &str, short: &str| !short.is_empty() && long.strip_suffix(short).is_some_and(|p| p.ends_with('_'));
+    a == b || prefixed(&a, &b) || prefixed(&b, &a)
 }
 
 /// Evaluates on the shapes of `category` in `dataset` that the prior did not train on (or,
@@ -101,4 +105,19 @@ pub fn evaluate(
         parts,
         shapes: set.shapes.len(),
     })
+}
+
+#[cfg(test)]
+mod category_tests {
+    use super::same_category;
+
+    #[test]
+    fn plurals_case_and_collection_prefixes_match() {
+        assert!(same_category("Chair", "chairs"));
+        assert!(same_category("coseg_chairs", "Chair"));
+        assert!(same_category("Chair", "coseg_chairs"));
+        assert!(!same_category("coseg_vases", "Chair"));
+        assert!(!same_category("armchair", "chair"));
+        assert!(!same_category("Table", "chairs"));
+    }
 }
