@@ -325,8 +325,8 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
         let count = per_shape.len().max(1) as f64;
         let ri_error = per_shape.iter().map(|s| s.ri_error).sum::<f64>() / count;
         let consistent = protocol == "ground-truth" && !per_shape.is_empty();
-        let hungarian = consistent.then(|| pooled.score(LabelMapping::Hungarian, &names));
-        let majority = consistent.then(|| pooled.score(LabelMapping::MajorityVote, &names));
+        let hungarian = consistent.then(|| pooled.score(LabelMapping::Hungarian, &names)).transpose()?;
+        let majority = consistent.then(|| pooled.score(LabelMapping::MajorityVote, &names)).transpose()?;
         categories.insert(
             truth_name,
             CategoryScore {

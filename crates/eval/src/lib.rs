@@ -54,4 +54,7 @@ pub enum EvalError {
     NoCommonCategory { pred: String, truth: String },
     #[error(transparent)]
     Store(#[from] coseg_store::StoreError),
+    /// A bug in coseg (e.g. a label matching of the wrong size), not in the input.
+    #[error(transparent)]
+    Internal(coseg_stitch::StitchError),
 }

@@ -10,6 +10,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use serde::Serialize;
 
+use crate::EvalError;
+
 /// How predicted labels are mapped onto true ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LabelMapping {
@@ -58,10 +60,10 @@ impl PooledCounts {
         self.counts.values().sum()
     }
 
-    fn map(&self, mapping: LabelMapping) -> BTreeMap<i32, i32> {
+    fn map(&self, mapping: LabelMapping) -> Result<BTreeMap<i32, i32>, EvalError> {
         let preds: BTreeSet<i32> = self.counts.keys().map(|k| k.0).collect();
         let truths: BTreeSet<i32> = self.counts.keys().map(|k| k.1).collect();
-        match mapping {
+        Ok(match mapping {
             LabelMapping::MajorityVote => preds
                 .iter()
                 .filter_map(|&p| {
@@ -81,16 +83,16 @@ impl PooledCounts {
                     let (Ok(row), Ok(col)) = (preds.binary_search(&p), truths.binary_search(&t)) else { continue };
                     weights[row * n + col] = i64::try_from(c).unwrap_or(i64::MAX);
                 }
-                let assignment = coseg_stitch::best_assignment(&weights, n);
+                let assignment = coseg_stitch::best_assignment(&weights, n).map_err(EvalError::Internal)?;
                 preds.iter().enumerate().filter_map(|(row, &p)| truths.get(assignment[row]).map(|&t| (p, t))).collect()
             }
-        }
+        })
     }
 
     /// The category's score under `mapping`; `names` names true labels where known. With no
     /// points, accuracy and mIoU are 1.
-    pub fn score(&self, mapping: LabelMapping, names: &BTreeMap<i32, String>) -> MappedScore {
-        let map = self.map(mapping);
+    pub fn score(&self, mapping: LabelMapping, names: &BTreeMap<i32, String>) -> Result<MappedScore, EvalError> {
+        let map = self.map(mapping)?;
         let total = self.total();
         let truths: BTreeSet<i32> = self.counts.keys().map(|k| k.1).collect();
         let mut right = 0u64;
@@ -118,19 +120,19 @@ impl PooledCounts {
         let accuracy = if total == 0 { 1.0 } else { right as f64 / total as f64 };
         let miou =
             if per_part.is_empty() { 1.0 } else { per_part.iter().map(|p| p.iou).sum::<f64>() / per_part.len() as f64 };
-        MappedScore { accuracy, miou, per_part, map }
+        Ok(MappedScore { accuracy, miou, per_part, map })
     }
 }
 
 /// The accuracy of `pairs` (predicted, truth labels per shape) under the best one-to-one
 /// label map for all of them; predicted labels left without a true label count as wrong.
 /// 1 for no points.
-pub fn label_map_accuracy<'a>(pairs: impl IntoIterator<Item = (&'a [i32], &'a [i32])>) -> f64 {
+pub fn label_map_accuracy<'a>(pairs: impl IntoIterator<Item = (&'a [i32], &'a [i32])>) -> Result<f64, EvalError> {
     let mut pooled = PooledCounts::default();
     for (pred, truth) in pairs {
         pooled.add(pred, truth);
     }
-    pooled.score(LabelMapping::Hungarian, &BTreeMap::new()).accuracy
+    Ok(pooled.score(LabelMapping::Hungarian, &BTreeMap::new())?.accuracy)
 }
 
 #[cfg(test)]
@@ -169,15 +171,15 @@ mod tests {
         let truth: Vec<i32> = vec![0, 0, 1, 1, 2, 2];
         // Consistent under renaming: right everywhere.
         let renamed: Vec<i32> = truth.iter().map(|l| [5, 3, 9][*l as usize]).collect();
-        assert_eq!(label_map_accuracy([(&renamed[..], &truth[..]), (&renamed[..], &truth[..])]), 1.0);
+        assert_eq!(label_map_accuracy([(&renamed[..], &truth[..]), (&renamed[..], &truth[..])]).unwrap(), 1.0);
         // The second shape permuted differently: no single map fits both.
         let permuted: Vec<i32> = truth.iter().map(|l| [1, 2, 0][*l as usize]).collect();
-        let acc = label_map_accuracy([(&truth[..], &truth[..]), (&permuted[..], &truth[..])]);
+        let acc = label_map_accuracy([(&truth[..], &truth[..]), (&permuted[..], &truth[..])]).unwrap();
         assert!((acc - 0.5).abs() < 1e-12, "{acc}");
         // More predicted labels than true ones: the extra label's points are wrong.
         let split: Vec<i32> = vec![0, 3, 1, 1, 2, 2];
-        assert!((label_map_accuracy([(&split[..], &truth[..])]) - 5.0 / 6.0).abs() < 1e-12);
-        assert_eq!(label_map_accuracy(std::iter::empty()), 1.0);
+        assert!((label_map_accuracy([(&split[..], &truth[..])]).unwrap() - 5.0 / 6.0).abs() < 1e-12);
+        assert_eq!(label_map_accuracy(std::iter::empty()).unwrap(), 1.0);
     }
 
     #[test]
@@ -190,19 +192,19 @@ mod tests {
         pooled.add(&pred, &truth);
         let names: BTreeMap<i32, String> = [(0, "seat".to_string())].into();
         // Hungarian: 7 → 0 (or 8), 9 → 1; part 0 IoU 2/4, part 1 IoU 1.
-        let h = pooled.score(LabelMapping::Hungarian, &names);
+        let h = pooled.score(LabelMapping::Hungarian, &names).unwrap();
         assert!((h.accuracy - 4.0 / 6.0).abs() < 1e-12);
         assert!((h.per_part[0].iou - 0.5).abs() < 1e-12 && h.per_part[0].name.as_deref() == Some("seat"));
         assert!((h.miou - 0.75).abs() < 1e-12);
         // Majority vote: 7 and 8 both → 0; everything right.
-        let v = pooled.score(LabelMapping::MajorityVote, &names);
+        let v = pooled.score(LabelMapping::MajorityVote, &names).unwrap();
         assert_eq!((v.accuracy, v.miou), (1.0, 1.0));
         assert_eq!(v.map, [(7, 0), (8, 0), (9, 1)].into());
         // A predicted label over two parts: the vote takes the larger overlap; IoU of part 1
         // is then 0 (nothing maps to it).
         let mut merged = PooledCounts::default();
         merged.add(&[3, 3, 3, 3, 3, 3], &truth);
-        let v = merged.score(LabelMapping::MajorityVote, &names);
+        let v = merged.score(LabelMapping::MajorityVote, &names).unwrap();
         assert!((v.per_part[0].iou - 4.0 / 6.0).abs() < 1e-12 && v.per_part[1].iou == 0.0);
     }
 
@@ -220,8 +222,8 @@ mod tests {
             let mut pooled = PooledCounts::default();
             pooled.add(&pred, &truth);
             let none = BTreeMap::new();
-            let h = pooled.score(LabelMapping::Hungarian, &none).accuracy;
-            let v = pooled.score(LabelMapping::MajorityVote, &none).accuracy;
+            let h = pooled.score(LabelMapping::Hungarian, &none).unwrap().accuracy;
+            let v = pooled.score(LabelMapping::MajorityVote, &none).unwrap().accuracy;
             assert!((h - brute_force_best(&pred, &truth, true)).abs() < 1e-12, "{pred:?} {truth:?}");
             assert!((v - brute_force_best(&pred, &truth, false)).abs() < 1e-12, "{pred:?} {truth:?}");
         }

@@ -47,4 +47,8 @@ pub enum StitchError {
     FixedMap { batch: usize, map: Vec<usize>, k: usize },
     #[error("shape '{shape}' has {a} points in batch {batch_a} and {b} in batch {batch_b}")]
     PointCount { shape: String, batch_a: usize, a: usize, batch_b: usize, b: usize },
+    /// A state the code should never reach: a bug in coseg, not in the input. Reported
+    /// instead of being papered over (an identity map would have given wrong labels quietly).
+    #[error("internal error (a bug in coseg, please report it): {0}")]
+    Internal(String),
 }

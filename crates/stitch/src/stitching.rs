@@ -75,12 +75,12 @@ fn contingency(
 }
 
 /// The assignment rows → columns of a `k × k` row-major weight matrix that maximises the
-/// summed weights (Hungarian): `result[row] = column`.
-pub fn best_assignment(weights: &[i64], k: usize) -> Vec<usize> {
-    match Matrix::from_vec(k, k, weights.to_vec()) {
-        Ok(m) => kuhn_munkres(&m).1,
-        Err(_) => (0..k).collect(),
-    }
+/// summed weights (Hungarian): `result[row] = column`. Weights that are not `k × k` are a
+/// caller's bug, reported as [`StitchError::Internal`].
+pub fn best_assignment(weights: &[i64], k: usize) -> Result<Vec<usize>, StitchError> {
+    let m = Matrix::from_vec(k, k, weights.to_vec())
+        .map_err(|e| StitchError::Internal(format!("a {k} × {k} matching got {} weights: {e}", weights.len())))?;
+    Ok(kuhn_munkres(&m).1)
 }
 
 /// Stitches the batches of `plan` (labels in 0..k) into one label space, batch 0's.
@@ -140,13 +140,19 @@ pub fn stitch_with_fixed(
         propagation.add_root(0, &(0..k).collect::<Vec<_>>());
     }
     for (a, b, counts, _, _) in &edges {
-        let matching = best_assignment(counts, k);
+        let matching = best_assignment(counts, k)?;
         let agree: i64 = (0..k).map(|i| counts[i * k + matching[i]]).sum();
         propagation.add_overlap(*a, *b, &matching, agree);
     }
     propagation.settle();
-    // A validated plan is connected, so every batch has a map; the identity is a fallback.
-    let mut maps: Vec<Vec<usize>> = (0..n).map(|b| propagation.map(b).unwrap_or_else(|| (0..k).collect())).collect();
+    // A validated plan is connected, so every batch has a map.
+    let mut maps: Vec<Vec<usize>> = (0..n)
+        .map(|b| {
+            propagation.map(b).ok_or_else(|| {
+                StitchError::Internal(format!("batch {b} has no label map after propagating over a connected plan"))
+            })
+        })
+        .collect::<Result<_, _>>()?;
 
     // Synchronisation: every batch but the first re-picks its map against the votes of all its overlaps.
     for _ in 0..SYNC_ROUNDS {
@@ -168,7 +174,7 @@ pub fn stitch_with_fixed(
                     }
                 }
             }
-            let map = best_assignment(&votes, k);
+            let map = best_assignment(&votes, k)?;
             if map != maps[b] {
                 maps[b] = map;
                 changed = true;
@@ -239,6 +245,14 @@ pub fn stitch_with_fixed(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_matching_of_the_wrong_size_is_an_internal_error_not_the_identity() {
+        assert_eq!(best_assignment(&[1, 5, 7, 2], 2).unwrap(), vec![1, 0]);
+        let err = best_assignment(&[1, 5, 7], 2).unwrap_err();
+        assert!(matches!(err, StitchError::Internal(_)), "{err}");
+        assert!(err.to_string().starts_with("internal error (a bug in coseg"), "{err}");
+    }
 
     fn ids(n: usize) -> Vec<String> {
         (0..n).map(|i| format!("s{i}")).collect()
