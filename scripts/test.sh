@@ -15,6 +15,15 @@ log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 status=0
 cargo test --workspace --locked "$@" 2>&1 | tee "$log" || status=$?
+# What the workspace lints promise, checked: formatting, clippy and the docs, warnings denied.
+lints=0
+cargo fmt --all --check || lints=$?
+cargo clippy --workspace --all-targets --locked -- -D warnings || lints=$?
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked || lints=$?
+if [ "$lints" -ne 0 ]; then
+  echo "coseg: formatting, clippy or the docs have warnings (see above)" >&2
+  if [ "$status" -eq 0 ]; then status=$lints; fi
+fi
 # One closing line for the whole suite (cargo prints one per test binary).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "coseg: %d passed, %d failed\n", p, f }' "$log"

@@ -5,7 +5,7 @@ use crate::Point3;
 const BINS: usize = 8;
 
 /// Bounding-box extents (3), then histograms of the points along x, y, z and of their distance
-/// from the centroid ([`BINS`] bins each, as fractions of the points). Scale-free within the
+/// from the centroid (8 bins each, as fractions of the points). Scale-free within the
 /// box, so it says how a shape's material is spread, not how large the shape is.
 pub fn global_descriptor(points: &[Point3]) -> Vec<f32> {
     let mut out = vec![0.0f32; 3 + 4 * BINS];
