@@ -202,3 +202,60 @@ impl JobSettings {
         Ok(file)
     }
 }
+
+/// What this host computes and copies per second: the figures every speed claim is read
+/// beside, since the development hosts differ by 2–3× (`coseg-bench host`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HostFigures {
+    /// libtorch single-precision matrix multiply (2048 × 2048), at 1 and 2 threads.
+    pub sgemm_gflops: [f64; 2],
+    /// A 256 MiB buffer copied in memory.
+    pub copy_gb_per_s: f64,
+}
+
+impl HostFigures {
+    /// Best of a few repetitions each (the least disturbed by whatever else runs). Leaves
+    /// libtorch's thread count as it found it.
+    pub fn measure() -> Self {
+        use coseg_nn::tch::{Kind, Tensor};
+        let n = 2048i64;
+        let before = coseg_nn::tch::get_num_threads();
+        let a = Tensor::ones([n, n], (Kind::Float, coseg_nn::tch::Device::Cpu)) * 0.5;
+        let mut sgemm_gflops = [0.0; 2];
+        for (slot, threads) in sgemm_gflops.iter_mut().zip([1, 2]) {
+            coseg_nn::tch::set_num_threads(threads);
+            let _warm = a.matmul(&a);
+            let best = (0..4)
+                .map(|_| {
+                    let start = std::time::Instant::now();
+                    let c = a.matmul(&a);
+                    let secs = start.elapsed().as_secs_f64();
+                    drop(c);
+                    secs
+                })
+                .fold(f64::INFINITY, f64::min);
+            *slot = 2.0 * (n as f64).powi(3) / best / 1e9;
+        }
+        coseg_nn::tch::set_num_threads(before);
+        let bytes = 256usize << 20;
+        let source = vec![1u8; bytes];
+        let mut target = vec![0u8; bytes];
+        let best = (0..5)
+            .map(|_| {
+                let start = std::time::Instant::now();
+                target.copy_from_slice(&source);
+                std::hint::black_box(&target);
+                start.elapsed().as_secs_f64()
+            })
+            .fold(f64::INFINITY, f64::min);
+        Self { sgemm_gflops, copy_gb_per_s: bytes as f64 / best / 1e9 }
+    }
+
+    /// The two lines printed at the top of every `coseg-bench` report.
+    pub fn lines(&self) -> String {
+        format!(
+            "host: sgemm {:.0} GFLOP/s at 1 thread, {:.0} at 2 (libtorch, 2048 × 2048)\nhost: memory copy {:.1} GB/s (256 MiB)",
+            self.sgemm_gflops[0], self.sgemm_gflops[1], self.copy_gb_per_s
+        )
+    }
+}

@@ -19,6 +19,10 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// This host's sgemm GFLOP/s (1 and 2 threads, through libtorch) and memory copy GB/s:
+    /// the calibration every report starts with, so that figures from two hosts can be read
+    /// side by side.
+    Host,
     /// Meshes per second per core: 2,048 points from a 30k-face mesh.
     Sampling {
         #[arg(long, default_value_t = 30_000)]
@@ -112,7 +116,15 @@ fn peak_rss_kib() -> anyhow::Result<u64> {
 static ALLOCATOR: coseg_nn::TensorAllocator = coseg_nn::TensorAllocator;
 
 fn main() -> anyhow::Result<()> {
-    match Args::parse().command {
+    let command = Args::parse().command;
+    let internal = matches!(command, Bench::PriorStepOnce { .. } | Bench::CosegOnce { .. } | Bench::IngestOnce { .. });
+    // Every report starts with the host it ran on (the internal steps print numbers that
+    // their parent parses, and the parent has printed the host already).
+    if !internal {
+        println!("{}", coseg_bench::HostFigures::measure().lines());
+    }
+    match command {
+        Bench::Host => {}
         Bench::Sampling { faces, repeat } => {
             let shape = Shape::Mesh(coseg_bench::sphere_mesh(faces));
             let start = Instant::now();
