@@ -85,6 +85,11 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     assert_eq!(eval["categories"]["chair"]["elements"], "faces");
     let area = eval_json(&["--area-weighted"]);
     assert_eq!(area["categories"]["chair"]["area_weighted"], true);
+    // Edges need MeshCNN's labels per edge; these synthetic meshes have none, and say so.
+    let pred = ["eval", "--pred", final_chair.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--on", "edges"];
+    let no_edges = coseg(&pred);
+    let err = String::from_utf8_lossy(&no_edges.stderr);
+    assert!(!no_edges.status.success() && err.contains("no MeshCNN edge labels"), "{err}");
 
     // Export: a .seg per source mesh with a label per face, names in the PLY and labels.json.
     let export = dir.path().join("export");
@@ -121,12 +126,20 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && err.contains(&format!("{}:2:", names.display())), "{err}");
 
+    // The job's warnings reach benchmark.json; the report shows them at the top, escaped.
+    let summary_file = run.join("summary.json");
+    let mut summary: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary_file).unwrap()).unwrap();
+    assert_eq!(summary["categories"][0]["warnings"], chair["warnings"]);
+    summary["categories"][0]["warnings"] = serde_json::json!(["COLLAPSED: label <0> covers 99.0% of all points"]);
+    std::fs::write(&summary_file, serde_json::to_vec(&summary).unwrap()).unwrap();
+
     // The report, loaded in headless Chromium: every image must load.
     let report = dir.path().join("report");
     let printed = ok(&["report", run.to_str().unwrap(), "--out", report.to_str().unwrap(), "--size", "120"]);
     let images = walk(&report.join("images")).len();
     assert_eq!(images, 8 * 3, "{printed}");
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(html.contains("<p class=\"warning\">Warning: COLLAPSED: label &lt;0&gt; covers 99.0%"), "{html}");
     for expected in ["co-segmentation loss per epoch", "prior training loss per epoch", "Stitching", "agreement"] {
         assert!(html.contains(expected), "{expected}");
     }
