@@ -37,21 +37,7 @@ const RIDGE_SHARE: f64 = 0.25;
 pub fn element_centroids(geometry: &Shape) -> Vec<[f32; 3]> {
     match geometry {
         Shape::Cloud(cloud) => cloud.points.clone(),
-        Shape::Mesh(mesh) => {
-            let mut sum = vec![[0.0f64; 3]; mesh.face_count()];
-            let mut weight = vec![0.0f64; mesh.face_count()];
-            let areas = mesh.triangle_areas();
-            for ((t, &face), &area) in mesh.triangles().iter().zip(mesh.triangle_face()).zip(&areas) {
-                let v = t.map(|i| mesh.vertices()[i as usize]);
-                // Degenerate triangles still place their face: a tiny weight, not none.
-                let w = area.max(1e-12);
-                for k in 0..3 {
-                    sum[face as usize][k] += w * f64::from(v[0][k] + v[1][k] + v[2][k]) / 3.0;
-                }
-                weight[face as usize] += w;
-            }
-            sum.iter().zip(&weight).map(|(s, &w)| s.map(|c| (c / w.max(1e-300)) as f32)).collect()
-        }
+        Shape::Mesh(mesh) => mesh.face_centroids(),
     }
 }
 

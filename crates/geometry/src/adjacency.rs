@@ -102,29 +102,24 @@ impl FaceAdjacency {
             positions.iter().enumerate().map(|(i, p)| *welded.entry(p.map(f32::to_bits)).or_insert(i as u32)).collect();
         let edges = MeshEdges::from_triangles(mesh.triangles(), mesh.triangle_face(), |v| key[v as usize]);
         let faces = mesh.face_count();
+        // Area-weighted normals: each triangle's cross product is twice its area long.
         let mut normal = vec![[0.0f64; 3]; faces];
-        let mut centroid = vec![[0.0f64; 3]; faces];
-        let mut area = vec![0.0f64; faces];
         for (t, &f) in mesh.triangles().iter().zip(mesh.triangle_face()) {
             let [a, b, c] = t.map(|i| positions[i as usize].map(f64::from));
             let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
             let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
             let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-            let w = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            let f = f as usize;
             for k in 0..3 {
-                normal[f][k] += n[k];
-                // Degenerate triangles still place their face: a tiny weight, not none.
-                centroid[f][k] += w.max(1e-12) * (a[k] + b[k] + c[k]) / 3.0;
+                normal[f as usize][k] += n[k];
             }
-            area[f] += w.max(1e-12);
         }
         let unit = |n: [f64; 3]| {
             let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             if len > 0.0 { n.map(|x| x / len) } else { n }
         };
         let normal: Vec<[f64; 3]> = normal.into_iter().map(unit).collect();
-        let centroid: Vec<[f64; 3]> = centroid.iter().zip(&area).map(|(c, &w)| c.map(|x| x / w.max(1e-300))).collect();
+        let centroids = mesh.face_centroids();
+        let centroid: Vec<[f64; 3]> = centroids.iter().map(|c| c.map(f64::from)).collect();
         let mut neighbors: Vec<Vec<FaceNeighbor>> = vec![Vec::new(); faces];
         for (pair, on) in edges.vertices.iter().zip(&edges.faces) {
             let [p, q] = pair.map(|v| positions[v as usize].map(f64::from));
@@ -133,7 +128,7 @@ impl FaceAdjacency {
                 for &g in &on[i + 1..] {
                     let (nf, ng) = (normal[f as usize], normal[g as usize]);
                     let cos = (nf[0] * ng[0] + nf[1] * ng[1] + nf[2] * ng[2]).clamp(-1.0, 1.0);
-                    let to_g: Vec<f64> = (0..3).map(|k| centroid[g as usize][k] - centroid[f as usize][k]).collect();
+                    let to_g: [f64; 3] = std::array::from_fn(|k| centroid[g as usize][k] - centroid[f as usize][k]);
                     // g lies on the side f's normal points to: the surface folds inwards.
                     let concave = nf[0] * to_g[0] + nf[1] * to_g[1] + nf[2] * to_g[2] > 1e-12;
                     let dihedral = cos.acos() as f32;
@@ -142,7 +137,6 @@ impl FaceAdjacency {
                 }
             }
         }
-        let centroids = centroid.into_iter().map(|c| c.map(|x| x as f32)).collect();
         Self { neighbors, centroids }
     }
 }

@@ -87,6 +87,22 @@ impl TriangleMesh {
             .collect()
     }
 
+    /// Each original face's centroid: its triangles' centroids weighted by their areas.
+    /// Degenerate triangles still place their face: a tiny weight, not none.
+    pub fn face_centroids(&self) -> Vec<Point3> {
+        let mut sum = vec![[0.0f64; 3]; self.face_count];
+        let mut weight = vec![0.0f64; self.face_count];
+        for ((t, &face), area) in self.triangles.iter().zip(&self.triangle_face).zip(self.triangle_areas()) {
+            let v = t.map(|i| self.vertices[i as usize]);
+            let w = area.max(1e-12);
+            for k in 0..3 {
+                sum[face as usize][k] += w * f64::from(v[0][k] + v[1][k] + v[2][k]) / 3.0;
+            }
+            weight[face as usize] += w;
+        }
+        sum.iter().zip(&weight).map(|(s, &w)| s.map(|c| (c / w.max(1e-300)) as f32)).collect()
+    }
+
     /// Area of each original polygon face (sum of its triangles).
     pub fn face_areas(&self) -> Vec<f64> {
         let mut areas = vec![0.0; self.face_count];
