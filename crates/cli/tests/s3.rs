@@ -172,3 +172,33 @@ fn ingest_writes_to_and_reads_from_s3() {
     let left = walk(&server.root.path().join("bucket/bad"));
     assert!(left.is_empty(), "objects left after a failed ingest: {left:?}");
 }
+
+/// The S3 client reads its settings from the environment only, and a test may not set its
+/// own (`set_var` is unsafe, which the workspace forbids): the check runs in a copy of this
+/// test binary started with the server's settings.
+#[test]
+fn a_dataset_commit_failing_at_any_step_on_s3_leaves_the_old_or_the_new_dataset() {
+    const CHILD: &str = "COSEG_S3_ATOMIC_CHILD";
+    if std::env::var_os(CHILD).is_some() {
+        let root = coseg_store::Location::parse("s3://bucket/atomic").unwrap();
+        let operations = coseg_store::faults::check_atomic_commit(&root).unwrap();
+        assert!(operations >= 10, "{operations}");
+        println!("checked {operations} failing operations");
+        return;
+    }
+    let Some(binary) = s3s_fs() else { return };
+    let server = start_server(&binary);
+    let name = "a_dataset_commit_failing_at_any_step_on_s3_leaves_the_old_or_the_new_dataset";
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([name, "--exact", "--nocapture"])
+        .env(CHILD, "1")
+        .env("AWS_ENDPOINT", format!("http://127.0.0.1:{}", server.port))
+        .env("AWS_ALLOW_HTTP", "true")
+        .env("AWS_ACCESS_KEY_ID", "test")
+        .env("AWS_SECRET_ACCESS_KEY", "testsecret")
+        .env("AWS_REGION", "us-east-1")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("checked"), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+}

@@ -1,15 +1,16 @@
 //! A dataset is a folder (on any store) of Parquet parts plus `_manifest.json`:
 //!
 //! ```text
-//! OUT/_manifest.json                                 written last: what is committed
-//! OUT/shapes/<category>/part-00000.parquet           ShapeRecord rows
-//! OUT/segmentations/<category>/part-00000.parquet    SegmentationRecord rows
+//! OUT/_manifest.json                                         the commit point
+//! OUT/shapes/<category>/<writer>-part-00000.parquet          ShapeRecord rows
+//! OUT/segmentations/<category>/<writer>-part-00000.parquet   SegmentationRecord rows
 //! ```
 //!
-//! A writer stages every part under `OUT/_staging/<token>/` and only moves them into place
-//! on `commit`, so an interrupted or failed ingest leaves the previous contents untouched,
-//! and running it again is safe.
-
+//! A writer puts its parts under names of its own (`<writer>` is unique per write) and
+//! publishes them by writing the manifest, one atomic put on every store; only then does it
+//! remove the parts the manifest no longer lists. Readers trust only the manifest. So a
+//! write killed or failed at any step leaves readers the previous dataset or the new one,
+//! never a mix, and running it again completes it (and removes what the failed one left).
 use std::collections::BTreeMap;
 
 use bytes::Bytes;
@@ -20,11 +21,17 @@ use parquet::file::properties::WriterProperties;
 use serde::{Deserialize, Serialize};
 
 use crate::tables::{segmentations_from_batch, shapes_from_batch};
-use crate::{Location, SegmentationRecord, ShapeRecord, StoreError, segmentations_to_batch, shapes_to_batch};
+use crate::{
+    CategoryKey, Location, SegmentationRecord, ShapeRecord, StoreError, segmentations_to_batch, shapes_to_batch,
+};
 
 /// Name of the manifest object at a dataset's root.
 pub const MANIFEST: &str = "_manifest.json";
-const STAGING: &str = "_staging";
+/// Where writers before the manifest-commit layout staged their parts; removed on commit.
+const LEGACY_STAGING: &str = "_staging";
+const TABLES: [&str; 2] = ["shapes", "segmentations"];
+/// The layout version this code writes and reads.
+const VERSION: u32 = 1;
 const SHAPES_PER_PART: usize = 128;
 const SEGMENTATIONS_PER_PART: usize = 512;
 
@@ -33,8 +40,8 @@ const SEGMENTATIONS_PER_PART: usize = 512;
 pub struct Manifest {
     pub format: String,
     pub version: u32,
-    /// Keyed by the category's folder name (lower case).
-    pub categories: BTreeMap<String, ManifestCategory>,
+    /// Keyed by the category's folder name.
+    pub categories: BTreeMap<CategoryKey, ManifestCategory>,
     /// Inputs that were skipped (`--on-error skip`), with the reason, for every category
     /// written so far.
     #[serde(default)]
@@ -66,14 +73,6 @@ pub struct SkippedInput {
     pub category: String,
     pub input: String,
     pub reason: String,
-}
-
-/// The folder name of a category: lower case, anything but `[a-z0-9_-]` replaced by `-`.
-pub(crate) fn category_key(name: &str) -> String {
-    name.to_lowercase()
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '-' })
-        .collect()
 }
 
 fn to_parquet(batch: &arrow::array::RecordBatch, url: &str) -> Result<Bytes, StoreError> {
@@ -114,12 +113,13 @@ fn from_parquet(
     reader.collect::<Result<Vec<_>, _>>().map_err(|source| StoreError::Arrow { url: url.to_string(), source })
 }
 
-/// Writes `rows` as the next part of `table` for a category into the staging area and
-/// records the part's key; nothing is written for no rows.
-fn stage_part<T>(
-    staged: &Location,
-    table: &str,
-    key: &str,
+/// Writes `rows` as the next part of `table` for a category, under the writer's own name,
+/// and records the part's key; nothing is written for no rows. No reader sees the part until
+/// a manifest lists it.
+fn write_part<T>(
+    root: &Location,
+    writer: &str,
+    (table, key): (&str, &CategoryKey),
     rows: &[T],
     to_batch: fn(&[T]) -> Result<arrow::array::RecordBatch, StoreError>,
     parts: &mut Vec<String>,
@@ -127,11 +127,11 @@ fn stage_part<T>(
     if rows.is_empty() {
         return Ok(());
     }
-    let rel = format!("{table}/{key}/part-{:05}.parquet", parts.len());
-    let bytes = to_parquet(&to_batch(rows)?, staged.child(&rel).url())?;
-    staged.put(&rel, bytes)?;
-    parts.push(rel);
-    Ok(())
+    let rel = format!("{table}/{key}/{writer}-part-{:05}.parquet", parts.len());
+    let bytes = to_parquet(&to_batch(rows)?, root.child(&rel).url())?;
+    // Recorded first: a failed put may still have left the object, which `Drop` removes.
+    parts.push(rel.clone());
+    root.put(&rel, bytes)
 }
 
 #[derive(Debug, Default)]
@@ -146,24 +146,26 @@ struct CategoryBuffer {
 #[derive(Debug)]
 pub struct DatasetWriter {
     root: Location,
-    staging: String,
-    categories: BTreeMap<String, CategoryBuffer>,
-    committed: bool,
+    /// This write's own prefix of part names (process and start time).
+    writer: String,
+    categories: BTreeMap<CategoryKey, CategoryBuffer>,
+    /// Set once the manifest put was tried: from then on the parts may be published and
+    /// are never removed by this writer.
+    published: bool,
 }
 
 impl DatasetWriter {
-    /// Starts a write into `root`. Staging left by an earlier, interrupted write is removed:
-    /// one writer per dataset at a time.
+    /// Starts a write into `root`: nothing is visible to readers before `commit`. One writer
+    /// per dataset at a time (a commit removes every part its manifest does not list).
     pub fn create(root: &Location) -> Result<Self, StoreError> {
-        root.delete_all(STAGING)?;
         let nanos =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-        let staging = format!("{STAGING}/{}-{nanos}", std::process::id());
-        Ok(Self { root: root.clone(), staging, categories: BTreeMap::new(), committed: false })
+        let writer = format!("w{}-{nanos}", std::process::id());
+        Ok(Self { root: root.clone(), writer, categories: BTreeMap::new(), published: false })
     }
 
-    fn buffer(&mut self, category: &str) -> (String, &mut CategoryBuffer) {
-        let key = category_key(category);
+    fn buffer(&mut self, category: &str) -> (CategoryKey, &mut CategoryBuffer) {
+        let key = CategoryKey::of(category);
         let buffer = self
             .categories
             .entry(key.clone())
@@ -190,45 +192,39 @@ impl DatasetWriter {
         Ok(())
     }
 
-    fn flush_shapes(&mut self, key: &str) -> Result<(), StoreError> {
+    fn flush_shapes(&mut self, key: &CategoryKey) -> Result<(), StoreError> {
         let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
         let rows = std::mem::take(&mut buffer.shapes);
         let entry = &mut buffer.entry;
-        stage_part(&self.root.child(&self.staging), "shapes", key, &rows, shapes_to_batch, &mut entry.shape_parts)?;
+        write_part(&self.root, &self.writer, ("shapes", key), &rows, shapes_to_batch, &mut entry.shape_parts)?;
         entry.shapes += rows.len();
         Ok(())
     }
 
-    fn flush_segmentations(&mut self, key: &str) -> Result<(), StoreError> {
+    fn flush_segmentations(&mut self, key: &CategoryKey) -> Result<(), StoreError> {
         let Some(buffer) = self.categories.get_mut(key) else { return Ok(()) };
         let rows = std::mem::take(&mut buffer.segmentations);
         let entry = &mut buffer.entry;
         let parts = &mut entry.segmentation_parts;
-        stage_part(&self.root.child(&self.staging), "segmentations", key, &rows, segmentations_to_batch, parts)?;
+        write_part(&self.root, &self.writer, ("segmentations", key), &rows, segmentations_to_batch, parts)?;
         entry.segmentations += rows.len();
         Ok(())
     }
 
-    /// Moves every staged part into place and writes the manifest last. Categories written
-    /// here replace the same categories of an earlier dataset at this location; other
-    /// categories are kept.
+    /// Writes the remaining parts, then the manifest (the commit point), then removes the
+    /// parts no longer listed. Categories written here replace the same categories of an
+    /// earlier dataset at this location; other categories are kept.
     pub fn commit(mut self, mut manifest: Manifest) -> Result<Manifest, StoreError> {
-        let keys: Vec<String> = self.categories.keys().cloned().collect();
+        let keys: Vec<CategoryKey> = self.categories.keys().cloned().collect();
         for key in &keys {
             self.flush_shapes(key)?;
             self.flush_segmentations(key)?;
         }
         let mut merged = match self.root.get(MANIFEST)? {
-            Some(bytes) => serde_json::from_slice::<Manifest>(&bytes)
-                .map_err(|source| StoreError::Manifest { url: self.root.child(MANIFEST).url().to_string(), source })?,
+            Some(bytes) => read_manifest(&bytes, self.root.child(MANIFEST).url())?,
             None => Manifest::default(),
         };
         for (key, buffer) in &self.categories {
-            self.root.delete_all(&format!("shapes/{key}"))?;
-            self.root.delete_all(&format!("segmentations/{key}"))?;
-            for rel in buffer.entry.shape_parts.iter().chain(&buffer.entry.segmentation_parts) {
-                self.root.rename(&format!("{}/{rel}", self.staging), rel)?;
-            }
             let mut entry = buffer.entry.clone();
             entry.name = buffer.name.clone();
             entry.produced_by = manifest.produced_by.clone();
@@ -236,37 +232,83 @@ impl DatasetWriter {
         }
         // The skip records of rewritten categories are replaced; the others' are kept.
         let rewritten = |category: &str| {
-            let key = category_key(category);
-            self.categories.contains_key(&key) || manifest.skipped.iter().any(|s| category_key(&s.category) == key)
+            let key = CategoryKey::of(category);
+            self.categories.contains_key(&key) || manifest.skipped.iter().any(|s| CategoryKey::of(&s.category) == key)
         };
         merged.skipped.retain(|s| !rewritten(&s.category));
         merged.skipped.append(&mut manifest.skipped);
-        merged.format = "coseg-dataset".into();
-        merged.version = 1;
+        merged.format = FORMAT.into();
+        merged.version = VERSION;
         merged.produced_by = std::mem::take(&mut manifest.produced_by);
         let json = serde_json::to_vec_pretty(&merged)
             .map_err(|source| StoreError::Manifest { url: self.root.url().to_string(), source })?;
+        self.published = true;
         self.root.put(MANIFEST, Bytes::from(json))?;
-        // One writer per dataset (see `create`), so all of the staging area is ours.
-        self.root.delete_all(STAGING)?;
-        self.committed = true;
+        // Committed. What follows only tidies: a part left by a failure here is listed by no
+        // manifest, invisible, and removed by the next commit.
+        let _ = remove_unlisted_parts(&self.root, &merged, &keys);
         Ok(merged)
     }
 
-    /// Drops everything staged; the location keeps what it had before.
+    /// Drops everything written; the location keeps what it had before.
     pub fn abort(mut self) -> Result<(), StoreError> {
-        self.committed = true;
-        self.root.delete_all(STAGING)
+        self.remove_own_parts()
+    }
+
+    fn remove_own_parts(&mut self) -> Result<(), StoreError> {
+        self.published = true;
+        for buffer in self.categories.values() {
+            for rel in buffer.entry.shape_parts.iter().chain(&buffer.entry.segmentation_parts) {
+                self.root.delete(rel)?;
+            }
+        }
+        Ok(())
     }
 }
 
 impl Drop for DatasetWriter {
     fn drop(&mut self) {
-        if !self.committed {
-            // Best effort: a failed ingest must not leave staged parts behind.
-            let _ = self.root.delete_all(STAGING);
+        if !self.published {
+            // Best effort: a failed ingest must not leave parts behind (a killed one does;
+            // the next commit removes them).
+            let _ = self.remove_own_parts();
         }
     }
+}
+
+const FORMAT: &str = "coseg-dataset";
+
+fn read_manifest(bytes: &[u8], url: &str) -> Result<Manifest, StoreError> {
+    let manifest: Manifest =
+        serde_json::from_slice(bytes).map_err(|source| StoreError::Manifest { url: url.to_string(), source })?;
+    if manifest.format != FORMAT || manifest.version != VERSION {
+        return Err(StoreError::Version {
+            url: url.to_string(),
+            found: format!("{} version {}", manifest.format, manifest.version),
+            expected: format!("{FORMAT} version {VERSION}"),
+        });
+    }
+    Ok(manifest)
+}
+
+/// Removes the parts of `keys`' categories that `manifest` does not list (those it replaced,
+/// and any a failed or killed writer left), and an old layout's staging area.
+fn remove_unlisted_parts(root: &Location, manifest: &Manifest, keys: &[CategoryKey]) -> Result<(), StoreError> {
+    for key in keys {
+        let listed: std::collections::BTreeSet<&String> = manifest
+            .categories
+            .get(key)
+            .map(|c| c.shape_parts.iter().chain(&c.segmentation_parts).collect())
+            .unwrap_or_default();
+        for table in TABLES {
+            for rel in root.list(&format!("{table}/{key}"))? {
+                if !listed.contains(&rel) {
+                    root.delete(&rel)?;
+                }
+            }
+        }
+    }
+    root.delete_all(LEGACY_STAGING)
 }
 
 /// A committed dataset, read through its manifest.
@@ -282,7 +324,7 @@ impl Dataset {
         let bytes = root
             .get(MANIFEST)?
             .ok_or_else(|| StoreError::NotADataset { url: root.url().to_string(), file: MANIFEST.into() })?;
-        let manifest = serde_json::from_slice(&bytes).map_err(|source| StoreError::Manifest { url, source })?;
+        let manifest = read_manifest(&bytes, &url)?;
         Ok(Self { root: root.clone(), manifest })
     }
 
@@ -301,8 +343,7 @@ impl Dataset {
 
     /// Finds a category by name, case-insensitively.
     pub fn category(&self, name: &str) -> Result<&ManifestCategory, StoreError> {
-        let key = category_key(name);
-        self.manifest.categories.get(&key).ok_or_else(|| StoreError::UnknownCategory {
+        self.manifest.categories.get(&CategoryKey::of(name)).ok_or_else(|| StoreError::UnknownCategory {
             url: self.root.url().to_string(),
             category: name.to_string(),
             available: self.categories().join(", "),
@@ -404,7 +445,7 @@ mod tests {
             w.add_segmentation(seg("Chair", &format!("{i:03}"))).unwrap();
         }
         let manifest = w.commit(Manifest::default()).unwrap();
-        assert_eq!(manifest.categories["chair"].shape_parts.len(), 3);
+        assert_eq!(manifest.categories[&CategoryKey::of("chair")].shape_parts.len(), 3);
         let ds = Dataset::open(&root).unwrap();
         let shapes = ds.read_shapes("chair").unwrap();
         assert_eq!(shapes.len(), 300);
@@ -424,8 +465,12 @@ mod tests {
         assert_eq!(some[1], shapes[8]);
         assert_eq!(some[3], shapes[250]);
         assert!(ds.read_shapes_of("chair", &[]).unwrap().is_empty());
-        assert!(root.list(STAGING).unwrap().is_empty());
-        assert!(!dir.path().join(STAGING).exists(), "empty staging folders are removed");
+        let mut stored = root.list("").unwrap();
+        stored.retain(|rel| rel != MANIFEST);
+        let mut listed: Vec<&String> =
+            manifest.categories.values().flat_map(|c| c.shape_parts.iter().chain(&c.segmentation_parts)).collect();
+        listed.sort();
+        assert_eq!(stored.iter().collect::<Vec<_>>(), listed, "nothing but the manifest and its parts");
     }
 
     #[test]
@@ -441,7 +486,7 @@ mod tests {
         drop(w); // an error path: never committed
         let ds = Dataset::open(&root).unwrap();
         assert_eq!(ds.read_shapes("lamp").unwrap().len(), 1);
-        assert!(root.list(STAGING).unwrap().is_empty());
+        assert_eq!(root.list("").unwrap().len(), 2, "the manifest and its one part");
     }
 
     #[test]
@@ -470,14 +515,39 @@ mod tests {
     }
 
     #[test]
+    fn a_commit_failing_at_any_step_leaves_the_old_or_the_new_dataset() {
+        let memory = Location::parse("memory://atomic-test/out").unwrap();
+        let operations = crate::faults::check_atomic_commit(&memory).unwrap();
+        eprintln!("{operations} operations, each failed once");
+        assert!(operations >= 10, "the rewrite has puts, a manifest and removals: {operations}");
+        let dir = tempfile::tempdir().unwrap();
+        let disk = Location::parse(dir.path().to_str().unwrap()).unwrap();
+        assert_eq!(crate::faults::check_atomic_commit(&disk).unwrap(), operations);
+    }
+
+    #[test]
+    fn a_manifest_of_another_layout_version_is_refused_by_name() {
+        let root = Location::parse("memory://version-test/out").unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        w.add_shape(ShapeRecord::example("chair", "x")).unwrap();
+        w.commit(Manifest::default()).unwrap();
+        let text = String::from_utf8(root.get(MANIFEST).unwrap().unwrap().to_vec()).unwrap();
+        root.put(MANIFEST, Bytes::from(text.replace("\"version\": 1", "\"version\": 7"))).unwrap();
+        let err = Dataset::open(&root).unwrap_err().to_string();
+        assert!(err.contains("_manifest.json") && err.contains("version 7"), "{err}");
+    }
+
+    #[test]
     fn missing_dataset_and_corrupt_part_are_clear_errors() {
         let root = Location::parse("memory://corrupt-test/out").unwrap();
         assert!(matches!(Dataset::open(&root), Err(StoreError::NotADataset { .. })));
         let mut w = DatasetWriter::create(&root).unwrap();
         w.add_shape(ShapeRecord::example("chair", "x")).unwrap();
         w.commit(Manifest::default()).unwrap();
-        root.put("shapes/chair/part-00000.parquet", Bytes::from_static(b"not parquet")).unwrap();
-        let err = Dataset::open(&root).unwrap().read_shapes("chair").unwrap_err();
-        assert!(err.to_string().contains("part-00000.parquet"), "{err}");
+        let ds = Dataset::open(&root).unwrap();
+        let part = ds.category("chair").unwrap().shape_parts[0].clone();
+        root.put(&part, Bytes::from_static(b"not parquet")).unwrap();
+        let err = ds.read_shapes("chair").unwrap_err();
+        assert!(err.to_string().contains(&part), "{err}");
     }
 }

@@ -26,12 +26,16 @@
 //! # Ok::<(), coseg_store::StoreError>(())
 //! ```
 
+mod category;
 mod dataset;
 mod error;
+pub mod faults;
 mod location;
 mod tables;
 
+pub use category::CategoryKey;
 pub use dataset::{Dataset, DatasetWriter, MANIFEST, Manifest, ManifestCategory, SkippedInput};
 pub use error::StoreError;
+pub use faults::Faults;
 pub use location::Location;
 pub use tables::{SegmentationKind, SegmentationRecord, ShapeRecord, segmentations_to_batch, shapes_to_batch};

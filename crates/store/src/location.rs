@@ -87,6 +87,13 @@ impl Location {
         Ok(Self { store: Arc::new(store), prefix: Path::default(), url: text.to_string(), local_dir: Some(absolute) })
     }
 
+    /// The same location, with every operation counted (and possibly failed) by `faults`:
+    /// for failure-injection tests of what is written through it.
+    pub fn with_faults(&self, faults: &crate::Faults) -> Location {
+        let store = crate::faults::FaultyStore { inner: self.store.clone(), faults: faults.clone() };
+        Location { store: Arc::new(store), ..self.clone() }
+    }
+
     /// The URL this location was parsed from, extended by any `child` calls.
     pub fn url(&self) -> &str {
         &self.url
