@@ -109,7 +109,7 @@ pub fn baseline(
         Baseline::KmeansXyz => shapes.iter().map(|s| (s.points.iter().flatten().copied().collect(), 3)).collect(),
         Baseline::KmeansPrior => {
             let plans = plans(&shapes, prior, dataset)?;
-            prior_shape_features(prior, &shapes, &plans)
+            prior_shape_features(prior, &shapes, &plans)?
                 .into_iter()
                 .map(|f| {
                     let dim = f.size()[0] as usize;

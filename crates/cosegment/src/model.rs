@@ -33,9 +33,9 @@ impl PartClassifier {
     }
 
     /// `[B, K, N]` logits.
-    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Tensor {
-        let features = self.backbone.forward_t(plans, train);
-        self.head.forward_t(&features.unsqueeze(-1), train).apply(&self.out).squeeze_dim(-1)
+    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Result<Tensor, coseg_prior::PriorError> {
+        let features = self.backbone.forward_t(plans, train)?;
+        Ok(self.head.forward_t(&features.unsqueeze(-1), train).apply(&self.out).squeeze_dim(-1))
     }
 }
 
@@ -101,9 +101,9 @@ pub fn forward(
     shapes: &[usize],
     config: &CosegConfig,
     train: bool,
-) -> Forward {
+) -> Result<Forward, coseg_prior::PriorError> {
     let (b, k, n) = (plans.batch, config.k as i64, plans.points);
-    let p = classifier.forward_t(plans, train).softmax(1, Kind::Float);
+    let p = classifier.forward_t(plans, train)?.softmax(1, Kind::Float);
     let proposals = match config.loss.sharpen {
         Some(s) => sharpen(&p, s.threshold, s.power),
         None => p.shallow_clone(),
@@ -164,7 +164,7 @@ pub fn forward(
         confidence: value(&confidence),
         completeness: value(&completeness),
     };
-    Forward { loss, terms, parts }
+    Ok(Forward { loss, terms, parts })
 }
 
 /// For each label, whether it wins at least [`USED_LABEL_SHARE`] of some shape's points in

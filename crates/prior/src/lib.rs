@@ -73,4 +73,7 @@ pub enum PriorError {
     NothingToEvaluate { data: String, category: String },
     #[error("libtorch: {0}")]
     Torch(#[from] coseg_nn::tch::TchError),
+    /// A state the code should never reach: a bug in coseg, not in the input.
+    #[error("internal error (a bug in coseg, please report it): {0}")]
+    Internal(String),
 }

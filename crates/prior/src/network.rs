@@ -201,8 +201,9 @@ impl ShapeEncoderNet {
         Self { levels, fps, out: shape_out.out, shape_out }
     }
 
-    /// `[B, out, N]` per-point features of the batch's shapes.
-    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Tensor {
+    /// `[B, out, N]` per-point features of the batch's shapes; an internal error when the
+    /// plans were made for another preset (one level grouped where this net samples).
+    pub fn forward_t(&self, plans: &PlanBatch, train: bool) -> Result<Tensor, crate::PriorError> {
         let mut xyz = vec![plans.xyz.shallow_clone()];
         let mut features: Vec<Option<Tensor>> = vec![None];
         for (block, (centroids, neighbors, raw)) in self.levels.iter().zip(&plans.levels) {
@@ -225,8 +226,15 @@ impl ShapeEncoderNet {
                     }
                     out
                 }
-                // A plan made for another preset: the preset check in `GroupingPlan` prevents it.
-                _ => Tensor::zeros([plans.batch, 1, 1], (Kind::Float, plans.xyz.device())),
+                // A plan made for another preset: the preset check in `GroupingPlan` should
+                // prevent it, so reaching here is a bug (zeros would hide it as bad labels).
+                _ => {
+                    return Err(crate::PriorError::Internal(format!(
+                        "level {} of the shape encoder samples centroids, but its grouping plan has none: \
+                         the plans were made for another preset",
+                        features.len() - 1
+                    )));
+                }
             };
             features.push(Some(out));
         }
@@ -244,7 +252,7 @@ impl ShapeEncoderNet {
             };
             coarse = fp.forward_t(&coarse, interpolation, fine_count, skip, train);
         }
-        self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1)
+        Ok(self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1))
     }
 }
 
@@ -272,14 +280,19 @@ impl PartPrior {
 
     /// The whole-shape features `[B, C, N]`: they depend on the shape alone, so a frozen
     /// prior computes them once per shape and passes them to `forward_with_shape`.
-    pub fn shape_features(&self, plans: &PlanBatch, train: bool) -> Tensor {
+    pub fn shape_features(&self, plans: &PlanBatch, train: bool) -> Result<Tensor, crate::PriorError> {
         self.shape.forward_t(plans, train)
     }
 
     /// `indicator`: `[B, N]` in [0, 1] (soft or binary).
-    pub fn forward_t(&self, plans: &PlanBatch, indicator: &Tensor, train: bool) -> PriorOutput {
-        let shape = self.shape.forward_t(plans, train);
-        self.forward_with_shape(plans, indicator, &shape, train)
+    pub fn forward_t(
+        &self,
+        plans: &PlanBatch,
+        indicator: &Tensor,
+        train: bool,
+    ) -> Result<PriorOutput, crate::PriorError> {
+        let shape = self.shape.forward_t(plans, train)?;
+        Ok(self.forward_with_shape(plans, indicator, &shape, train))
     }
 
     /// As `forward_t` for a batch whose rows repeat shapes: the whole-shape encoder runs once
@@ -293,9 +306,9 @@ impl PartPrior {
         shape_rows: &Tensor,
         indicator: &Tensor,
         train: bool,
-    ) -> PriorOutput {
-        let shape = self.shape.forward_t(shapes, train).index_select(0, shape_rows);
-        self.forward_with_shape(rows, indicator, &shape, train)
+    ) -> Result<PriorOutput, crate::PriorError> {
+        let shape = self.shape.forward_t(shapes, train)?.index_select(0, shape_rows);
+        Ok(self.forward_with_shape(rows, indicator, &shape, train))
     }
 
     /// As `forward_t`, with the whole-shape features `[B, C, N]` given.
@@ -386,7 +399,7 @@ mod tests {
                 Device::Cpu,
             );
             let indicator = Tensor::ones([2, config.points as i64], (Kind::Float, Device::Cpu));
-            let out = prior.forward_t(&batch, &indicator, false);
+            let out = prior.forward_t(&batch, &indicator, false).unwrap();
             assert_eq!(out.log_probs.size(), vec![2, 2, config.points as i64], "{name}");
             assert_eq!(out.msg_features.size()[1], *config.msg.propagation.last().unwrap() as i64, "{name}");
         }
@@ -411,12 +424,13 @@ mod tests {
         let distinct = stack(&[0, 1]);
         let shape_rows = Tensor::from_slice(&[0i64, 1, 0, 0]);
         let indicator = Tensor::rand([4, config.points as i64], (Kind::Float, Device::Cpu));
-        let each = prior.forward_t(&rows, &indicator, false);
-        let shared = prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, false);
+        let each = prior.forward_t(&rows, &indicator, false).unwrap();
+        let shared = prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, false).unwrap();
         let gap = (&each.log_probs - &shared.log_probs).abs().max().double_value(&[]);
         assert!(gap < 1e-5, "largest difference {gap}");
         // In training, the gradient of a shared encoding is the sum over its rows.
-        let loss = prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, true).log_probs.mean(Kind::Float);
+        let loss =
+            prior.forward_shared(&rows, &distinct, &shape_rows, &indicator, true).unwrap().log_probs.mean(Kind::Float);
         loss.backward();
         let grads: f64 =
             vs.trainable_variables().iter().map(|v| v.grad().abs().sum(Kind::Double).double_value(&[])).sum();
@@ -441,7 +455,7 @@ mod tests {
         let run = |torch_seed: i64, seed: u64| {
             prior.seed_dropout(seed);
             tch::manual_seed(torch_seed);
-            Vec::<f32>::try_from(prior.forward_t(&batch, &indicator, true).log_probs.flatten(0, -1)).unwrap()
+            Vec::<f32>::try_from(prior.forward_t(&batch, &indicator, true).unwrap().log_probs.flatten(0, -1)).unwrap()
         };
         let a = run(1, 9);
         assert_eq!(a, run(2, 9));
@@ -475,7 +489,7 @@ mod tests {
         let mut first = None;
         let mut last = 0.0;
         for _ in 0..150 {
-            let out = prior.forward_t(&batch, &noisy_batch(&mut rng), true);
+            let out = prior.forward_t(&batch, &noisy_batch(&mut rng), true).unwrap();
             let loss = out.log_probs.nll_loss_nd::<Tensor>(
                 &clean,
                 Some(class_weights.shallow_clone()),
@@ -490,7 +504,7 @@ mod tests {
         assert!(last < 0.5 * first, "loss {first} → {last}");
         // On a fresh noisy indicator the prior's output is closer to the clean part.
         let noisy = noisy_batch(&mut rng);
-        let out = prior.forward_t(&batch, &noisy, false);
+        let out = prior.forward_t(&batch, &noisy, false).unwrap();
         let predicted: Vec<i64> = Vec::try_from(out.log_probs.argmax(1, false).flatten(0, -1)).unwrap();
         let noisy_v: Vec<f32> = Vec::try_from(noisy.flatten(0, -1)).unwrap();
         let clean_v: Vec<bool> = shapes.iter().flat_map(|(_, c)| c.clone()).collect();

@@ -113,7 +113,7 @@ impl TrainingBatch {
         }
     }
 
-    pub(crate) fn forward(&self, network: &PartPrior, train: bool) -> crate::network::PriorOutput {
+    pub(crate) fn forward(&self, network: &PartPrior, train: bool) -> Result<crate::network::PriorOutput, PriorError> {
         network.forward_shared(&self.rows, &self.shapes, &self.shape_rows, &self.indicator, train)
     }
 }
@@ -232,7 +232,7 @@ pub fn train(
             let noisy: Vec<Vec<f32>> =
                 chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
             let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, device);
-            let out = batch.forward(&network, true);
+            let out = batch.forward(&network, true)?;
             let loss = out.log_probs.nll_loss_nd::<Tensor>(
                 &batch.clean,
                 Some(class_weights.shallow_clone()),
