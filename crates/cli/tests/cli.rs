@@ -189,11 +189,11 @@ fn ingest_killed_midway_leaves_nothing_and_reruns_cleanly() {
         .args(["ingest", "--format", "coseg", input.to_str().unwrap(), "--out", out.to_str().unwrap()])
         .spawn()
         .unwrap();
-    // Kill once the first part (128 shapes) is staged, before the commit.
+    // Kill once the first part (128 shapes) is written, before the commit.
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
-    let staged = out.join("_staging");
+    let parts = out.join("shapes");
     loop {
-        let has_part = walk(&staged).iter().any(|p| p.extension().is_some_and(|e| e == "parquet"));
+        let has_part = walk(&parts).iter().any(|p| p.extension().is_some_and(|e| e == "parquet"));
         if has_part || std::time::Instant::now() > deadline {
             break;
         }
@@ -201,11 +201,22 @@ fn ingest_killed_midway_leaves_nothing_and_reruns_cleanly() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!out.join("_manifest.json").exists(), "killed before commit: no manifest");
-    assert!(!out.join("shapes").exists(), "killed before commit: no committed part");
+    assert!(!out.join("_manifest.json").exists(), "killed before commit: no manifest, so no dataset");
     let summary = ok(&["ingest", "--format", "coseg", input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(summary.contains("150 shapes"), "{summary}");
-    assert!(walk(&staged).is_empty(), "the rerun clears the killed run's staging");
+    // The rerun removes the killed run's parts: only the manifest and the parts it lists remain.
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("_manifest.json")).unwrap()).unwrap();
+    let chair = &manifest["categories"]["chair"];
+    let mut listed: Vec<std::path::PathBuf> = ["shape_parts", "segmentation_parts"]
+        .iter()
+        .flat_map(|t| chair[t].as_array().unwrap().iter().map(|p| out.join(p.as_str().unwrap())))
+        .collect();
+    listed.push(out.join("_manifest.json"));
+    listed.sort();
+    let mut stored = walk(&out);
+    stored.sort();
+    assert_eq!(stored, listed, "nothing but the manifest and its parts");
 }
 
 #[test]

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
-use common::{coseg, ok, walk};
+use common::{coseg, ok, ok_with_log, walk};
 use std::path::Path;
 
 fn job(dir: &Path) -> std::path::PathBuf {
@@ -114,6 +114,23 @@ fn maps(out: &Path) -> Vec<Vec<usize>> {
     serde_json::from_value(stitch["maps"].clone()).unwrap()
 }
 
+/// Each batch's co-segmentation losses per epoch, in batch order: finer than labels (a
+/// collapsed tiny job labels alike whatever it computed), and they differ with libtorch's
+/// thread count.
+fn batch_losses(out: &Path) -> Vec<Vec<f64>> {
+    let stitch: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
+    let keys = stitch["batch_keys"].as_array().unwrap();
+    keys.iter()
+        .map(|key| {
+            let at = out.join("batches/chair").join(key.as_str().unwrap()).join("cosegment.json");
+            let result: serde_json::Value = serde_json::from_slice(&std::fs::read(at).unwrap()).unwrap();
+            let losses = result["result"]["epoch_losses"].as_array().unwrap();
+            losses.iter().map(|l| l["total"].as_f64().unwrap()).collect()
+        })
+        .collect()
+}
+
 fn free_ports(n: usize) -> Vec<u16> {
     let listeners: Vec<std::net::TcpListener> =
         (0..n).map(|_| std::net::TcpListener::bind("127.0.0.1:0").unwrap()).collect();
@@ -121,7 +138,7 @@ fn free_ports(n: usize) -> Vec<u16> {
 }
 
 #[test]
-fn two_processes_on_loopback_give_the_one_process_labels() {
+fn one_or_two_workers_in_one_or_two_processes_give_the_same_labels() {
     let dir = tempfile::tempdir().unwrap();
     // Shapes ordered by their global descriptor, so that path is covered too.
     let file = job_with(dir.path(), r#"order = "descriptor""#);
@@ -129,6 +146,12 @@ fn two_processes_on_loopback_give_the_one_process_labels() {
     let one = dir.path().join("one");
     let single = ok(&["run", file, "--out", one.to_str().unwrap(), "-w", "2"]);
     assert!(single.contains("| chair | 10 | 3 (0) |"), "{single}");
+    // One worker computes what each of two does (libtorch's thread count is the job's, not
+    // the host's cores over the workers).
+    let lone = dir.path().join("lone");
+    ok(&["run", file, "--out", lone.to_str().unwrap(), "-w", "1"]);
+    assert_eq!(final_labels(&lone), final_labels(&one), "1 worker gives the labels of 2");
+    assert_eq!(batch_losses(&lone), batch_losses(&one), "1 worker computes what 2 do");
 
     let hosts = dir.path().join("hosts");
     let ports = free_ports(2);
@@ -154,6 +177,7 @@ fn two_processes_on_loopback_give_the_one_process_labels() {
     }
     assert_eq!(final_labels(&two), final_labels(&one), "2 processes give the labels of 1");
     assert_eq!(maps(&two), maps(&one));
+    assert_eq!(batch_losses(&two), batch_losses(&one), "2 processes compute what 1 does");
 
     // A process whose peer never comes gives up with a clear error instead of hanging.
     let lonely = coseg(&["run", file, "--out", two.to_str().unwrap(), "-n", "2", "-p", "1"]);
@@ -164,6 +188,106 @@ fn two_processes_on_loopback_give_the_one_process_labels() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+#[test]
+fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let write = |name: &str, shapes: usize, input_extra: &str| {
+        let text = common::tiny_job_text(&out, shapes, "");
+        let text = text.replace("points = 256\n[prior]", &format!("points = 256\n{input_extra}\n[prior]"));
+        let file = dir.path().join(name);
+        std::fs::write(&file, text).unwrap();
+        file.to_str().unwrap().to_string()
+    };
+    let six = write("six.toml", 6, "");
+    let first = ok_with_log(&["run", &six]);
+    for line in ["synth: done (not made yet)", "ingest: done (not made yet)", "prior chair: done (not made yet)"] {
+        assert!(first.contains(line), "{line}:\n{first}");
+    }
+    let again = ok_with_log(&["run", &six]);
+    for stage in ["synth", "ingest", "prior chair"] {
+        assert!(again.contains(&format!("{stage}: reused")), "{stage}:\n{again}");
+    }
+    assert!(again.contains("| chair | 6 | 2 (2) |"), "{again}");
+
+    // More shapes: the data is generated and ingested again, the prior retrained, and the
+    // labels cover every shape.
+    let eight = write("eight.toml", 8, "");
+    let text = ok_with_log(&["run", &eight]);
+    assert!(text.contains("synth: done (its inputs changed: shapes 6 → 8)"), "{text}");
+    assert!(text.contains("ingest: done (its inputs changed: files 12 files"), "{text}");
+    assert!(text.contains("prior chair: done (its inputs changed: data"), "{text}");
+    assert!(text.contains("| chair | 8 |"), "{text}");
+    assert_eq!(final_labels(&out).len(), 8);
+
+    // Other points per shape: ingested again (the tiny prior then refuses them, by name).
+    let points = write("points.toml", 8, "").replace("eight", "points");
+    let text = std::fs::read_to_string(dir.path().join("eight.toml")).unwrap().replace("points = 256", "points = 512");
+    std::fs::write(&points, text).unwrap();
+    let refused = coseg(&["run", &points]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("ingest: done (its inputs changed: points 256 → 512)"), "{stderr}");
+    assert!(!refused.status.success() && stderr.contains("has 512 points"), "{stderr}");
+
+    // Only some categories: ingested again.
+    let only = write("only.toml", 8, r#"categories = ["chair"]"#);
+    let text = ok_with_log(&["run", &only]);
+    assert!(text.contains("ingest: done (its inputs changed: categories all → chair; points 512 → 256)"), "{text}");
+    assert!(text.contains("synth: reused"), "{text}");
+    // A batch's key holds its dataset's inputs: recomputed, though the chairs are the same.
+    assert!(text.contains("| chair | 8 | 2 (0) |"), "{text}");
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let target = to.join(path.file_name().unwrap());
+        if path.is_dir() { copy_tree(&path, &target) } else { std::fs::copy(&path, &target).map(|_| ()).unwrap() }
+    }
+}
+
+#[test]
+fn a_category_named_with_spaces_capitals_and_accents_is_filed_under_one_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw");
+    ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "chair", "--shapes", "6"]);
+    let name = "Four Leg Sièges";
+    let key = "four-leg-si-ges";
+    copy_tree(&raw.join("coseg/chair"), &dir.path().join("input").join(name));
+    // `{category}` in a job's paths is the key.
+    copy_tree(&raw.join("components/chair"), &dir.path().join("components").join(key));
+    let out = dir.path().join("job");
+    let text = common::tiny_job_text(&out, 6, "")
+        .replace("[synth]\ncategories = [\"chair\"]\nshapes = 6\n", "")
+        .replace("{out}/raw/coseg", &dir.path().join("input").display().to_string())
+        .replace("{out}/raw/components", &dir.path().join("components").display().to_string());
+    let file = dir.path().join("named.toml");
+    std::fs::write(&file, text).unwrap();
+    let summary = ok(&["run", file.to_str().unwrap()]);
+    assert!(summary.contains(&format!("| {name} | 6 | 2 (0) |")), "{summary}");
+    for folder in ["dataset/shapes", "prior-data", "priors", "plans", "batches", "final"] {
+        let entries: Vec<String> = std::fs::read_dir(out.join(folder))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(entries, vec![key.to_string()], "{folder}");
+    }
+    let final_at = coseg_store::Location::parse(out.join("final").join(key).to_str().unwrap()).unwrap();
+    let labels = coseg_store::Dataset::open(&final_at).unwrap().read_segmentations(name).unwrap();
+    assert_eq!(labels.len(), 6);
+
+    let exported = dir.path().join("exported");
+    ok(&["export", out.to_str().unwrap(), "--out", exported.to_str().unwrap()]);
+    assert!(exported.join(key).join("labels.json").is_file(), "{:?}", walk(&exported));
+    let report = dir.path().join("report");
+    ok(&["report", out.to_str().unwrap(), "--out", report.to_str().unwrap()]);
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(html.contains(name), "the report names the category as its data does");
+    assert!(html.contains("prior training loss"), "the report finds the prior under the key");
+    assert!(walk(&report.join("images").join(key)).len() >= 6);
 }
 
 #[test]

@@ -117,16 +117,16 @@ pub(crate) fn prior_shape_features(
     prior: &TrainedPrior,
     shapes: &[ShapeRecord],
     plans: &[GroupingPlan],
-) -> Vec<Tensor> {
+) -> Result<Vec<Tensor>, CosegError> {
     let device = prior.vs.device();
     let rows: Vec<usize> = (0..shapes.len()).collect();
-    rows.chunks(8)
-        .flat_map(|chunk| {
-            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
-            let features = coseg_nn::tch::no_grad(|| prior.network.shape_features(&batch, false));
-            (0..chunk.len() as i64).map(move |i| features.get(i)).collect::<Vec<_>>()
-        })
-        .collect()
+    let mut all = Vec::with_capacity(shapes.len());
+    for chunk in rows.chunks(8) {
+        let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
+        let features = coseg_nn::tch::no_grad(|| prior.network.shape_features(&batch, false))?;
+        all.extend((0..chunk.len() as i64).map(|i| features.get(i)));
+    }
+    Ok(all)
 }
 
 /// Renumbers the labels that occur to 0.. (in label order) and counts them.
@@ -201,7 +201,7 @@ pub fn cosegment(
     let epochs = options.epochs.unwrap_or(config.schedule.epochs);
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
     let plans = plans(&shapes, prior, dataset)?;
-    let shape_features = prior_shape_features(prior, &shapes, &plans);
+    let shape_features = prior_shape_features(prior, &shapes, &plans)?;
     let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
     let device = prior.vs.device();
     let seed = config.schedule.seed;
@@ -238,7 +238,7 @@ pub fn cosegment(
             let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
             let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
             let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
-            let out = forward(&classifier, &frozen, &batch, &repeated, chunk, &config, true);
+            let out = forward(&classifier, &frozen, &batch, &repeated, chunk, &config, true)?;
             if !out.terms.total.is_finite() {
                 restore(&vs, &last_good);
                 stopped = Some(format!(
@@ -296,8 +296,8 @@ pub fn cosegment(
         let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
         let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
         let parts = coseg_nn::tch::no_grad(|| {
-            forward(&classifier, &frozen, &batch, &repeated, chunk, &config, false).parts.argmax(1, false)
-        });
+            forward(&classifier, &frozen, &batch, &repeated, chunk, &config, false).map(|f| f.parts.argmax(1, false))
+        })?;
         let flat: Vec<i64> = Vec::<i64>::try_from(parts.to_kind(Kind::Int64).flatten(0, -1))?;
         let n = batch.points as usize;
         labels.extend(flat.chunks(n).map(|row| row.iter().map(|&l| l as i32).collect::<Vec<i32>>()));
@@ -387,7 +387,7 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
     if !result.classifier.is_empty() {
         out.put(CLASSIFIER_FILE, result.classifier.clone().into())?;
     }
-    let category_key = result.category.to_lowercase();
+    let category_key = coseg_store::CategoryKey::of(&result.category);
     for (shape, labels) in result.shapes.iter().zip(&result.labels) {
         let ply = coseg_ingest::formats::ply::coloured_points_ply(&shape.points, labels);
         out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
@@ -395,7 +395,7 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
     // Written last: its presence says the whole result is there (jobs skip such batches).
     let summary = serde_json::json!({ "result": result, "provenance": provenance });
     let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
-    out.put("cosegment.json", text.into())?;
+    out.put(coseg_store::RunLayout::BATCH_RESULT, text.into())?;
     Ok(())
 }
 

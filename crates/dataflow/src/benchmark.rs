@@ -7,10 +7,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use coseg_eval::{Elements, EvalOptions, PublishedTable, published_key, published_tables};
-use coseg_store::{Dataset, Location};
+use coseg_store::{CategoryKey, Dataset, RunLayout};
 use serde::Serialize;
 
-use crate::{Job, JobError, JobEvent, RunOptions, run, stages::Stages};
+use crate::{Job, JobError, JobEvent, RunOptions, run};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkCategory {
@@ -70,8 +70,8 @@ pub fn run_benchmark(
     let started = Instant::now();
     let summary = run(job, options, events)?;
     let job_seconds = started.elapsed().as_secs_f64();
-    let root = Location::parse(&summary.out)?;
-    let truth = Dataset::open(&root.child("dataset"))?;
+    let layout = RunLayout::parse(&summary.out)?;
+    let truth = Dataset::open(&layout.dataset())?;
     let eval = EvalOptions {
         segmentation: None,
         elements: job.evaluate.on,
@@ -80,7 +80,7 @@ pub fn run_benchmark(
     };
     let mut categories = BTreeMap::new();
     for c in &summary.categories {
-        let pred = Dataset::open(&root.child(&format!("final/{}", Stages::category_key(&c.category))))?;
+        let pred = Dataset::open(&layout.final_labels(&CategoryKey::of(&c.category)))?;
         let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
         let Some((name, score)) = report.categories.into_iter().next() else { continue };
         let key = published_key(&name);

@@ -95,9 +95,9 @@ impl Cluster {
         })
     }
 
-    /// libtorch threads per worker, so that the workers of all the job's processes on this
-    /// host share its cores instead of oversubscribing them.
-    pub fn torch_threads(&self) -> usize {
+    /// Workers of the job's processes on this host (this process's, times the processes the
+    /// hostfile puts on the same host).
+    fn workers_on_this_host(&self) -> usize {
         let host = |a: &str| {
             let h = a.rsplit_once(':').map_or(a, |(h, _)| h).to_string();
             if h == "localhost" || h.starts_with("127.") { "loopback".to_string() } else { h }
@@ -109,7 +109,21 @@ impl Cluster {
             }
             _ => 1,
         };
-        coseg_nn::Runtime::threads_per_worker(self.threads * here)
+        self.threads * here
+    }
+
+    /// Logs a warning when the workers on this host, each computing with `threads_per_task`
+    /// libtorch threads, want more threads than the host has cores (they would run, slower).
+    pub fn warn_if_oversubscribed(&self, threads_per_task: usize) {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let wanted = self.workers_on_this_host() * threads_per_task;
+        if wanted > cores {
+            tracing::warn!(
+                wanted,
+                cores,
+                "more compute threads than cores on this host: fewer workers would be faster"
+            );
+        }
     }
 
     /// Connects the processes (with a timeout) and returns timely's allocators.

@@ -19,9 +19,35 @@ pub struct Job {
     pub prior: PriorStage,
     pub cosegment: CosegStage,
     pub batches: BatchStage,
+    /// What every task computes with (part of every trained stage's key).
+    #[serde(default)]
+    pub compute: ComputeStage,
     /// How `coseg benchmark` scores the result (the job's own summary always scores points).
     #[serde(default)]
     pub evaluate: EvaluateStage,
+}
+
+/// What a task computes with, fixed by the job rather than by the cluster it runs on, so
+/// that labels do not depend on `-w`, `-n` or the host's cores.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComputeStage {
+    /// libtorch threads of each task. Its reductions split work by thread, so the thread
+    /// count changes the sums' rounding and, over an optimisation, the labels: measured on the
+    /// demo job, 1 thread against 2 labelled 28 of 32 shapes differently. Parallelism comes
+    /// from workers (`-w`, `-n`), which do not change what a task computes.
+    #[serde(default = "default_threads_per_task")]
+    pub threads_per_task: usize,
+}
+
+impl Default for ComputeStage {
+    fn default() -> Self {
+        Self { threads_per_task: default_threads_per_task() }
+    }
+}
+
+fn default_threads_per_task() -> usize {
+    1
 }
 
 /// Scoring for `coseg benchmark`: on what, and which published tables to print beside.
@@ -143,6 +169,9 @@ impl Job {
             toml::from_str(&text).map_err(|e| JobError::Job { file: file.clone(), message: e.to_string() })?;
         if job.batches.size < 2 || job.batches.overlap >= job.batches.size {
             return Err(JobError::Job { file, message: "batches need size >= 2 and overlap < size".into() });
+        }
+        if job.compute.threads_per_task == 0 {
+            return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });
         }
         let p = &job.prior;
         if p.given.is_none() && (p.format.is_none() || p.path.is_none()) {

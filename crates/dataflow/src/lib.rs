@@ -7,7 +7,10 @@
 //! ([`Cluster`]). Every stage writes its output under a key derived from its inputs and
 //! configuration, in one atomic step, and a rerun skips what exists: an interrupted job (a
 //! killed process takes the whole timely cluster down) resumes where it stopped and never
-//! redoes a finished batch.
+//! redoes a finished batch. Input stages (built-in data, ingest, a prior's data and training)
+//! record their inputs and are made again when the job asks for other ones; every task
+//! computes with the job's `[compute] threads_per_task`, so labels do not depend on the
+//! cluster's shape.
 //!
 //! ```no_run
 //! use std::sync::Arc;
@@ -24,13 +27,17 @@
 
 mod benchmark;
 mod cluster;
+mod inputs;
 mod job;
 mod run;
 mod stages;
 
 pub use benchmark::{BenchmarkCategory, BenchmarkReport, run_benchmark};
 pub use cluster::Cluster;
-pub use job::{BatchStage, CosegStage, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage};
+pub use inputs::StageOutcome;
+pub use job::{
+    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage,
+};
 pub use run::{JobEvent, JobSummary, RunOptions, run};
 pub use stages::CategorySummary;
 

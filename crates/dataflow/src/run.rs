@@ -17,13 +17,14 @@ use timely::dataflow::operators::vec::Input;
 use timely::dataflow::operators::{Inspect, Operator, Probe};
 use timely::dataflow::{InputHandleVec, ProbeHandle};
 
+use crate::inputs::StageOutcome;
 use crate::stages::{CategorySummary, Presets, Stages, stage_error, to_json};
 use crate::{Cluster, Job, JobError};
 
 /// What the job reports as it goes (every process reports every outcome of the job).
 #[derive(Debug, Clone, PartialEq)]
 pub enum JobEvent {
-    Stage { stage: String, skipped: bool },
+    Stage { stage: String, outcome: StageOutcome },
     Batch { category: String, batch: usize, batches: usize, skipped: bool },
 }
 
@@ -87,9 +88,9 @@ impl Task {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Report {
-    Synth { skipped: bool },
-    Ingest { skipped: bool, categories: Vec<String> },
-    Prior { skipped: bool, batches: usize },
+    Synth(StageOutcome),
+    Ingest { outcome: StageOutcome, categories: Vec<String> },
+    Prior { outcome: StageOutcome, batches: usize },
     Batch { skipped: bool },
     Stitch(CategorySummary),
 }
@@ -103,14 +104,14 @@ struct Outcome {
 
 fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
     Ok(match task {
-        Task::Synth => Report::Synth { skipped: stages.synth()? },
+        Task::Synth => Report::Synth(stages.synth()?),
         Task::Ingest => {
-            let (skipped, categories) = stages.ingest()?;
-            Report::Ingest { skipped, categories }
+            let (outcome, categories) = stages.ingest()?;
+            Report::Ingest { outcome, categories }
         }
         Task::Prior { category, .. } => {
-            let (skipped, batches) = stages.prior(category)?;
-            Report::Prior { skipped, batches }
+            let (outcome, batches) = stages.prior(category)?;
+            Report::Prior { outcome, batches }
         }
         Task::Batch { category, index, .. } => Report::Batch { skipped: stages.batch(category, *index)? },
         Task::Stitch { category, .. } => Report::Stitch(stages.stitch(category)?),
@@ -119,15 +120,15 @@ fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
 
 fn event_of(outcome: &Outcome) -> Option<JobEvent> {
     let Ok(report) = &outcome.result else { return None };
-    let stage = |skipped: bool| JobEvent::Stage { stage: outcome.task.describe(), skipped };
+    let stage = |how: &StageOutcome| JobEvent::Stage { stage: outcome.task.describe(), outcome: how.clone() };
     Some(match (report, &outcome.task) {
-        (Report::Synth { skipped } | Report::Ingest { skipped, .. } | Report::Prior { skipped, .. }, _) => {
-            stage(*skipped)
+        (Report::Synth(how) | Report::Ingest { outcome: how, .. } | Report::Prior { outcome: how, .. }, _) => {
+            stage(how)
         }
         (Report::Batch { skipped }, Task::Batch { category, index, batches, .. }) => {
             JobEvent::Batch { category: category.clone(), batch: *index, batches: *batches, skipped: *skipped }
         }
-        (Report::Stitch(_), _) => stage(false),
+        (Report::Stitch(_), _) => stage(&StageOutcome::Computed("every run stitches".into())),
         (Report::Batch { .. }, _) => return None,
     })
 }
@@ -219,7 +220,7 @@ fn work(
     options: &RunOptions,
     on_event: &Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
-    coseg_nn::Runtime::cpu(options.cluster.torch_threads());
+    coseg_nn::Runtime::cpu(job.compute.threads_per_task);
     let index = worker.index();
     // One worker per process reports, so a process shows every outcome once.
     let reporter = index.is_multiple_of(options.cluster.threads.max(1));
@@ -286,7 +287,7 @@ fn work(
     let root = coseg_store::Location::parse(out_dir)?;
     let summary = summary(root.url().to_string(), &outcomes.borrow());
     if index == 0 {
-        root.put("summary.json", to_json("summary", &summary)?.into())?;
+        root.put(coseg_store::RunLayout::SUMMARY, to_json("summary", &summary)?.into())?;
     }
     Ok(summary)
 }
@@ -304,7 +305,8 @@ pub fn run(
     // libtorch does: a pool over every core in each process oversubscribes the host, and
     // rayon's idle threads spin before they sleep, taking time from the other processes (on
     // 2,000 synthetic chairs, 2 processes: batches 31–33 s without this, 26.5 s with it).
-    let share = options.cluster.torch_threads() * options.cluster.threads.max(1);
+    let share = job.compute.threads_per_task * options.cluster.threads.max(1);
+    options.cluster.warn_if_oversubscribed(job.compute.threads_per_task);
     if rayon::ThreadPoolBuilder::new().num_threads(share).build_global().is_err() {
         tracing::debug!(share, "rayon's pool was already built; keeping it");
     }
@@ -339,14 +341,16 @@ mod tests {
     fn stages_issue_their_tasks_from_the_outcomes_before_them() {
         let mut outcomes = vec![done(
             Task::Ingest,
-            Report::Ingest { skipped: false, categories: vec!["chair".into(), "table".into()] },
+            Report::Ingest { outcome: StageOutcome::Reused, categories: vec!["chair".into(), "table".into()] },
         )];
         assert_eq!(tasks(2, &outcomes, false).len(), 2);
-        outcomes
-            .push(done(Task::Prior { category: "chair".into(), slot: 0 }, Report::Prior { skipped: true, batches: 3 }));
+        outcomes.push(done(
+            Task::Prior { category: "chair".into(), slot: 0 },
+            Report::Prior { outcome: StageOutcome::Reused, batches: 3 },
+        ));
         outcomes.push(done(
             Task::Prior { category: "table".into(), slot: 1 },
-            Report::Prior { skipped: false, batches: 2 },
+            Report::Prior { outcome: StageOutcome::Computed("not made yet".into()), batches: 2 },
         ));
         assert!(tasks(3, &outcomes, false).is_empty(), "no first-batch stage without warm_start");
         let batches = tasks(4, &outcomes, false);

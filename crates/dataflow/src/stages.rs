@@ -7,13 +7,17 @@ use std::path::Path;
 use std::rc::Rc;
 
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
-use coseg_geometry::{derive_seed, global_descriptor};
+use coseg_geometry::global_descriptor;
 use coseg_ingest::{Format, IngestOptions, ingest};
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
 use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, similarity_order, stitch_with_fixed};
-use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+use coseg_store::{
+    CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
+    ShapeRecord,
+};
 use serde::{Deserialize, Serialize};
 
+use crate::inputs::{Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key};
 use crate::{Job, JobError, ShapeOrder};
 
 /// One category's result, as `summary.json` and the CLI's table report it.
@@ -59,11 +63,6 @@ pub(crate) fn read_text(path: &Path) -> Result<String, JobError> {
     std::fs::read_to_string(path).map_err(|source| JobError::Io { file: path.display().to_string(), source })
 }
 
-/// A short stable key of a stage's inputs.
-fn key(parts: &[&str]) -> String {
-    format!("{:016x}", derive_seed(0, &parts.join("\u{1f}")))
-}
-
 pub(crate) fn to_json<T: Serialize>(stage: &str, value: &T) -> Result<Vec<u8>, JobError> {
     serde_json::to_vec_pretty(value).map_err(|e| stage_error(stage, e.to_string()))
 }
@@ -107,19 +106,25 @@ pub(crate) struct Stages {
     job: Job,
     out_dir: String,
     root: Location,
+    layout: RunLayout,
     presets: Presets,
     add: Option<String>,
     dataset: Option<Rc<Dataset>>,
     priors: HashMap<String, Rc<CategoryPrior>>,
     plans: HashMap<String, Rc<OverlapPlan>>,
+    /// The key of the ingest's inputs (in plan and batch keys), read once.
+    dataset_key: Option<String>,
 }
 
 impl Stages {
     pub fn new(job: &Job, out_dir: &str, presets: &Presets, add: Option<&str>) -> Result<Self, JobError> {
+        let root = Location::parse(out_dir)?;
         Ok(Self {
             job: job.clone(),
             out_dir: out_dir.to_string(),
-            root: Location::parse(out_dir)?,
+            layout: RunLayout::new(root.clone()),
+            root,
+            dataset_key: None,
             presets: presets.clone(),
             add: add.map(str::to_string),
             dataset: None,
@@ -129,7 +134,19 @@ impl Stages {
     }
 
     fn dataset_at(&self) -> Location {
-        self.root.child("dataset")
+        self.layout.dataset()
+    }
+
+    /// The key of what the dataset was ingested from, which plans and batches depend on
+    /// (the same shape ids sampled at other points are other inputs).
+    fn dataset_key(&mut self) -> Result<String, JobError> {
+        if let Some(key) = &self.dataset_key {
+            return Ok(key.clone());
+        }
+        let key = recorded_key(&self.dataset_at())?
+            .ok_or_else(|| stage_error("ingest", format!("{}: no record of its inputs", self.dataset_at().url())))?;
+        self.dataset_key = Some(key.clone());
+        Ok(key)
     }
 
     /// The shapes to co-segment, opened once per worker (after the ingest stage).
@@ -140,20 +157,23 @@ impl Stages {
         self.dataset.clone().ok_or_else(|| stage_error("ingest", "no dataset"))
     }
 
-    /// Generates the job's built-in data; `true` when it was already there.
-    pub fn synth(&self) -> Result<bool, JobError> {
-        let Some(synth) = &self.job.synth else { return Ok(true) };
-        let raw = Path::new(&self.out_dir).join("raw");
-        let done = raw.join(".synth-done");
-        if done.exists() {
-            return Ok(true);
-        }
+    /// Generates the job's built-in data (into a local folder below the output).
+    pub fn synth(&self) -> Result<StageOutcome, JobError> {
+        let Some(synth) = &self.job.synth else { return Ok(StageOutcome::Reused) };
+        let raw = Path::new(&self.out_dir).join(RunLayout::RAW);
+        let at = Location::parse(&raw.display().to_string())?;
+        let inputs = Inputs::from([
+            ("categories".into(), synth.categories.join(",")),
+            ("shapes".into(), synth.shapes.to_string()),
+            ("seed".into(), synth.seed.to_string()),
+        ]);
+        let Some(why) = make_ready(&at, &inputs)? else { return Ok(StageOutcome::Reused) };
         let categories =
             synth.categories.iter().map(|c| coseg_synth::Category::parse(c)).collect::<Result<Vec<_>, _>>()?;
         let options = coseg_synth::SynthOptions { categories, shapes: synth.shapes, seed: synth.seed };
         coseg_synth::generate(&raw, &options)?;
-        std::fs::write(&done, b"").map_err(|source| JobError::Io { file: done.display().to_string(), source })?;
-        Ok(false)
+        record(&at, "synth", &inputs)?;
+        Ok(StageOutcome::Computed(why))
     }
 
     fn input_options(&self) -> IngestOptions {
@@ -164,13 +184,26 @@ impl Stages {
         }
     }
 
-    /// Ingests the input (and merges `--add`'s shapes into it); returns whether there was
-    /// nothing to do, and the categories.
-    pub fn ingest(&mut self) -> Result<(bool, Vec<String>), JobError> {
+    /// What the dataset is ingested from.
+    fn ingest_inputs(&self, input: &str) -> Result<Inputs, JobError> {
+        let i = &self.job.input;
+        Ok(Inputs::from([
+            ("format".into(), i.format.clone()),
+            ("path".into(), input.to_string()),
+            ("files".into(), files_fingerprint(input)?),
+            ("points".into(), i.points.to_string()),
+            ("categories".into(), if i.categories.is_empty() { "all".into() } else { i.categories.join(",") }),
+        ]))
+    }
+
+    /// Ingests the input (and merges `--add`'s shapes into it); returns how, and the
+    /// categories.
+    pub fn ingest(&mut self) -> Result<(StageOutcome, Vec<String>), JobError> {
         let at = self.dataset_at();
-        let mut skipped = at.exists("_manifest.json")?;
-        if !skipped {
-            let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
+        let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
+        let inputs = self.ingest_inputs(&input)?;
+        let mut outcome = StageOutcome::Reused;
+        if let Some(why) = make_ready(&at, &inputs)? {
             let (input_format, options) = (format("input", &self.job.input.format)?, self.input_options());
             let at = &at;
             let run = || ingest(input_format, Path::new(&input), at, &options, &mut |_| {});
@@ -181,16 +214,21 @@ impl Stages {
                 Ok(pool) => pool.install(run)?,
                 Err(_) => run()?,
             };
+            record(at, "ingest", &inputs)?;
+            outcome = StageOutcome::Computed(why);
         }
-        if let Some(url) = self.add.clone() {
-            skipped &= !self.merge_added(&url)?;
+        if let Some(url) = self.add.clone()
+            && self.merge_added(&url)?
+            && outcome.reused()
+        {
+            outcome = StageOutcome::Computed(format!("shapes added from {url}"));
         }
         let dataset = Dataset::open(&at)?;
         let mut names = Vec::new();
         for category in dataset.categories() {
             names.push(dataset.category(&category)?.name.clone());
         }
-        Ok((skipped, names))
+        Ok((outcome, names))
     }
 
     /// Ingests `url` (the job's input format) beside the dataset and merges shapes not yet
@@ -198,7 +236,7 @@ impl Stages {
     /// folder again is a no-op, a shape id that the category has from another source is an
     /// error.
     fn merge_added(&mut self, url: &str) -> Result<bool, JobError> {
-        let added_at = self.root.child(&format!("added/{}", key(&[url])));
+        let added_at = self.layout.added(&key(&[url]));
         if !added_at.exists("_manifest.json")? {
             ingest(
                 format("add", &self.job.input.format)?,
@@ -250,7 +288,7 @@ impl Stages {
                 w.add_segmentation(seg)?;
             }
             tracing::info!(category = name, added = new_ids.len(), "merged added shapes");
-            rewritten.push(name.to_lowercase());
+            rewritten.push(CategoryKey::of(&name));
         }
         match writer {
             Some(w) => {
@@ -260,7 +298,7 @@ impl Stages {
                     .manifest()
                     .skipped
                     .iter()
-                    .filter(|s| rewritten.contains(&s.category.to_lowercase()))
+                    .filter(|s| rewritten.contains(&CategoryKey::of(&s.category)))
                     .cloned()
                     .collect();
                 w.commit(Manifest { produced_by, skipped, ..Manifest::default() })?;
@@ -271,15 +309,11 @@ impl Stages {
         }
     }
 
-    pub(crate) fn category_key(category: &str) -> String {
-        category.to_lowercase()
-    }
-
     /// Trains (or resumes, or reuses) the category's prior and fixes its batch plan; returns
-    /// whether the prior was already trained, and the number of batches.
-    pub fn prior(&mut self, category: &str) -> Result<(bool, usize), JobError> {
-        let key_name = Self::category_key(category);
-        let skipped = match (&self.job.prior.given, &self.job.prior.format, &self.job.prior.path) {
+    /// how the prior came to be, and the number of batches.
+    pub fn prior(&mut self, category: &str) -> Result<(StageOutcome, usize), JobError> {
+        let key_name = CategoryKey::of(category);
+        let outcome = match (&self.job.prior.given, &self.job.prior.format, &self.job.prior.path) {
             // A given prior is only checked: it loads, and it is one of this category's.
             (Some(_), _, _) => {
                 let prior = self.category_prior(category)?;
@@ -294,14 +328,22 @@ impl Stages {
                         ),
                     ));
                 }
-                true
+                StageOutcome::Reused
             }
             (None, Some(format_name), Some(path)) => {
-                let prior_data_at = self.root.child(&format!("prior-data/{key_name}"));
-                if !prior_data_at.exists("_manifest.json")? {
-                    let input = self.job.expand(path, &self.out_dir, &key_name);
-                    let options = IngestOptions { points: self.presets.prior.points, ..IngestOptions::default() };
+                let prior_data_at = self.layout.prior_data(&key_name);
+                let input = self.job.expand(path, &self.out_dir, key_name.as_str());
+                let points = self.presets.prior.points;
+                let data_inputs = Inputs::from([
+                    ("format".into(), format_name.clone()),
+                    ("path".into(), input.clone()),
+                    ("files".into(), files_fingerprint(&input)?),
+                    ("points".into(), points.to_string()),
+                ]);
+                if make_ready(&prior_data_at, &data_inputs)?.is_some() {
+                    let options = IngestOptions { points, ..IngestOptions::default() };
                     ingest(format("prior", format_name)?, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
+                    record(&prior_data_at, "prior data", &data_inputs)?;
                 }
                 let prior_data = Dataset::open(&prior_data_at)?;
                 let wanted = self.job.prior.category.as_deref().unwrap_or(category);
@@ -309,38 +351,57 @@ impl Stages {
                     prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, wanted)).ok_or_else(
                         || stage_error("prior", format!("{}: no category '{wanted}'", prior_data_at.url())),
                     )?;
-                let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
+                // Epochs are not an input: training resumes, or goes on to more epochs.
+                let inputs = Inputs::from([
+                    ("preset".into(), key(&[&self.presets.prior_text])),
+                    ("data".into(), inputs_key(&data_inputs)),
+                    ("category".into(), prior_category.clone()),
+                    ("threads per task".into(), self.job.compute.threads_per_task.to_string()),
+                ]);
                 let at = self.prior_at(category)?;
+                let stale = make_ready(&at, &inputs)?;
+                if stale.is_some() {
+                    // Recorded first: a prior killed mid-way resumes from its checkpoint.
+                    record(&at, "prior", &inputs)?;
+                }
+                let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
                 let p = &self.presets;
-                train(&p.prior, &p.prior_text, &prior_data, &at, &options, &mut |_| {})?.epochs_run == 0
+                let epochs_run = train(&p.prior, &p.prior_text, &prior_data, &at, &options, &mut |_| {})?.epochs_run;
+                match (stale, epochs_run) {
+                    (Some(why), _) => StageOutcome::Computed(why),
+                    (None, 0) => StageOutcome::Reused,
+                    (None, n) => StageOutcome::Computed(format!("resumed, {n} epochs left")),
+                }
             }
             _ => return Err(stage_error("prior", "[prior] needs `given`, or `format` and `path`")),
         };
         let plan = self.fix_plan(category)?;
-        Ok((skipped, plan.batches.len()))
+        Ok((outcome, plan.batches.len()))
     }
 
     /// Where the category's prior is: the given one, or the one this job trains.
     fn prior_at(&self, category: &str) -> Result<Location, JobError> {
-        let key_name = Self::category_key(category);
+        let key_name = CategoryKey::of(category);
         Ok(match &self.job.prior.given {
-            Some(given) => Location::parse(&self.job.expand(given, &self.out_dir, &key_name))?,
-            None => self.root.child(&format!("priors/{key_name}")),
+            Some(given) => Location::parse(&self.job.expand(given, &self.out_dir, key_name.as_str()))?,
+            None => self.layout.prior(&key_name),
         })
     }
 
-    fn plan_file(&self, category: &str) -> String {
+    fn plan_file(&mut self, category: &str) -> Result<String, JobError> {
         let b = &self.job.batches;
         let order = serde_json::to_string(&b.order).unwrap_or_default();
         let strategy = serde_json::to_string(&b.strategy).unwrap_or_default();
-        let plan_key = key(&[&strategy, &b.size.to_string(), &b.overlap.to_string(), &b.seed.to_string(), &order]);
-        format!("plans/{}/{plan_key}.json", Self::category_key(category))
+        let (size, overlap, seed) = (b.size.to_string(), b.overlap.to_string(), b.seed.to_string());
+        let dataset = self.dataset_key()?;
+        let plan_key = key(&[&strategy, &size, &overlap, &seed, &order, &dataset]);
+        Ok(self.layout.plan_file(&CategoryKey::of(category), &plan_key))
     }
 
     /// The category's batch plan: the stored one, extended by batches for shapes it does not
     /// cover yet (so finished batches stay valid), or a new one. Stored before any batch runs.
     fn fix_plan(&mut self, category: &str) -> Result<Rc<OverlapPlan>, JobError> {
-        let file = self.plan_file(category);
+        let file = self.plan_file(category)?;
         let dataset = self.dataset()?;
         let shapes = dataset.read_shapes(category)?;
         let ids: Vec<String> = shapes.iter().map(|s| s.shape_id.clone()).collect();
@@ -388,7 +449,7 @@ impl Stages {
         if let Some(plan) = self.plans.get(category) {
             return Ok(plan.clone());
         }
-        let file = self.plan_file(category);
+        let file = self.plan_file(category)?;
         let plan = self
             .read_plan(&file)?
             .ok_or_else(|| stage_error("plan", format!("{}: no plan", self.root.child(&file).url())))?;
@@ -428,26 +489,28 @@ impl Stages {
         let epochs = self.job.cosegment.epochs.map(|e| e.to_string()).unwrap_or_default();
         let mut parts =
             vec![self.presets.coseg_text.clone(), self.presets.k.to_string(), epochs, prior.key.clone(), ids.join(",")];
+        parts.push(format!("dataset:{}", self.dataset_key()?));
+        parts.push(format!("threads per task:{}", self.job.compute.threads_per_task));
         if let (true, Some(warm)) = (self.warm_started(index), self.job.cosegment.warm_start.clone()) {
             let (_, first_key, _) = self.batch_location(category, 0)?;
             parts.push(format!("warm:{first_key}:{}:{:?}", warm.epochs, warm.learning_rate));
         }
         let refs: Vec<&str> = parts.iter().map(String::as_str).collect();
         let batch_key = key(&refs);
-        let at = self.root.child(&format!("batches/{}/{batch_key}", Self::category_key(category)));
+        let at = self.layout.batch(&CategoryKey::of(category), &batch_key);
         Ok((ids, batch_key, at))
     }
 
     /// Co-segments one batch; `true` when it was already finished.
     pub fn batch(&mut self, category: &str, index: usize) -> Result<bool, JobError> {
         let (ids, _, at) = self.batch_location(category, index)?;
-        if at.exists("cosegment.json")? {
+        if at.exists(RunLayout::BATCH_RESULT)? {
             return Ok(true);
         }
         let (init, epochs, learning_rate) = match self.job.cosegment.warm_start.clone() {
             Some(warm) if self.warm_started(index) => {
                 let (_, _, first) = self.batch_location(category, 0)?;
-                if !first.exists("cosegment.json")? {
+                if !first.exists(RunLayout::BATCH_RESULT)? {
                     return Err(stage_error(
                         &format!("cosegment {category} batch {index}"),
                         format!("{}: batch 0, which this batch starts from, is not finished", first.url()),
@@ -490,11 +553,11 @@ impl Stages {
             batch_labels.push(read_batch(&at, category, &ids)?);
             keys.push(batch_key);
         }
-        let final_at = self.root.child(&format!("final/{}", Self::category_key(category)));
-        let fixed: Vec<Option<Vec<usize>>> = match final_at.get("stitch.json")? {
+        let final_at = self.layout.final_labels(&CategoryKey::of(category));
+        let fixed: Vec<Option<Vec<usize>>> = match final_at.get(RunLayout::STITCH)? {
             Some(bytes) => {
                 let record: StitchRecord = serde_json::from_slice(&bytes)
-                    .map_err(|e| stage_error("stitch", format!("{}: {e}", final_at.child("stitch.json").url())))?;
+                    .map_err(|e| stage_error("stitch", format!("{}: {e}", final_at.child(RunLayout::STITCH).url())))?;
                 keys.iter()
                     .map(|k| record.batch_keys.iter().position(|old| old == k).map(|i| record.maps[i].clone()))
                     .collect()
@@ -592,6 +655,6 @@ fn write_stitched(
         "overlaps": stitched.overlaps,
         "consistency": stitched.consistency,
     });
-    at.put("stitch.json", to_json("stitch", &report)?.into())?;
+    at.put(RunLayout::STITCH, to_json("stitch", &report)?.into())?;
     Ok(())
 }

@@ -164,7 +164,8 @@ fn export_category(
         return Err(ExportError::NoPredictions { data: data.location().url().to_string(), category: category.into() });
     }
     let name = data.category(category)?.name.clone();
-    let dir = out.join(&name);
+    // The category's key, as everywhere a category is filed: a name may hold spaces or `/`.
+    let dir = out.join(coseg_store::CategoryKey::of(&name).as_str());
     let mut files = Vec::new();
     let mut stats: BTreeMap<i32, (usize, usize)> = BTreeMap::new();
     for shape in data.read_shapes(category)? {

@@ -45,8 +45,10 @@ pub struct EvalReport {
 /// True when two category names denote the same category ("Chair", "chairs"), also where one
 /// is the other with a collection's prefix (MeshCNN's set `coseg_chairs` is of "Chair").
 pub fn same_category(a: &str, b: &str) -> bool {
+    // Compared by the store's category key, so that a folder named by the key (`{category}`
+    // in a job's paths) matches the name its data spells (`four-leg` ~ `Four Leg`).
     let norm = |s: &str| {
-        let s = s.trim().to_lowercase();
+        let s = coseg_store::CategoryKey::of(s.trim()).as_str().to_string();
         s.strip_suffix('s').map(str::to_string).unwrap_or(s)
     };
     let (a, b) = (norm(a), norm(b));
@@ -86,7 +88,7 @@ pub fn evaluate(
         let noisy: Vec<Vec<f32>> =
             chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &options.noise, &mut rng)).collect();
         let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, prior.vs.device());
-        let out = coseg_nn::tch::no_grad(|| batch.forward(&prior.network, false));
+        let out = coseg_nn::tch::no_grad(|| batch.forward(&prior.network, false))?;
         let predicted: Vec<i64> = Vec::<i64>::try_from(out.log_probs.argmax(1, false).flatten(0, -1))?;
         let n = batch.rows.points as usize;
         for (row, &i) in chunk.iter().enumerate() {

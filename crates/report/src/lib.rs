@@ -20,7 +20,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use coseg_geometry::{Normalization, Shape};
-use coseg_store::{Dataset, Location, SegmentationKind, ShapeRecord};
+use coseg_store::{CategoryKey, Dataset, Location, RunLayout, SegmentationKind, ShapeRecord};
 use serde::Serialize;
 
 use render::{Drawable, VIEWS, render};
@@ -165,8 +165,9 @@ fn number(v: &serde_json::Value, key: &str) -> String {
 
 /// Writes `out/index.html` and its images for the job output at `run`.
 pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<ReportSummary, ReportError> {
-    let root = Location::parse(run)?;
-    let summary = read_json(&root, "summary.json")?.ok_or_else(|| ReportError::NotARun {
+    let layout = RunLayout::parse(run)?;
+    let root = layout.root().clone();
+    let summary = read_json(&root, RunLayout::SUMMARY)?.ok_or_else(|| ReportError::NotARun {
         run: run.to_string(),
         why: "no summary.json; has the job finished?".into(),
     })?;
@@ -184,7 +185,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
     let mut report = ReportSummary { categories: 0, images: 0, drawn_as_points: 0 };
     for c in &categories {
         let name = c.get("category").and_then(|n| n.as_str()).unwrap_or("?").to_string();
-        let key = name.to_lowercase();
+        let key = CategoryKey::of(&name);
         report.categories += 1;
         let _ = write!(html, "<section id=\"{0}\"><h2>{0}</h2>", escape(&name));
         for warning in c.get("warnings").and_then(|w| w.as_array()).into_iter().flatten().filter_map(|w| w.as_str()) {
@@ -207,7 +208,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         );
 
         // Gallery.
-        let final_at = root.child(&format!("final/{key}"));
+        let final_at = layout.final_labels(&key);
         let data = Dataset::open(&final_at)?;
         let category = data.categories().into_iter().next().ok_or_else(|| ReportError::NotARun {
             run: run.to_string(),
@@ -259,7 +260,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         let _ = write!(html, "</div>");
 
         // Stitching agreement and loss curves.
-        let stitch = read_json(&final_at, "stitch.json")?;
+        let stitch = read_json(&final_at, RunLayout::STITCH)?;
         let _ = write!(html, "<h3>Stitching</h3>");
         match stitch.as_ref().and_then(|s| s.get("overlaps")).and_then(|o| o.as_array()) {
             Some(overlaps) if !overlaps.is_empty() => {
@@ -292,7 +293,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
             stitch.as_ref().and_then(|s| s.get("batch_keys")).and_then(|k| k.as_array()).cloned().unwrap_or_default();
         for (i, k) in keys.iter().enumerate() {
             let Some(k) = k.as_str() else { continue };
-            let Some(result) = read_json(&root, &format!("batches/{key}/{k}/cosegment.json"))? else { continue };
+            let Some(result) = read_json(&layout.batch(&key, k), RunLayout::BATCH_RESULT)? else { continue };
             let losses: Vec<f64> = result
                 .pointer("/result/epoch_losses")
                 .and_then(|l| l.as_array())
@@ -302,7 +303,7 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         }
         let _ = write!(html, "<h3>Loss curves</h3><div class=\"charts\">");
         html.push_str(&svg_chart("co-segmentation loss per epoch", &curves));
-        if let Some(losses) = prior_losses(&root.child(&format!("priors/{key}")))? {
+        if let Some(losses) = prior_losses(&layout.prior(&key))? {
             html.push_str(&svg_chart("prior training loss per epoch", &[("prior".to_string(), losses)]));
         } else {
             let _ = write!(html, "<p>The prior was given, not trained by this job: no training curve here.</p>");

@@ -30,6 +30,7 @@ mod category;
 mod dataset;
 mod error;
 pub mod faults;
+mod layout;
 mod location;
 mod tables;
 
@@ -37,5 +38,6 @@ pub use category::CategoryKey;
 pub use dataset::{Dataset, DatasetWriter, MANIFEST, Manifest, ManifestCategory, SkippedInput};
 pub use error::StoreError;
 pub use faults::Faults;
+pub use layout::RunLayout;
 pub use location::Location;
 pub use tables::{SegmentationKind, SegmentationRecord, ShapeRecord, segmentations_to_batch, shapes_to_batch};

@@ -25,7 +25,8 @@ pub fn run(args: BenchmarkArgs, progress: &crate::progress::Progress) -> anyhow:
     let job = Job::from_file(&args.job)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
     let run_dir = args.out.join("run");
-    let options = RunOptions { out: Some(run_dir.display().to_string()), add: None, cluster: args.cluster.cluster() };
+    let options =
+        RunOptions { out: Some(run_dir.display().to_string()), add: None, cluster: args.cluster.cluster(&job) };
     let bar = progress.bar(0, "benchmark");
     let report = coseg_dataflow::run_benchmark(&job, &options, job_events(&bar))?;
     bar.finish_and_clear();

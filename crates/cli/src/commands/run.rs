@@ -2,7 +2,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use coseg_dataflow::{Cluster, Job, JobEvent, RunOptions};
+use coseg_dataflow::{Cluster, Job, JobEvent, RunOptions, StageOutcome};
 
 /// `-h` is timely's hostfile flag (as in every timely program), so help is `--help` only.
 #[derive(Debug, clap::Args)]
@@ -27,9 +27,11 @@ pub struct RunArgs {
 /// Workers and processes of a job, with timely's flags.
 #[derive(Debug, clap::Args)]
 pub struct ClusterArgs {
-    /// Worker threads in this process (each gets its share of the cores for libtorch).
-    #[arg(short = 'w', long, default_value_t = 1)]
-    threads: usize,
+    /// Worker threads in this process; default: this host's cores over the job's
+    /// `[compute] threads_per_task` (each task computes with that many, whatever `-w`, so
+    /// the labels do not depend on it).
+    #[arg(short = 'w', long)]
+    threads: Option<usize>,
     /// Processes of the job (all of them need --hostfile and their own --process).
     #[arg(short = 'n', long, default_value_t = 1)]
     processes: usize,
@@ -49,9 +51,12 @@ impl ClusterArgs {
         self.process
     }
 
-    pub fn cluster(&self) -> Cluster {
+    /// The cluster for `job`.
+    pub fn cluster(&self, job: &Job) -> Cluster {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = self.threads.unwrap_or((cores / job.compute.threads_per_task.max(1)).max(1));
         Cluster {
-            threads: self.threads,
+            threads,
             processes: self.processes,
             process: self.process,
             hostfile: self.hostfile.clone(),
@@ -62,7 +67,7 @@ impl ClusterArgs {
 
 pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let job = Job::from_file(&args.job)?;
-    let options = RunOptions { out: args.out, add: args.add, cluster: args.cluster.cluster() };
+    let options = RunOptions { out: args.out, add: args.add, cluster: args.cluster.cluster(&job) };
     let bar = progress.bar(0, "run");
     let summary = coseg_dataflow::run(&job, &options, job_events(&bar))?;
     bar.finish_and_clear();
@@ -90,10 +95,15 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
 pub fn job_events(bar: &indicatif::ProgressBar) -> Arc<dyn Fn(&JobEvent) + Send + Sync> {
     let events = bar.clone();
     Arc::new(move |event: &JobEvent| match event {
-        JobEvent::Stage { stage, skipped } => {
-            let verb = if *skipped { "reused" } else { "done" };
-            events.println(format!("{stage}: {verb}"));
-            tracing::info!(stage, skipped, "stage");
+        JobEvent::Stage { stage, outcome } => {
+            let line = match outcome {
+                StageOutcome::Reused => format!("{stage}: reused (made from the same inputs)"),
+                StageOutcome::Computed(why) => format!("{stage}: done ({why})"),
+            };
+            tracing::info!(stage, reused = outcome.reused(), "stage");
+            // On stderr with the warnings (stdout is the result: `benchmark` prints its report
+            // there), and also when the bar is hidden, whose `println` prints nothing.
+            events.suspend(|| eprintln!("{line}"));
         }
         JobEvent::Batch { category, batch, batches, skipped } => {
             events.set_length(*batches as u64);

@@ -32,6 +32,13 @@ pub fn ok(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Runs `coseg` and returns its stdout then its stderr (a job's stage lines are on stderr).
+pub fn ok_with_log(args: &[&str]) -> String {
+    let out = coseg(args);
+    assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
 /// A tiny whole job on `shapes` synthetic chairs (256 points, prior-tiny, 2 epochs, chains
 /// of 5 overlapping by 2) writing to `out`; `tail` is appended after its `[batches]` lines.
 pub fn tiny_job_text(out: &Path, shapes: usize, tail: &str) -> String {

@@ -1,0 +1,81 @@
+//! Where a job's stages write, relative to its output location: the one place that names
+//! the folders and files of a run, for the job itself, the report, the benchmark and tests.
+//!
+//! ```text
+//! OUT/raw/                          built-in data ([synth]; a local folder)
+//! OUT/dataset/                      the shapes to co-segment (a dataset)
+//! OUT/added/<key>/                  shapes brought by `--add`, before the merge
+//! OUT/prior-data/<category>/        the prior's training data (a dataset)
+//! OUT/priors/<category>/            the trained prior
+//! OUT/plans/<category>/<key>.json   the category's batch plan
+//! OUT/batches/<category>/<key>/     one co-segmented batch (cosegment.json last)
+//! OUT/final/<category>/             stitched labels (a dataset) and stitch.json
+//! OUT/summary.json                  the job's summary
+//! ```
+//!
+//! An input stage's folder (`raw`, `dataset`, `prior-data/<category>`, `priors/<category>`)
+//! also holds [`RunLayout::STAGE_RECORD`], the inputs it was made from.
+use crate::{CategoryKey, Location, StoreError};
+
+/// The paths of one job's output.
+#[derive(Debug, Clone)]
+pub struct RunLayout {
+    root: Location,
+}
+
+impl RunLayout {
+    /// Built-in data, a folder below the output (the generator writes local files).
+    pub const RAW: &'static str = "raw";
+    /// A stage's record of the inputs its folder was made from.
+    pub const STAGE_RECORD: &'static str = "_stage.json";
+    /// In a batch's folder, written last: the batch is finished.
+    pub const BATCH_RESULT: &'static str = "cosegment.json";
+    /// In `final/<category>`: the batches' keys and maps into the category's labels.
+    pub const STITCH: &'static str = "stitch.json";
+    pub const SUMMARY: &'static str = "summary.json";
+
+    pub fn new(root: Location) -> Self {
+        Self { root }
+    }
+
+    pub fn parse(url: &str) -> Result<Self, StoreError> {
+        Location::parse(url).map(Self::new)
+    }
+
+    pub fn root(&self) -> &Location {
+        &self.root
+    }
+
+    pub fn raw(&self) -> Location {
+        self.root.child(Self::RAW)
+    }
+
+    pub fn dataset(&self) -> Location {
+        self.root.child("dataset")
+    }
+
+    pub fn added(&self, key: &str) -> Location {
+        self.root.child(&format!("added/{key}"))
+    }
+
+    pub fn prior_data(&self, category: &CategoryKey) -> Location {
+        self.root.child(&format!("prior-data/{category}"))
+    }
+
+    pub fn prior(&self, category: &CategoryKey) -> Location {
+        self.root.child(&format!("priors/{category}"))
+    }
+
+    /// The plan file, relative to the root.
+    pub fn plan_file(&self, category: &CategoryKey, key: &str) -> String {
+        format!("plans/{category}/{key}.json")
+    }
+
+    pub fn batch(&self, category: &CategoryKey, key: &str) -> Location {
+        self.root.child(&format!("batches/{category}/{key}"))
+    }
+
+    pub fn final_labels(&self, category: &CategoryKey) -> Location {
+        self.root.child(&format!("final/{category}"))
+    }
+}
