@@ -120,7 +120,7 @@ fn shapenet_cap_points_get_back_their_own_labels() {
     let out = tempfile::tempdir().unwrap();
     export(&pred, out.path(), &ExportOptions { ply: false, ..ExportOptions::default() }).unwrap();
     let first = &pred.read_shapes("cap").unwrap()[0];
-    let seg = std::fs::read_to_string(out.path().join(format!("Cap/{}.seg", first.shape_id))).unwrap();
+    let seg = std::fs::read_to_string(out.path().join(format!("cap/{}.seg", first.shape_id))).unwrap();
     assert_eq!(seg.lines().count(), first.element_count as usize, "one label per original point");
 }
 

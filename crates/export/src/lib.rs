@@ -131,7 +131,7 @@ pub struct ExportedCategory {
     pub labels: Vec<ExportedLabel>,
 }
 
-/// Writes every predicted shape of `data` (all categories) under `out/<category>/`.
+/// Writes every predicted shape of `data` (all categories) under `out/<category key>/` (`coseg_store::CategoryKey`).
 pub fn export(data: &Dataset, out: &Path, options: &ExportOptions) -> Result<Vec<ExportedCategory>, ExportError> {
     let mut done = Vec::new();
     for category in data.categories() {
