@@ -103,6 +103,14 @@ pub struct Schedule {
     pub epochs: usize,
     pub learning_rate: f64,
     pub seed: u64,
+    /// Epochs of fitting a fresh classifier to one K-means clustering of the whole set's
+    /// points (in the frozen prior's whole-shape feature space) before the co-segmentation
+    /// loss takes over; 0: start from random weights. The clustering spans the set, so it
+    /// starts every shape in one label space, and it splits shapes where the prior's features
+    /// do: a random start's near-uniform proposals are what the frozen prior refines to
+    /// nothing, and the loss then settles on one part per shape.
+    #[serde(default)]
+    pub kmeans_init_epochs: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]

@@ -73,6 +73,30 @@ pub fn kmeans(data: &[f32], dim: usize, k: usize, seed: u64, iterations: usize) 
     labels
 }
 
+/// One K-means clustering of every point of a set, on the L2-normalised per-point features
+/// `[C, N]` of each shape: labels per shape and point, in one label space for the set.
+pub(crate) fn set_kmeans(features: &[coseg_nn::tch::Tensor], k: usize, seed: u64) -> Result<Vec<Vec<i32>>, CosegError> {
+    let mut data = Vec::new();
+    let mut points = Vec::with_capacity(features.len());
+    let mut dim = 0;
+    for f in features {
+        let rows = f.transpose(0, 1).contiguous();
+        let norms = rows.norm_scalaropt_dim(2, &[1i64][..], true).clamp_min(1e-8);
+        let normalised = (&rows / norms).flatten(0, -1);
+        dim = f.size()[0] as usize;
+        points.push(f.size()[1] as usize);
+        data.extend(Vec::<f32>::try_from(normalised)?);
+    }
+    let labels = kmeans(&data, dim, k, derive_seed(seed, "set-kmeans"), 50);
+    let mut per_shape = Vec::with_capacity(points.len());
+    let mut start = 0;
+    for n in points {
+        per_shape.push(labels[start..start + n].to_vec());
+        start += n;
+    }
+    Ok(per_shape)
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Baseline {
     /// K-means on each shape's point coordinates.

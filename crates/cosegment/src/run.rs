@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use coseg_geometry::{SeededRng, derive_seed};
-use coseg_nn::tch::{Kind, Tensor, nn};
+use coseg_nn::tch::{Kind, Reduction, Tensor, nn};
 use coseg_nn::{Adam, WeightMismatch, seeded_init};
 use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_category};
 use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
@@ -181,6 +181,71 @@ fn restore(vs: &nn::VarStore, saved: &[(String, Tensor)]) {
     });
 }
 
+/// Batch-norm updates of the running statistics that leave 0.2% (0.9^60) of the
+/// statistics from before (libtorch's momentum is 0.1).
+const RECALIBRATION_UPDATES: usize = 60;
+
+/// Recomputes the classifier's batch-norm running statistics on the set with its final
+/// weights (forward passes in training mode, no gradients). The statistics the optimisation
+/// leaves trail its weights: over a few dozen steps at the preset's learning rate the weights
+/// move faster than a momentum of 0.1 follows, and labelling in eval mode with those stale
+/// statistics collapsed shapes that training mode split (the demo's 8 first chairs, after a
+/// K-means start: 1 − RI 0.6497, one part per shape, against 0.3134 recalibrated).
+fn recalibrate_batch_norm(
+    classifier: &PartClassifier,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+    minibatch: usize,
+    device: coseg_nn::tch::Device,
+) -> Result<(), CosegError> {
+    let all: Vec<usize> = (0..shapes.len()).collect();
+    let chunks: Vec<&[usize]> = all.chunks(minibatch).collect();
+    let passes = RECALIBRATION_UPDATES.div_ceil(chunks.len().max(1));
+    let batches: Vec<PlanBatch> = chunks.iter().map(|c| PlanBatch::for_shapes(shapes, plans, c, device)).collect();
+    for _ in 0..passes {
+        for batch in &batches {
+            // Only the running statistics this pass updates are wanted, not its output.
+            let _features = coseg_nn::tch::no_grad(|| classifier.forward_t(batch, true))?;
+        }
+    }
+    Ok(())
+}
+
+/// Fits the classifier to one K-means clustering of the set's points in the prior's feature
+/// space (cross-entropy, the schedule's minibatches), for `kmeans_init_epochs` epochs.
+fn fit_to_set_kmeans(
+    classifier: &PartClassifier,
+    adam: &mut Adam,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+    shape_features: &[Tensor],
+    config: &CosegConfig,
+) -> Result<(), CosegError> {
+    let seed = config.schedule.seed;
+    let targets = crate::kmeans::set_kmeans(shape_features, config.k, seed)?;
+    let device = shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device);
+    let minibatch = config.schedule.minibatch.min(shapes.len()).max(1);
+    for epoch in 0..config.schedule.kmeans_init_epochs {
+        let mut rng = SeededRng::new(derive_seed(seed, &format!("kmeans-init-epoch-{epoch}")));
+        let mut order: Vec<usize> = (0..shapes.len()).collect();
+        rng.shuffle(&mut order);
+        let mut total = 0.0;
+        for chunk in order.chunks(minibatch) {
+            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
+            let flat: Vec<i64> = chunk.iter().flat_map(|&s| targets[s].iter().map(|&l| i64::from(l))).collect();
+            let target = Tensor::from_slice(&flat).view([batch.batch, batch.points]).to_device(device);
+            let logits = classifier.forward_t(&batch, true)?;
+            let loss = logits.log_softmax(1, Kind::Float).nll_loss_nd::<Tensor>(&target, None, Reduction::Mean, -100);
+            total += loss.double_value(&[]);
+            adam.zero_grad();
+            loss.backward();
+            adam.step();
+        }
+        tracing::info!(epoch, loss = total / order.len().div_ceil(minibatch) as f64, "k-means initialisation epoch");
+    }
+    Ok(())
+}
+
 /// Optimises a fresh K-way classifier on the set until its parts are consistent, and labels
 /// every point. Deterministic for a fixed seed.
 pub fn cosegment(
@@ -218,6 +283,9 @@ pub fn cosegment(
     let steps_per_epoch = shapes.len().div_ceil(minibatch);
     on_event(&CosegEvent::Start { shapes: shapes.len(), steps: epochs * steps_per_epoch });
 
+    if options.init.is_none() && config.schedule.kmeans_init_epochs > 0 {
+        fit_to_set_kmeans(&classifier, &mut adam, &shapes, &plans, &shape_features, &config)?;
+    }
     let mut epoch_losses = Vec::with_capacity(epochs);
     let mut last_good = snapshot(&vs);
     let mut stopped = None;
@@ -288,6 +356,7 @@ pub fn cosegment(
         }
     }
 
+    recalibrate_batch_norm(&classifier, &shapes, &plans, minibatch.max(2), device)?;
     // Final labels: the argmax of the recomposed part maps, in eval mode.
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
     let all: Vec<usize> = (0..shapes.len()).collect();
@@ -402,6 +471,67 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A few shapes of random points, with their grouping plans for the tiny prior preset.
+    fn tiny_set() -> (coseg_prior::PriorConfig, Vec<ShapeRecord>, Vec<GroupingPlan>) {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let prior = coseg_prior::PriorConfig::from_file(&root.join("crates/prior/tests/fixtures/prior-tiny.toml"))
+            .expect("tiny prior preset");
+        let mut rng = SeededRng::new(3);
+        let shapes: Vec<ShapeRecord> = (0..4)
+            .map(|i| {
+                let mut shape = ShapeRecord::example("chair", &i.to_string());
+                shape.points = (0..prior.points).map(|_| [0, 1, 2].map(|_| rng.range_f64(-1.0, 1.0) as f32)).collect();
+                shape.source_index = (0..prior.points as u32).collect();
+                shape
+            })
+            .collect();
+        let plans = shapes.iter().map(|s| GroupingPlan::compute(&s.points, &prior).expect("plan")).collect();
+        (prior, shapes, plans)
+    }
+
+    #[test]
+    fn recalibrated_batch_norm_labels_in_eval_mode_as_training_mode_does() {
+        let (prior, shapes, plans) = tiny_set();
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let config = CosegConfig::from_file(&root.join("configs/coseg-fast.toml")).unwrap();
+        let vs = nn::VarStore::new(coseg_nn::tch::Device::Cpu);
+        let classifier = PartClassifier::new(&vs.root(), &prior, &config);
+        seeded_init(&vs, 0);
+        // Weights moved after the running statistics were last updated, as at the end of an
+        // optimisation: scale every weight, no forward pass since.
+        coseg_nn::tch::no_grad(|| {
+            for (name, mut t) in vs.variables() {
+                if name.ends_with("weight") {
+                    let _ = t.g_mul_scalar_(3.0);
+                }
+            }
+        });
+        let all: Vec<usize> = (0..shapes.len()).collect();
+        let batch = PlanBatch::for_shapes(&shapes, &plans, &all, coseg_nn::tch::Device::Cpu);
+        let gap = |classifier: &PartClassifier| {
+            let train = coseg_nn::tch::no_grad(|| classifier.forward_t(&batch, true)).unwrap();
+            let eval = coseg_nn::tch::no_grad(|| classifier.forward_t(&batch, false)).unwrap();
+            (train - eval).abs().max().double_value(&[])
+        };
+        let stale = gap(&classifier);
+        recalibrate_batch_norm(&classifier, &shapes, &plans, shapes.len(), coseg_nn::tch::Device::Cpu).unwrap();
+        let fresh = gap(&classifier);
+        assert!(stale > 0.1, "stale statistics change the output: {stale}");
+        assert!(fresh < stale / 100.0, "recalibrated: {fresh} against {stale}");
+    }
+
+    #[test]
+    fn the_set_kmeans_is_one_label_space_for_every_shape() {
+        // Two shapes whose points point in the same two directions (one scaled): the
+        // clustering of normalised features labels both alike, with two labels.
+        let a = Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]).view([2, 4]);
+        let b = &a * 5.0;
+        let labels = crate::kmeans::set_kmeans(&[a, b], 2, 0).unwrap();
+        assert_eq!(labels[0], labels[1]);
+        assert_eq!(labels[0][0], labels[0][1]);
+        assert_ne!(labels[0][0], labels[0][2]);
+    }
 
     #[test]
     fn empty_labels_are_dropped_and_the_rest_renumbered() {
