@@ -316,7 +316,11 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
     let prior_job = settings.write_job(dir.path(), "prior", 20, None, None)?;
     let prior_out = dir.path().join("prior-out");
     let (prior_s, _) = timed_job(&coseg, &prior_job, &prior_out, 1, 1, false)?;
-    let given = prior_out.join("priors/chair");
+    let given = std::path::PathBuf::from(
+        coseg_store::RunLayout::parse(&prior_out.display().to_string())?
+            .prior(&coseg_store::CategoryKey::of("chair"))
+            .url(),
+    );
     println!("prior: trained in {prior_s:.1} s (20 synthetic chairs, {})", settings.prior.display());
     println!(
         "| shapes | processes × workers | batches | total s | s per shape | peak RSS per process MiB |\n|---|---|---|---|---|---|"
@@ -334,8 +338,10 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
         for (p, w, pinned) in [(1, 1, false), (1, 1, true), (1, processes, false), (processes, 1, false)] {
             let out = dir.path().join(format!("out-{n}-{p}-{w}-{pinned}"));
             let (secs, kib) = timed_job(&coseg, &job, &out, p, w, pinned)?;
-            let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json"))?)?;
-            let batches = summary["categories"][0]["batches"].as_u64().unwrap_or(0);
+            let layout = coseg_store::RunLayout::parse(&out.display().to_string())?;
+            let summary = coseg_dataflow::JobSummary::read(&layout)?
+                .ok_or_else(|| anyhow::anyhow!("{}: no summary", out.display()))?;
+            let batches = summary.categories.first().map_or(0, |c| c.batches);
             let speedup = match (p, w, pinned) {
                 (1, 1, false) => {
                     all_cores = secs;

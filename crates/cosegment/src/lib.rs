@@ -28,7 +28,9 @@ pub use config::{
 };
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
-pub use run::{CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result};
+pub use run::{
+    BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result,
+};
 
 #[derive(Debug, thiserror::Error)]
 pub enum CosegError {

@@ -40,7 +40,7 @@ impl PartClassifier {
 }
 
 /// The loss terms of one step, as numbers (for progress and logs).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossTerms {
     pub total: f64,
     /// `1 + max_i r(M_i) − min_{i≠j} r(M_i ⊕ M_j)` (without the last term when the

@@ -38,7 +38,7 @@ pub enum CosegEvent {
     Step { epoch: usize, step: usize, terms: LossTerms },
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct LabelStat {
     pub label: i32,
     pub points: usize,
@@ -47,7 +47,7 @@ pub struct LabelStat {
 }
 
 /// Labels for every shape of the set, and how they were found.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct CosegResult {
     pub method: String,
     pub category: String,
@@ -283,7 +283,8 @@ pub fn cosegment(
     let steps_per_epoch = shapes.len().div_ceil(minibatch);
     on_event(&CosegEvent::Start { shapes: shapes.len(), steps: epochs * steps_per_epoch });
 
-    if options.init.is_none() && config.schedule.kmeans_init_epochs > 0 {
+    let kmeans_start = options.init.is_none() && config.schedule.kmeans_init_epochs > 0;
+    if kmeans_start {
         fit_to_set_kmeans(&classifier, &mut adam, &shapes, &plans, &shape_features, &config)?;
     }
     let mut epoch_losses = Vec::with_capacity(epochs);
@@ -356,7 +357,11 @@ pub fn cosegment(
         }
     }
 
-    recalibrate_batch_norm(&classifier, &shapes, &plans, minibatch.max(2), device)?;
+    // Only weights that moved here have stale statistics: a classifier taken as it is from
+    // another set (`init`, no epochs) keeps that set's, and so labels as it did there.
+    if kmeans_start || !epoch_losses.is_empty() {
+        recalibrate_batch_norm(&classifier, &shapes, &plans, minibatch.max(2), device)?;
+    }
     // Final labels: the argmax of the recomposed part maps, in eval mode.
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
     let all: Vec<usize> = (0..shapes.len()).collect();
@@ -462,10 +467,27 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
         out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
     }
     // Written last: its presence says the whole result is there (jobs skip such batches).
-    let summary = serde_json::json!({ "result": result, "provenance": provenance });
+    let summary = BatchResultFile { result: result.clone(), provenance: provenance.clone() };
     let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
     out.put(coseg_store::RunLayout::BATCH_RESULT, text.into())?;
     Ok(())
+}
+
+/// `cosegment.json`, written last into a co-segmentation's folder: the result's record (its
+/// labels are the folder's dataset) and how it was produced.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct BatchResultFile {
+    pub result: CosegResult,
+    pub provenance: serde_json::Value,
+}
+
+impl BatchResultFile {
+    /// The record under `at`; `None` while the co-segmentation has not finished.
+    pub fn read(at: &Location) -> Result<Option<Self>, CosegError> {
+        let Some(bytes) = at.get(coseg_store::RunLayout::BATCH_RESULT)? else { return Ok(None) };
+        let file = at.child(coseg_store::RunLayout::BATCH_RESULT).url().to_string();
+        serde_json::from_slice(&bytes).map(Some).map_err(|e| CosegError::Output { message: format!("{file}: {e}") })
+    }
 }
 
 #[cfg(test)]

@@ -27,6 +27,7 @@
 
 mod benchmark;
 mod cluster;
+mod files;
 mod inputs;
 mod job;
 mod run;
@@ -34,11 +35,12 @@ mod stages;
 
 pub use benchmark::{BenchmarkCategory, BenchmarkReport, run_benchmark};
 pub use cluster::Cluster;
+pub use files::{JobSummary, LAYOUT_VERSION, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
     BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage,
 };
-pub use run::{JobEvent, JobSummary, RunOptions, run};
+pub use run::{JobEvent, RunOptions, run};
 pub use stages::CategorySummary;
 
 #[derive(Debug, thiserror::Error)]

@@ -17,6 +17,7 @@ use timely::dataflow::operators::vec::Input;
 use timely::dataflow::operators::{Inspect, Operator, Probe};
 use timely::dataflow::{InputHandleVec, ProbeHandle};
 
+use crate::files::{JobSummary, LAYOUT_VERSION};
 use crate::inputs::StageOutcome;
 use crate::stages::{CategorySummary, Presets, Stages, stage_error, to_json};
 use crate::{Cluster, Job, JobError};
@@ -26,12 +27,6 @@ use crate::{Cluster, Job, JobError};
 pub enum JobEvent {
     Stage { stage: String, outcome: StageOutcome },
     Batch { category: String, batch: usize, batches: usize, skipped: bool },
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct JobSummary {
-    pub out: String,
-    pub categories: Vec<CategorySummary>,
 }
 
 /// How a job runs: where it writes, the shapes `--add` brings, its workers and processes.
@@ -208,7 +203,7 @@ fn summary(out: String, outcomes: &[Outcome]) -> JobSummary {
     }
     // Category order does not depend on which worker finished first.
     categories.sort_by(|a, b| a.category.cmp(&b.category));
-    JobSummary { out, categories }
+    JobSummary { layout_version: LAYOUT_VERSION, out, categories }
 }
 
 /// One worker's part of the job.

@@ -17,6 +17,7 @@ use coseg_store::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::files::StitchFile;
 use crate::inputs::{Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key};
 use crate::{Job, JobError, ShapeOrder};
 
@@ -92,14 +93,6 @@ impl Presets {
 struct CategoryPrior {
     prior: TrainedPrior,
     key: String,
-}
-
-/// What `stitch.json` keeps of a finished stitch: each batch's key and its map into the
-/// category's labels, so that a later stitch (after `--add`) keeps the label space.
-#[derive(Debug, Serialize, Deserialize)]
-struct StitchRecord {
-    batch_keys: Vec<String>,
-    maps: Vec<Vec<usize>>,
 }
 
 pub(crate) struct Stages {
@@ -554,14 +547,11 @@ impl Stages {
             keys.push(batch_key);
         }
         let final_at = self.layout.final_labels(&CategoryKey::of(category));
-        let fixed: Vec<Option<Vec<usize>>> = match final_at.get(RunLayout::STITCH)? {
-            Some(bytes) => {
-                let record: StitchRecord = serde_json::from_slice(&bytes)
-                    .map_err(|e| stage_error("stitch", format!("{}: {e}", final_at.child(RunLayout::STITCH).url())))?;
-                keys.iter()
-                    .map(|k| record.batch_keys.iter().position(|old| old == k).map(|i| record.maps[i].clone()))
-                    .collect()
-            }
+        let fixed: Vec<Option<Vec<usize>>> = match StitchFile::read(&final_at)? {
+            Some(record) => keys
+                .iter()
+                .map(|k| record.batch_keys.iter().position(|old| old == k).map(|i| record.maps[i].clone()))
+                .collect(),
             None => Vec::new(),
         };
         let k = self.presets.k;
@@ -648,13 +638,14 @@ fn write_stitched(
     }
     let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": count});
     writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
-    let report = serde_json::json!({
-        "plan": plan,
-        "batch_keys": batch_keys,
-        "maps": stitched.maps,
-        "overlaps": stitched.overlaps,
-        "consistency": stitched.consistency,
-    });
-    at.put(RunLayout::STITCH, to_json("stitch", &report)?.into())?;
+    StitchFile {
+        layout_version: crate::files::LAYOUT_VERSION,
+        plan: plan.clone(),
+        batch_keys,
+        maps: stitched.maps.clone(),
+        overlaps: stitched.overlaps.clone(),
+        consistency: stitched.consistency,
+    }
+    .write(at)?;
     Ok(())
 }

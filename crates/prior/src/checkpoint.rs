@@ -84,8 +84,8 @@ impl Checkpoint {
             .map_err(|e| corrupt(CHECKPOINT_FILE, format!("cannot serialise: {e:?}")))
     }
 
-    /// Parses a checkpoint; `file` names it in errors.
-    pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Self, PriorError> {
+    /// The checkpoint's header: its preset's text and its training record.
+    fn header(bytes: &[u8], file: &str) -> Result<(String, TrainingMetadata), PriorError> {
         let not_ours = || corrupt(file, "not a coseg prior checkpoint (no coseg-prior header)");
         let (_, header) =
             SafeTensors::read_metadata(bytes).map_err(|e| corrupt(file, format!("not a safetensors file: {e:?}")))?;
@@ -96,9 +96,22 @@ impl Checkpoint {
             None => return Err(not_ours()),
         }
         let preset_text = header.get("preset").ok_or_else(not_ours)?.clone();
-        let config = PriorConfig::from_toml_str(&preset_text, &format!("{file} (stored preset)"))?;
         let metadata: TrainingMetadata = serde_json::from_str(header.get("training").ok_or_else(not_ours)?)
             .map_err(|e| corrupt(file, format!("training metadata: {e}")))?;
+        Ok((preset_text, metadata))
+    }
+
+    /// The training record of the checkpoint under `location`, without its weights; `None`
+    /// when there is none.
+    pub fn read_metadata(location: &Location) -> Result<Option<TrainingMetadata>, PriorError> {
+        let file = location.child(CHECKPOINT_FILE).url().to_string();
+        location.get(CHECKPOINT_FILE)?.map(|bytes| Self::header(&bytes, &file).map(|(_, m)| m)).transpose()
+    }
+
+    /// Parses a checkpoint; `file` names it in errors.
+    pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Self, PriorError> {
+        let (preset_text, metadata) = Self::header(bytes, file)?;
+        let config = PriorConfig::from_toml_str(&preset_text, &format!("{file} (stored preset)"))?;
         let tensors = SafeTensors::deserialize(bytes)
             .map_err(|e| corrupt(file, format!("truncated or damaged tensors: {e:?}")))?
             .tensors()

@@ -19,8 +19,11 @@ pub mod render;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use coseg_cosegment::BatchResultFile;
+use coseg_dataflow::{JobSummary, StitchFile};
 use coseg_geometry::{Normalization, Shape};
-use coseg_store::{CategoryKey, Dataset, Location, RunLayout, SegmentationKind, ShapeRecord};
+use coseg_prior::Checkpoint;
+use coseg_store::{CategoryKey, Dataset, RunLayout, SegmentationKind, ShapeRecord};
 use serde::Serialize;
 
 use render::{Drawable, VIEWS, render};
@@ -29,8 +32,6 @@ use render::{Drawable, VIEWS, render};
 pub enum ReportError {
     #[error("{run}: not a job output ({why})")]
     NotARun { run: String, why: String },
-    #[error("{file}: {message}")]
-    Json { file: String, message: String },
     #[error("{file}: cannot write: {source}")]
     Io {
         file: String,
@@ -41,6 +42,12 @@ pub enum ReportError {
     Png(String),
     #[error(transparent)]
     Store(#[from] coseg_store::StoreError),
+    #[error(transparent)]
+    Job(#[from] coseg_dataflow::JobError),
+    #[error(transparent)]
+    Prior(#[from] coseg_prior::PriorError),
+    #[error(transparent)]
+    Cosegment(#[from] coseg_cosegment::CosegError),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -64,13 +71,6 @@ pub struct ReportSummary {
     pub images: usize,
     /// Shapes drawn from their sampled points because their source could not be read.
     pub drawn_as_points: usize,
-}
-
-fn read_json(root: &Location, rel: &str) -> Result<Option<serde_json::Value>, ReportError> {
-    let Some(bytes) = root.get(rel)? else { return Ok(None) };
-    serde_json::from_slice(&bytes)
-        .map(Some)
-        .map_err(|e| ReportError::Json { file: root.child(rel).url().to_string(), message: e.to_string() })
 }
 
 fn write_file(file: &Path, bytes: &[u8]) -> Result<(), ReportError> {
@@ -159,19 +159,18 @@ fn svg_chart(title: &str, series: &[(String, Vec<f64>)]) -> String {
     svg
 }
 
-fn number(v: &serde_json::Value, key: &str) -> String {
-    v.get(key).and_then(serde_json::Value::as_f64).map_or("–".to_string(), |x| format!("{x:.4}"))
+fn number(value: Option<f64>) -> String {
+    value.map_or("–".to_string(), |x| format!("{x:.4}"))
 }
 
 /// Writes `out/index.html` and its images for the job output at `run`.
 pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<ReportSummary, ReportError> {
     let layout = RunLayout::parse(run)?;
-    let root = layout.root().clone();
-    let summary = read_json(&root, RunLayout::SUMMARY)?.ok_or_else(|| ReportError::NotARun {
+    let summary = JobSummary::read(&layout)?.ok_or_else(|| ReportError::NotARun {
         run: run.to_string(),
         why: "no summary.json; has the job finished?".into(),
     })?;
-    let categories = summary.get("categories").and_then(|c| c.as_array()).cloned().unwrap_or_default();
+    let categories = summary.categories;
     let mut html = String::from(
         "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>coseg report</title><style>\
          body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0}\
@@ -184,11 +183,11 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
     let _ = write!(html, "<p id=\"image-check\">Checking images…</p>");
     let mut report = ReportSummary { categories: 0, images: 0, drawn_as_points: 0 };
     for c in &categories {
-        let name = c.get("category").and_then(|n| n.as_str()).unwrap_or("?").to_string();
+        let name = c.category.clone();
         let key = CategoryKey::of(&name);
         report.categories += 1;
         let _ = write!(html, "<section id=\"{0}\"><h2>{0}</h2>", escape(&name));
-        for warning in c.get("warnings").and_then(|w| w.as_array()).into_iter().flatten().filter_map(|w| w.as_str()) {
+        for warning in &c.warnings {
             let _ = write!(html, "<p class=\"warning\">Warning: {}</p>", escape(warning));
         }
         let _ = write!(
@@ -196,15 +195,15 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
             "<table><tr><th>shapes</th><th>batches (reused)</th><th>labels used</th><th>consistency</th>\
              <th>low overlaps</th><th>1 − RI</th><th>accuracy</th><th>mIoU</th></tr>\
              <tr><td>{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
-            c.get("shapes").and_then(|v| v.as_u64()).unwrap_or(0),
-            c.get("batches").and_then(|v| v.as_u64()).unwrap_or(0),
-            c.get("batches_reused").and_then(|v| v.as_u64()).unwrap_or(0),
-            c.get("labels_used").and_then(|v| v.as_u64()).unwrap_or(0),
-            number(c, "consistency"),
-            c.get("low_overlaps").and_then(|v| v.as_u64()).unwrap_or(0),
-            number(c, "ri_error"),
-            number(c, "accuracy"),
-            number(c, "miou"),
+            c.shapes,
+            c.batches,
+            c.batches_reused,
+            c.labels_used,
+            number(Some(c.consistency)),
+            c.low_overlaps,
+            number(c.ri_error),
+            number(c.accuracy),
+            number(c.miou),
         );
 
         // Gallery.
@@ -260,26 +259,25 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         let _ = write!(html, "</div>");
 
         // Stitching agreement and loss curves.
-        let stitch = read_json(&final_at, RunLayout::STITCH)?;
+        let stitch = StitchFile::read(&final_at)?;
         let _ = write!(html, "<h3>Stitching</h3>");
-        match stitch.as_ref().and_then(|s| s.get("overlaps")).and_then(|o| o.as_array()) {
+        match stitch.as_ref().map(|s| &s.overlaps) {
             Some(overlaps) if !overlaps.is_empty() => {
                 let _ = write!(
                     html,
                     "<table><tr><th>batches</th><th>shared shapes</th><th>shared points</th><th>agreement</th></tr>"
                 );
                 for o in overlaps {
-                    let low = o.get("low").and_then(|l| l.as_bool()).unwrap_or(false);
                     let _ = write!(
                         html,
                         "<tr{}><td>{} – {}</td><td>{}</td><td>{}</td><td>{}{}</td></tr>",
-                        if low { " class=\"low\"" } else { "" },
-                        o.get("a").and_then(|v| v.as_u64()).unwrap_or(0),
-                        o.get("b").and_then(|v| v.as_u64()).unwrap_or(0),
-                        o.get("shared_shapes").and_then(|v| v.as_u64()).unwrap_or(0),
-                        o.get("shared_points").and_then(|v| v.as_u64()).unwrap_or(0),
-                        number(o, "agreement"),
-                        if low { " (low)" } else { "" }
+                        if o.low { " class=\"low\"" } else { "" },
+                        o.a,
+                        o.b,
+                        o.shared_shapes,
+                        o.shared_points,
+                        number(Some(o.agreement)),
+                        if o.low { " (low)" } else { "" }
                     );
                 }
                 let _ = write!(html, "</table>");
@@ -289,21 +287,14 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
             }
         }
         let mut curves = Vec::new();
-        let keys =
-            stitch.as_ref().and_then(|s| s.get("batch_keys")).and_then(|k| k.as_array()).cloned().unwrap_or_default();
-        for (i, k) in keys.iter().enumerate() {
-            let Some(k) = k.as_str() else { continue };
-            let Some(result) = read_json(&layout.batch(&key, k), RunLayout::BATCH_RESULT)? else { continue };
-            let losses: Vec<f64> = result
-                .pointer("/result/epoch_losses")
-                .and_then(|l| l.as_array())
-                .map(|l| l.iter().filter_map(|t| t.get("total").and_then(|x| x.as_f64())).collect())
-                .unwrap_or_default();
-            curves.push((format!("batch {i}"), losses));
+        for (i, k) in stitch.iter().flat_map(|s| &s.batch_keys).enumerate() {
+            let Some(batch) = BatchResultFile::read(&layout.batch(&key, k))? else { continue };
+            curves.push((format!("batch {i}"), batch.result.epoch_losses.iter().map(|t| t.total).collect()));
         }
         let _ = write!(html, "<h3>Loss curves</h3><div class=\"charts\">");
         html.push_str(&svg_chart("co-segmentation loss per epoch", &curves));
-        if let Some(losses) = prior_losses(&layout.prior(&key))? {
+        if let Some(training) = Checkpoint::read_metadata(&layout.prior(&key))? {
+            let losses = training.epoch_losses;
             html.push_str(&svg_chart("prior training loss per epoch", &[("prior".to_string(), losses)]));
         } else {
             let _ = write!(html, "<p>The prior was given, not trained by this job: no training curve here.</p>");
@@ -320,17 +311,4 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
     );
     write_file(&out.join("index.html"), html.as_bytes())?;
     Ok(report)
-}
-
-/// The prior's per-epoch training losses from its checkpoint's metadata (the safetensors
-/// header holds it as JSON under `training`), without loading the network.
-fn prior_losses(at: &Location) -> Result<Option<Vec<f64>>, ReportError> {
-    let Some(bytes) = at.get("prior.safetensors")? else { return Ok(None) };
-    let file = at.child("prior.safetensors").url().to_string();
-    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| ReportError::Json { file: file.clone(), message: format!("{e:?}") })?;
-    let Some(training) = header.metadata().as_ref().and_then(|m| m.get("training")) else { return Ok(None) };
-    let value: serde_json::Value =
-        serde_json::from_str(training).map_err(|e| ReportError::Json { file, message: e.to_string() })?;
-    Ok(value.get("epoch_losses").and_then(|l| l.as_array()).map(|l| l.iter().filter_map(|x| x.as_f64()).collect()))
 }

@@ -20,7 +20,7 @@ pub struct BatchLabels {
     pub shapes: Vec<Vec<i32>>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Overlap {
     pub a: usize,
     pub b: usize,
