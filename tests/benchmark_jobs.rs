@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use coseg_dataflow::Job;
-use coseg_ingest::{Format, discover};
+use coseg_ingest::discover;
 use coseg_tests::{repo_root, shared_data};
 
 fn job_files(dir: &str) -> Vec<std::path::PathBuf> {
@@ -48,14 +48,15 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
     for file in &benchmarks {
         let job = Job::from_file(file).unwrap();
         let input = root.join(&job.input.path);
-        let shapes = discover(Format::parse(&job.input.format).unwrap(), &input).unwrap();
+        let shapes = discover(job.input.format, &input).unwrap();
         for category in &job.input.categories {
             let n = shapes.iter().filter(|s| &s.category == category).count();
             assert!(n >= 5, "{}: {n} shapes of '{category}' in {}", file.display(), input.display());
         }
-        let prior_input = root.join(job.prior.path.as_deref().unwrap());
-        let prior_shapes =
-            discover(Format::parse(job.prior.format.as_deref().unwrap()).unwrap(), &prior_input).unwrap();
+        let coseg_dataflow::PriorSource::Train { format, path } = &job.prior.source else {
+            panic!("{}: a benchmark trains its prior", file.display())
+        };
+        let prior_shapes = discover(*format, &root.join(path)).unwrap();
         let prior_category = job.prior.category.as_deref().unwrap();
         assert!(prior_shapes.iter().any(|s| s.category == prior_category), "{}", file.display());
     }

@@ -80,7 +80,7 @@ pub struct SynthStage {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InputStage {
-    pub format: String,
+    pub format: coseg_ingest::Format,
     /// `{out}` is replaced by the job's output folder.
     pub path: String,
     #[serde(default = "default_points")]
@@ -97,16 +97,49 @@ fn default_points() -> usize {
 /// The prior of each category: trained on `path` (in `format`), or a trained one reused from
 /// `given` (a checkpoint folder); `{out}` and `{category}` are replaced in both.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "PriorStageFile")]
 pub struct PriorStage {
-    pub format: Option<String>,
-    pub path: Option<String>,
-    pub given: Option<String>,
+    pub source: PriorSource,
     /// Train on this category of the prior data instead of the one co-segmented: for a
     /// category with no inconsistent segmentations of its own (a cross-category prior).
     pub category: Option<String>,
     pub config: PathBuf,
     pub epochs: Option<usize>,
+}
+
+/// Where a category's prior comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PriorSource {
+    /// Trained by the job on a collection of inconsistent segmentations.
+    Train { format: coseg_ingest::Format, path: String },
+    /// A trained prior (a `coseg prior train --out` folder), only checked.
+    Given { path: String },
+}
+
+/// `[prior]` as the job file spells it.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PriorStageFile {
+    format: Option<coseg_ingest::Format>,
+    path: Option<String>,
+    given: Option<String>,
+    category: Option<String>,
+    config: PathBuf,
+    epochs: Option<usize>,
+}
+
+impl TryFrom<PriorStageFile> for PriorStage {
+    type Error = String;
+
+    fn try_from(file: PriorStageFile) -> Result<Self, String> {
+        let source = match (file.given, file.format, file.path) {
+            (Some(path), None, None) => PriorSource::Given { path },
+            (None, Some(format), Some(path)) => PriorSource::Train { format, path },
+            (Some(_), _, _) => return Err("[prior] takes `given` or `format` and `path`, not both".into()),
+            _ => return Err("[prior] needs `given`, or `format` and `path` to train on".into()),
+        };
+        Ok(Self { source, category: file.category, config: file.config, epochs: file.epochs })
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -173,17 +206,49 @@ impl Job {
         if job.compute.threads_per_task == 0 {
             return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });
         }
-        let p = &job.prior;
-        if p.given.is_none() && (p.format.is_none() || p.path.is_none()) {
-            return Err(JobError::Job {
-                file,
-                message: "[prior] needs `given`, or `format` and `path` to train on".into(),
-            });
-        }
         Ok(job)
     }
 
     pub(crate) fn expand(&self, template: &str, out: &str, category: &str) -> String {
         template.replace("{out}", out).replace("{category}", category)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job_text(prior: &str, format: &str) -> String {
+        format!(
+            "name = \"t\"\nout = \"out/t\"\n[input]\nformat = \"{format}\"\npath = \"in\"\n[prior]\n{prior}\nconfig = \"p.toml\"\n\
+             [cosegment]\nconfig = \"c.toml\"\n[batches]\nstrategy = \"chain\"\nsize = 4\noverlap = 1\n"
+        )
+    }
+
+    fn parse(text: &str) -> Result<Job, JobError> {
+        let dir = tempfile::tempdir().map_err(|source| JobError::Io { file: "tempdir".into(), source })?;
+        let file = dir.path().join("job.toml");
+        std::fs::write(&file, text).map_err(|source| JobError::Io { file: "job.toml".into(), source })?;
+        Job::from_file(&file)
+    }
+
+    #[test]
+    fn the_prior_source_and_formats_are_typed_and_checked_by_name() {
+        let trained = parse(&job_text("format = \"complementme\"\npath = \"d\"", "labeled-psb")).unwrap();
+        assert_eq!(trained.input.format, coseg_ingest::Format::LabeledPsb);
+        assert_eq!(
+            trained.prior.source,
+            PriorSource::Train { format: coseg_ingest::Format::ComplementMe, path: "d".into() }
+        );
+        let given = parse(&job_text("given = \"priors/{category}\"", "coseg")).unwrap();
+        assert_eq!(given.prior.source, PriorSource::Given { path: "priors/{category}".into() });
+        assert_eq!(given.compute.threads_per_task, 1);
+
+        let both = parse(&job_text("given = \"g\"\nformat = \"psb\"\npath = \"d\"", "coseg")).unwrap_err();
+        assert!(both.to_string().contains("job.toml") && both.to_string().contains("not both"), "{both}");
+        let neither = parse(&job_text("format = \"psb\"", "coseg")).unwrap_err();
+        assert!(neither.to_string().contains("needs `given`"), "{neither}");
+        let unknown = parse(&job_text("given = \"g\"", "obj")).unwrap_err().to_string();
+        assert!(unknown.contains("job.toml") && unknown.contains("unknown variant `obj`"), "{unknown}");
     }
 }

@@ -38,7 +38,8 @@ pub use cluster::Cluster;
 pub use files::{JobSummary, LAYOUT_VERSION, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
-    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorStage, ShapeOrder, SynthStage,
+    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorSource, PriorStage, ShapeOrder,
+    SynthStage,
 };
 pub use run::{JobEvent, RunOptions, run};
 pub use stages::CategorySummary;

@@ -8,7 +8,7 @@ use std::rc::Rc;
 
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
 use coseg_geometry::global_descriptor;
-use coseg_ingest::{Format, IngestOptions, ingest};
+use coseg_ingest::{IngestOptions, ingest};
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
 use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, similarity_order, stitch_with_fixed};
 use coseg_store::{
@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::files::StitchFile;
 use crate::inputs::{Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key};
-use crate::{Job, JobError, ShapeOrder};
+use crate::{Job, JobError, PriorSource, ShapeOrder};
 
 /// One category's result, as `summary.json` and the CLI's table report it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,10 +54,6 @@ pub struct CategorySummary {
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
     JobError::Stage { stage: stage.into(), message: message.into() }
-}
-
-fn format(stage: &str, name: &str) -> Result<Format, JobError> {
-    Format::parse(name).ok_or_else(|| stage_error(stage, format!("unknown format '{name}'")))
 }
 
 pub(crate) fn read_text(path: &Path) -> Result<String, JobError> {
@@ -181,7 +177,7 @@ impl Stages {
     fn ingest_inputs(&self, input: &str) -> Result<Inputs, JobError> {
         let i = &self.job.input;
         Ok(Inputs::from([
-            ("format".into(), i.format.clone()),
+            ("format".into(), i.format.name().to_string()),
             ("path".into(), input.to_string()),
             ("files".into(), files_fingerprint(input)?),
             ("points".into(), i.points.to_string()),
@@ -197,7 +193,7 @@ impl Stages {
         let inputs = self.ingest_inputs(&input)?;
         let mut outcome = StageOutcome::Reused;
         if let Some(why) = make_ready(&at, &inputs)? {
-            let (input_format, options) = (format("input", &self.job.input.format)?, self.input_options());
+            let (input_format, options) = (self.job.input.format, self.input_options());
             let at = &at;
             let run = || ingest(input_format, Path::new(&input), at, &options, &mut |_| {});
             // The job's other workers wait while one ingests: the sampling gets every core of
@@ -231,13 +227,7 @@ impl Stages {
     fn merge_added(&mut self, url: &str) -> Result<bool, JobError> {
         let added_at = self.layout.added(&key(&[url]));
         if !added_at.exists("_manifest.json")? {
-            ingest(
-                format("add", &self.job.input.format)?,
-                Path::new(url),
-                &added_at,
-                &self.input_options(),
-                &mut |_| {},
-            )?;
+            ingest(self.job.input.format, Path::new(url), &added_at, &self.input_options(), &mut |_| {})?;
         }
         let added = Dataset::open(&added_at)?;
         let at = self.dataset_at();
@@ -306,9 +296,9 @@ impl Stages {
     /// how the prior came to be, and the number of batches.
     pub fn prior(&mut self, category: &str) -> Result<(StageOutcome, usize), JobError> {
         let key_name = CategoryKey::of(category);
-        let outcome = match (&self.job.prior.given, &self.job.prior.format, &self.job.prior.path) {
+        let outcome = match &self.job.prior.source {
             // A given prior is only checked: it loads, and it is one of this category's.
-            (Some(_), _, _) => {
+            PriorSource::Given { .. } => {
                 let prior = self.category_prior(category)?;
                 let expected = self.job.prior.category.as_deref().unwrap_or(category);
                 if !coseg_prior::same_category(&prior.prior.metadata.category, expected) {
@@ -323,19 +313,20 @@ impl Stages {
                 }
                 StageOutcome::Reused
             }
-            (None, Some(format_name), Some(path)) => {
+            PriorSource::Train { format, path } => {
+                let format = *format;
                 let prior_data_at = self.layout.prior_data(&key_name);
                 let input = self.job.expand(path, &self.out_dir, key_name.as_str());
                 let points = self.presets.prior.points;
                 let data_inputs = Inputs::from([
-                    ("format".into(), format_name.clone()),
+                    ("format".into(), format.name().to_string()),
                     ("path".into(), input.clone()),
                     ("files".into(), files_fingerprint(&input)?),
                     ("points".into(), points.to_string()),
                 ]);
                 if make_ready(&prior_data_at, &data_inputs)?.is_some() {
                     let options = IngestOptions { points, ..IngestOptions::default() };
-                    ingest(format("prior", format_name)?, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
+                    ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                     record(&prior_data_at, "prior data", &data_inputs)?;
                 }
                 let prior_data = Dataset::open(&prior_data_at)?;
@@ -366,7 +357,6 @@ impl Stages {
                     (None, n) => StageOutcome::Computed(format!("resumed, {n} epochs left")),
                 }
             }
-            _ => return Err(stage_error("prior", "[prior] needs `given`, or `format` and `path`")),
         };
         let plan = self.fix_plan(category)?;
         Ok((outcome, plan.batches.len()))
@@ -375,9 +365,9 @@ impl Stages {
     /// Where the category's prior is: the given one, or the one this job trains.
     fn prior_at(&self, category: &str) -> Result<Location, JobError> {
         let key_name = CategoryKey::of(category);
-        Ok(match &self.job.prior.given {
-            Some(given) => Location::parse(&self.job.expand(given, &self.out_dir, key_name.as_str()))?,
-            None => self.layout.prior(&key_name),
+        Ok(match &self.job.prior.source {
+            PriorSource::Given { path } => Location::parse(&self.job.expand(path, &self.out_dir, key_name.as_str()))?,
+            PriorSource::Train { .. } => self.layout.prior(&key_name),
         })
     }
 

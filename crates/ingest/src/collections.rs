@@ -10,8 +10,10 @@ use crate::IngestError;
 use crate::formats::complementme::{self, ComplementMe};
 use crate::formats::{self, extension, labels_txt, points, seg};
 
-/// The collection layouts `coseg ingest --format` and a job's `[input] format` accept.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// The collection layouts `coseg ingest --format` and a job's `[input] format` accept (one
+/// enum for the command line and job files: the names are the same in both).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Format {
     /// `shapes/<id>.off` + `gt/<id>.seg` (one label per face).
     Coseg,
@@ -23,6 +25,7 @@ pub enum Format {
     ShapenetPart,
     /// ComplementMe component arrays per synset.
     #[value(name = "complementme")]
+    #[serde(rename = "complementme")]
     ComplementMe,
     /// A folder per shape holding one mesh per component.
     Components,
