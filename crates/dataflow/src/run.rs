@@ -1,10 +1,9 @@
 //! The job as one timely dataflow. Tasks enter at worker 0, are routed to the worker that
 //! runs them (categories' priors and stitches, and batches, round-robin over all workers of
 //! all processes), and every outcome is broadcast back, so each worker sees the whole
-//! job's progress. Timely epochs are the stages: epoch 1 generates data, 2 ingests, 3 trains
-//! the priors and fixes the batch plans, 4 co-segments each category's batch 0 when the
-//! others start from its classifier (`warm_start`), 5 co-segments the (other) batches, 6
-//! stitches and evaluates; an epoch starts once every outcome of the one before has arrived
+//! job's progress. Timely epochs are the stages ([`Stage`]: data, ingest, priors and plans,
+//! each category's batch 0 when the others start from its classifier, the other batches,
+//! stitch and evaluation); an epoch starts once every outcome of the one before has arrived
 //! everywhere.
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -128,9 +127,35 @@ fn event_of(outcome: &Outcome) -> Option<JobEvent> {
     })
 }
 
-/// The tasks of stage `stage`, from the outcomes so far (worker 0 only sends them); with
+/// The job's stages, in order; each is one timely epoch, which starts once every outcome of
+/// the one before has arrived at every worker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stage {
+    Synth,
+    Ingest,
+    /// Each category's prior and batch plan.
+    Priors,
+    /// Each category's batch 0, alone, when the others start from it (`warm_start`).
+    FirstBatches,
+    /// The (other) batches.
+    Batches,
+    /// Stitching and evaluation, per category.
+    Stitch,
+}
+
+impl Stage {
+    const ALL: [Stage; 6] =
+        [Stage::Synth, Stage::Ingest, Stage::Priors, Stage::FirstBatches, Stage::Batches, Stage::Stitch];
+
+    /// The timely epoch the stage's tasks are sent at.
+    fn epoch(self) -> u64 {
+        self as u64
+    }
+}
+
+/// The tasks of `stage`, from the outcomes so far (worker 0 only sends them); with
 /// `warm_start`, batch 0 of every category runs in a stage of its own before the others.
-fn tasks(stage: usize, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
+fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
     let categories: Vec<String> = outcomes
         .iter()
         .find_map(|o| match &o.result {
@@ -139,13 +164,15 @@ fn tasks(stage: usize, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
         })
         .unwrap_or_default();
     match stage {
-        0 => vec![Task::Synth],
-        1 => vec![Task::Ingest],
-        2 => categories.into_iter().enumerate().map(|(slot, category)| Task::Prior { category, slot }).collect(),
-        3 | 4 => {
+        Stage::Synth => vec![Task::Synth],
+        Stage::Ingest => vec![Task::Ingest],
+        Stage::Priors => {
+            categories.into_iter().enumerate().map(|(slot, category)| Task::Prior { category, slot }).collect()
+        }
+        Stage::FirstBatches | Stage::Batches => {
             let first = match (stage, warm_start) {
-                (3, false) => return Vec::new(),
-                (3, true) => 0..1,
+                (Stage::FirstBatches, false) => return Vec::new(),
+                (Stage::FirstBatches, true) => 0..1,
                 (_, true) => 1..usize::MAX,
                 (_, false) => 0..usize::MAX,
             };
@@ -168,12 +195,11 @@ fn tasks(stage: usize, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
             }
             tasks
         }
-        5 => categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect(),
-        _ => Vec::new(),
+        Stage::Stitch => {
+            categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect()
+        }
     }
 }
-
-const STAGES: usize = 6;
 
 fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
     panic
@@ -262,13 +288,13 @@ fn work(
         (input, probe)
     });
 
-    for stage in 0..STAGES {
+    for stage in Stage::ALL {
         if index == 0 {
             for task in tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some()) {
                 input.send(task);
             }
         }
-        input.advance_to(stage as u64 + 1);
+        input.advance_to(stage.epoch() + 1);
         while probe.less_than(input.time()) {
             // Park while waiting: a spinning worker would take a core from the one that works.
             worker.step_or_park(None);
@@ -338,7 +364,7 @@ mod tests {
             Task::Ingest,
             Report::Ingest { outcome: StageOutcome::Reused, categories: vec!["chair".into(), "table".into()] },
         )];
-        assert_eq!(tasks(2, &outcomes, false).len(), 2);
+        assert_eq!(tasks(Stage::Priors, &outcomes, false).len(), 2);
         outcomes.push(done(
             Task::Prior { category: "chair".into(), slot: 0 },
             Report::Prior { outcome: StageOutcome::Reused, batches: 3 },
@@ -347,8 +373,8 @@ mod tests {
             Task::Prior { category: "table".into(), slot: 1 },
             Report::Prior { outcome: StageOutcome::Computed("not made yet".into()), batches: 2 },
         ));
-        assert!(tasks(3, &outcomes, false).is_empty(), "no first-batch stage without warm_start");
-        let batches = tasks(4, &outcomes, false);
+        assert!(tasks(Stage::FirstBatches, &outcomes, false).is_empty(), "no first-batch stage without warm_start");
+        let batches = tasks(Stage::Batches, &outcomes, false);
         // Slots run across categories, so the batches of small categories spread over workers too.
         let slots: Vec<usize> =
             batches.iter().map(|t| if let Task::Batch { slot, .. } = t { *slot } else { 99 }).collect();
@@ -356,19 +382,18 @@ mod tests {
         assert_eq!(batches.iter().map(Task::route).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert!(matches!(&batches[3], Task::Batch { category, index: 0, batches: 2, .. } if category == "table"));
         // Categories spread over the workers; a category's prior and stitch go to the same one.
-        let priors: Vec<u64> = tasks(2, &outcomes, false).iter().map(Task::route).collect();
+        let priors: Vec<u64> = tasks(Stage::Priors, &outcomes, false).iter().map(Task::route).collect();
         assert_eq!(priors, vec![0, 1]);
-        let stitches = tasks(5, &outcomes, false);
+        let stitches = tasks(Stage::Stitch, &outcomes, false);
         assert_eq!(stitches.iter().map(Task::route).collect::<Vec<_>>(), priors);
         assert!(matches!(&stitches[1], Task::Stitch { category, .. } if category == "table"));
-        assert!(tasks(6, &outcomes, false).is_empty());
 
         // With warm_start, every category's batch 0 runs a stage before its other batches.
         let index_of =
             |t: &Task| if let Task::Batch { category, index, .. } = t { (category.clone(), *index) } else { panic!() };
-        let first: Vec<(String, usize)> = tasks(3, &outcomes, true).iter().map(index_of).collect();
+        let first: Vec<(String, usize)> = tasks(Stage::FirstBatches, &outcomes, true).iter().map(index_of).collect();
         assert_eq!(first, vec![("chair".into(), 0), ("table".into(), 0)]);
-        let rest: Vec<(String, usize)> = tasks(4, &outcomes, true).iter().map(index_of).collect();
+        let rest: Vec<(String, usize)> = tasks(Stage::Batches, &outcomes, true).iter().map(index_of).collect();
         assert_eq!(rest, vec![("chair".into(), 1), ("chair".into(), 2), ("table".into(), 1)]);
     }
 

@@ -1,0 +1,156 @@
+//! The stages of a job, each keyed by its inputs and skipped when its output exists. A
+//! worker holds one `Stages` and runs whichever tasks the dataflow routes to it; everything a
+//! stage hands to the next goes through the job's output location, so any worker (in any
+//! process sharing that location) can run any task. One module per stage: `input` (built-in
+//! data, ingest, `--add`), `prior` (a category's prior), `plan` (its batch plan), `batch`
+//! (one co-segmented batch), `stitch` (the category's labels and their scores).
+mod batch;
+mod input;
+mod plan;
+mod prior;
+mod stitch;
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::rc::Rc;
+
+use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
+use coseg_geometry::global_descriptor;
+use coseg_ingest::{IngestOptions, ingest};
+use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
+use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, similarity_order, stitch_with_fixed};
+use coseg_store::{
+    CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
+    ShapeRecord,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::files::StitchFile;
+use crate::inputs::{Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key};
+use crate::{Job, JobError, PriorSource, ShapeOrder};
+
+/// One category's result, as `summary.json` and the CLI's table report it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CategorySummary {
+    pub category: String,
+    pub shapes: usize,
+    pub batches: usize,
+    /// Batches found finished and not recomputed.
+    pub batches_reused: usize,
+    pub consistency: f64,
+    /// Overlaps whose agreement is low (flagged, never hidden).
+    pub low_overlaps: usize,
+    /// Category labels the stitched result uses (1 means the batches collapsed to one part,
+    /// whatever the consistency says).
+    pub labels_used: usize,
+    /// `1 − RI` of the stitched labels against the ground truth, where there is one.
+    pub ri_error: Option<f64>,
+    /// Category-wide accuracy (one label map for the whole category, Hungarian against the
+    /// ground truth), where there is one: it tells whether the stitch is consistent.
+    pub accuracy: Option<f64>,
+    /// Mean IoU of the true parts under that map.
+    #[serde(default)]
+    pub miou: Option<f64>,
+    /// Mean number of parts per shape in the stitched labels.
+    #[serde(default)]
+    pub parts_per_shape: f64,
+    /// A collapse into one part, or many single-part shapes (`coseg_eval::part_counts`),
+    /// with the shapes concerned: printed by `run`, shown by `report`.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
+    JobError::Stage { stage: stage.into(), message: message.into() }
+}
+
+pub(crate) fn read_text(path: &Path) -> Result<String, JobError> {
+    std::fs::read_to_string(path).map_err(|source| JobError::Io { file: path.display().to_string(), source })
+}
+
+pub(crate) fn to_json<T: Serialize>(stage: &str, value: &T) -> Result<Vec<u8>, JobError> {
+    serde_json::to_vec_pretty(value).map_err(|e| stage_error(stage, e.to_string()))
+}
+
+/// The presets a job runs with, read once before any worker starts.
+#[derive(Debug, Clone)]
+pub(crate) struct Presets {
+    pub prior: PriorConfig,
+    pub prior_text: String,
+    pub coseg: CosegConfig,
+    pub coseg_text: String,
+    pub k: usize,
+}
+
+impl Presets {
+    pub fn read(job: &Job) -> Result<Self, JobError> {
+        let prior_text = read_text(&job.prior.config)?;
+        let prior = PriorConfig::from_toml_str(&prior_text, &job.prior.config.display().to_string())?;
+        let coseg_text = read_text(&job.cosegment.config)?;
+        let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
+        let k = job.cosegment.k.unwrap_or(coseg.k);
+        Ok(Self { prior, prior_text, coseg, coseg_text, k })
+    }
+}
+
+/// A category's frozen prior and its identity for batch keys.
+struct CategoryPrior {
+    prior: TrainedPrior,
+    key: String,
+}
+
+pub(crate) struct Stages {
+    job: Job,
+    out_dir: String,
+    root: Location,
+    layout: RunLayout,
+    presets: Presets,
+    add: Option<String>,
+    dataset: Option<Rc<Dataset>>,
+    priors: HashMap<String, Rc<CategoryPrior>>,
+    plans: HashMap<String, Rc<OverlapPlan>>,
+    /// The key of the ingest's inputs (in plan and batch keys), read once.
+    dataset_key: Option<String>,
+}
+
+impl Stages {
+    pub fn new(job: &Job, out_dir: &str, presets: &Presets, add: Option<&str>) -> Result<Self, JobError> {
+        let root = Location::parse(out_dir)?;
+        Ok(Self {
+            job: job.clone(),
+            out_dir: out_dir.to_string(),
+            layout: RunLayout::new(root.clone()),
+            root,
+            dataset_key: None,
+            presets: presets.clone(),
+            add: add.map(str::to_string),
+            dataset: None,
+            priors: HashMap::new(),
+            plans: HashMap::new(),
+        })
+    }
+
+    pub(super) fn dataset_at(&self) -> Location {
+        self.layout.dataset()
+    }
+
+    /// The key of what the dataset was ingested from, which plans and batches depend on
+    /// (the same shape ids sampled at other points are other inputs).
+    pub(super) fn dataset_key(&mut self) -> Result<String, JobError> {
+        if let Some(key) = &self.dataset_key {
+            return Ok(key.clone());
+        }
+        let key = recorded_key(&self.dataset_at())?
+            .ok_or_else(|| stage_error("ingest", format!("{}: no record of its inputs", self.dataset_at().url())))?;
+        self.dataset_key = Some(key.clone());
+        Ok(key)
+    }
+
+    /// The shapes to co-segment, opened once per worker (after the ingest stage).
+    pub(super) fn dataset(&mut self) -> Result<Rc<Dataset>, JobError> {
+        if self.dataset.is_none() {
+            self.dataset = Some(Rc::new(Dataset::open(&self.dataset_at())?));
+        }
+        self.dataset.clone().ok_or_else(|| stage_error("ingest", "no dataset"))
+    }
+}

@@ -1,0 +1,96 @@
+//! A category's prior: trained (or resumed) on its keyed training data, or a given one checked.
+use super::*;
+
+impl Stages {
+    /// Trains (or resumes, or reuses) the category's prior and fixes its batch plan; returns
+    /// how the prior came to be, and the number of batches.
+    pub fn prior(&mut self, category: &str) -> Result<(StageOutcome, usize), JobError> {
+        let key_name = CategoryKey::of(category);
+        let outcome = match &self.job.prior.source {
+            // A given prior is only checked: it loads, and it is one of this category's.
+            PriorSource::Given { .. } => {
+                let prior = self.category_prior(category)?;
+                let expected = self.job.prior.category.as_deref().unwrap_or(category);
+                if !coseg_prior::same_category(&prior.prior.metadata.category, expected) {
+                    return Err(stage_error(
+                        "prior",
+                        format!(
+                            "{}: a prior of '{}', not of '{expected}'",
+                            self.prior_at(category)?.url(),
+                            prior.prior.metadata.category
+                        ),
+                    ));
+                }
+                StageOutcome::Reused
+            }
+            PriorSource::Train { format, path } => {
+                let format = *format;
+                let prior_data_at = self.layout.prior_data(&key_name);
+                let input = self.job.expand(path, &self.out_dir, key_name.as_str());
+                let points = self.presets.prior.points;
+                let data_inputs = Inputs::from([
+                    ("format".into(), format.name().to_string()),
+                    ("path".into(), input.clone()),
+                    ("files".into(), files_fingerprint(&input)?),
+                    ("points".into(), points.to_string()),
+                ]);
+                if make_ready(&prior_data_at, &data_inputs)?.is_some() {
+                    let options = IngestOptions { points, ..IngestOptions::default() };
+                    ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
+                    record(&prior_data_at, "prior data", &data_inputs)?;
+                }
+                let prior_data = Dataset::open(&prior_data_at)?;
+                let wanted = self.job.prior.category.as_deref().unwrap_or(category);
+                let prior_category =
+                    prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, wanted)).ok_or_else(
+                        || stage_error("prior", format!("{}: no category '{wanted}'", prior_data_at.url())),
+                    )?;
+                // Epochs are not an input: training resumes, or goes on to more epochs.
+                let inputs = Inputs::from([
+                    ("preset".into(), key(&[&self.presets.prior_text])),
+                    ("data".into(), inputs_key(&data_inputs)),
+                    ("category".into(), prior_category.clone()),
+                    ("threads per task".into(), self.job.compute.threads_per_task.to_string()),
+                ]);
+                let at = self.prior_at(category)?;
+                let stale = make_ready(&at, &inputs)?;
+                if stale.is_some() {
+                    // Recorded first: a prior killed mid-way resumes from its checkpoint.
+                    record(&at, "prior", &inputs)?;
+                }
+                let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
+                let p = &self.presets;
+                let epochs_run = train(&p.prior, &p.prior_text, &prior_data, &at, &options, &mut |_| {})?.epochs_run;
+                match (stale, epochs_run) {
+                    (Some(why), _) => StageOutcome::Computed(why),
+                    (None, 0) => StageOutcome::Reused,
+                    (None, n) => StageOutcome::Computed(format!("resumed, {n} epochs left")),
+                }
+            }
+        };
+        let plan = self.fix_plan(category)?;
+        Ok((outcome, plan.batches.len()))
+    }
+
+    /// Where the category's prior is: the given one, or the one this job trains.
+    pub(super) fn prior_at(&self, category: &str) -> Result<Location, JobError> {
+        let key_name = CategoryKey::of(category);
+        Ok(match &self.job.prior.source {
+            PriorSource::Given { path } => Location::parse(&self.job.expand(path, &self.out_dir, key_name.as_str()))?,
+            PriorSource::Train { .. } => self.layout.prior(&key_name),
+        })
+    }
+
+    pub(super) fn category_prior(&mut self, category: &str) -> Result<Rc<CategoryPrior>, JobError> {
+        if let Some(prior) = self.priors.get(category) {
+            return Ok(prior.clone());
+        }
+        let prior = TrainedPrior::load(&self.prior_at(category)?, coseg_nn::tch::Device::Cpu)?;
+        // The prior's identity for batch keys: its preset and everything training recorded.
+        let metadata = serde_json::to_string(&prior.metadata).map_err(|e| stage_error("prior", e.to_string()))?;
+        let key = format!("{}:{metadata}", prior.config.name);
+        let prior = Rc::new(CategoryPrior { prior, key });
+        self.priors.insert(category.to_string(), prior.clone());
+        Ok(prior)
+    }
+}
