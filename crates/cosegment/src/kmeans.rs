@@ -97,7 +97,9 @@ pub(crate) fn set_kmeans(features: &[coseg_nn::tch::Tensor], k: usize, seed: u64
     Ok(per_shape)
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The baselines of `coseg cosegment --baseline`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Baseline {
     /// K-means on each shape's point coordinates.
     KmeansXyz,

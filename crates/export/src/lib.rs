@@ -75,8 +75,9 @@ impl LabelNames {
     }
 }
 
-/// The file layout labels are written in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The file layout labels are written in (`coseg export --layout`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Layout {
     /// Per face, labels from 1 (`<category>/<id>.seg`).
     Coseg,

@@ -42,13 +42,14 @@ pub use collections::{ElementSegmentation, Format, LoadedShape, SourceShape, dis
 pub use error::IngestError;
 pub use formats::eseg::face_labels_from_edges;
 
-/// What to do with an input that cannot be read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What to do with an input that cannot be read (`coseg ingest --on-error`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum OnError {
-    /// Stop at the first bad input; the output location keeps what it had.
+    /// Stop at the first bad input, writing nothing; the output location keeps what it had.
     #[default]
     Fail,
-    /// Record the input and the reason in the manifest and go on.
+    /// Record each bad input and its reason in the output's manifest, and go on.
     Skip,
 }
 

@@ -6,14 +6,6 @@ use coseg_nn::Runtime;
 use coseg_prior::TrainedPrior;
 use coseg_store::{Dataset, Location};
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum BaselineArg {
-    /// Per-shape K-means on point coordinates.
-    KmeansXyz,
-    /// Per-shape K-means on the frozen prior's whole-shape features.
-    KmeansPrior,
-}
-
 #[derive(Debug, clap::Args)]
 pub struct CosegmentArgs {
     /// The category's trained prior (`coseg prior train --out`).
@@ -49,7 +41,7 @@ pub struct CosegmentArgs {
     init: Option<String>,
     /// Run a baseline instead of co-segmentation.
     #[arg(long, value_enum)]
-    baseline: Option<BaselineArg>,
+    baseline: Option<Baseline>,
     #[arg(long)]
     threads: Option<usize>,
 }
@@ -72,10 +64,6 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
     };
     let result = match args.baseline {
         Some(kind) => {
-            let kind = match kind {
-                BaselineArg::KmeansXyz => Baseline::KmeansXyz,
-                BaselineArg::KmeansPrior => Baseline::KmeansPrior,
-            };
             let k = args.k.unwrap_or(config.k);
             coseg_cosegment::baseline(&prior, &dataset, &args.category, &args.shapes, k, kind, config.schedule.seed)?
         }

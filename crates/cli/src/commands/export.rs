@@ -4,16 +4,6 @@ use anyhow::Context;
 use coseg_export::{ExportOptions, LabelNames, Layout};
 use coseg_store::{Dataset, Location};
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum LayoutArg {
-    /// Per face, labels from 1.
-    Coseg,
-    /// Per face, labels from 0.
-    Psb,
-    /// Per point of the original cloud, labels from 1.
-    ShapenetPart,
-}
-
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
     /// A result with predicted labels: a job's output folder (every `final/<category>`), or
@@ -24,7 +14,7 @@ pub struct ExportArgs {
     out: PathBuf,
     /// The label file layout (default: COSEG's for meshes, ShapeNet part's for clouds).
     #[arg(long, value_enum)]
-    layout: Option<LayoutArg>,
+    layout: Option<Layout>,
     /// Part names in label order, e.g. `back,seat,legs,arms`.
     #[arg(long, conflicts_with = "names_file")]
     names: Option<String>,
@@ -77,11 +67,7 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         (None, None) => LabelNames::default(),
     };
     let options = ExportOptions {
-        layout: args.layout.map(|l| match l {
-            LayoutArg::Coseg => Layout::Coseg,
-            LayoutArg::Psb => Layout::Psb,
-            LayoutArg::ShapenetPart => Layout::ShapenetPart,
-        }),
+        layout: args.layout,
         names,
         segmentation: args.segmentation.clone(),
         ply: !args.no_ply,

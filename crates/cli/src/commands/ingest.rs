@@ -4,14 +4,6 @@ use anyhow::Context;
 use coseg_ingest::{Format, IngestOptions, IngestProgress, OnError};
 use coseg_store::Location;
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum OnErrorArg {
-    /// Stop at the first bad input, writing nothing.
-    Fail,
-    /// Record each bad input and its reason in the output's manifest, and go on.
-    Skip,
-}
-
 #[derive(Debug, clap::Args)]
 pub struct IngestArgs {
     /// Layout of the input collection.
@@ -29,7 +21,7 @@ pub struct IngestArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[arg(long, value_enum, default_value = "fail")]
-    on_error: OnErrorArg,
+    on_error: OnError,
     /// Only these categories (case-insensitive), comma-separated.
     #[arg(long, value_delimiter = ',')]
     categories: Vec<String>,
@@ -76,10 +68,7 @@ pub fn run(args: IngestArgs, progress: &crate::progress::Progress) -> anyhow::Re
     let options = IngestOptions {
         points: args.points,
         seed: args.seed,
-        on_error: match args.on_error {
-            OnErrorArg::Fail => OnError::Fail,
-            OnErrorArg::Skip => OnError::Skip,
-        },
+        on_error: args.on_error,
         categories: args.categories,
         split: args.split,
     };
