@@ -16,7 +16,6 @@
 //! ```
 pub mod render;
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use coseg_cosegment::BatchResultFile;
@@ -48,6 +47,9 @@ pub enum ReportError {
     Prior(#[from] coseg_prior::PriorError),
     #[error(transparent)]
     Cosegment(#[from] coseg_cosegment::CosegError),
+    /// The page's template failed: a bug in coseg (the template is built in).
+    #[error("internal error (a bug in coseg, please report it): the report's template: {0}")]
+    Template(String),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -81,10 +83,6 @@ fn write_file(file: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     std::fs::write(file, bytes).map_err(|source| ReportError::Io { file: file.display().to_string(), source })
 }
 
-fn escape(text: &str) -> String {
-    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
-
 /// The shape drawn with its labels: the source mesh with labels carried back to its faces
 /// where the source can be read, else the sampled points.
 fn drawable(shape: &ShapeRecord, labels: &[i32]) -> (Drawable, bool) {
@@ -107,60 +105,225 @@ fn drawable(shape: &ShapeRecord, labels: &[i32]) -> (Drawable, bool) {
     (Drawable::Points { points: shape.points.clone(), labels: labels.to_vec() }, false)
 }
 
-/// An SVG line chart of one or more series (each a list of values per epoch).
-fn svg_chart(title: &str, series: &[(String, Vec<f64>)]) -> String {
-    let (w, h, pad) = (420.0, 180.0, 30.0);
+/// A line chart of one or more series (each a value per epoch), laid out for the template's
+/// SVG: coordinates here, markup there.
+#[derive(Debug, Serialize)]
+struct Chart {
+    title: &'static str,
+    width: f64,
+    height: f64,
+    pad: f64,
+    high: String,
+    low: String,
+    epochs: usize,
+    series: Vec<ChartSeries>,
+    legend: Vec<String>,
+}
+
+#[derive(Debug, Serialize)]
+struct ChartSeries {
+    colour: String,
+    /// `x,y x,y …` for the polyline.
+    points: String,
+    /// A marker per epoch, so that a one-epoch curve still shows.
+    markers: Vec<(String, String)>,
+}
+
+fn chart(title: &'static str, series: &[(String, Vec<f64>)]) -> Chart {
+    let (width, height, pad) = (420.0, 180.0, 30.0);
     let values: Vec<f64> = series.iter().flat_map(|(_, v)| v.iter().copied()).filter(|v| v.is_finite()).collect();
-    if values.is_empty() {
-        return format!("<p>{}: no values recorded.</p>", escape(title));
-    }
     let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = if hi > lo { hi - lo } else { 1.0 };
     let longest = series.iter().map(|(_, v)| v.len()).max().unwrap_or(1);
-    let mut svg = format!(
-        "<figure><svg class=\"chart\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" role=\"img\" aria-label=\"{}\">\
-         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#fafafa\" stroke=\"#ccc\"/>",
-        escape(title)
-    );
-    for (i, (_, v)) in series.iter().enumerate() {
-        let [r, g, b] = coseg_ingest::formats::ply::label_colour(i as i32);
-        let points: Vec<String> = v
-            .iter()
-            .enumerate()
-            .filter(|(_, y)| y.is_finite())
-            .map(|(x, y)| {
-                let px = pad + (w - 2.0 * pad) * x as f64 / (longest.max(2) - 1) as f64;
-                let py = h - pad - (h - 2.0 * pad) * (y - lo) / span;
-                format!("{px:.1},{py:.1}")
-            })
-            .collect();
-        let _ = write!(
-            svg,
-            "<polyline fill=\"none\" stroke=\"rgb({r},{g},{b})\" stroke-width=\"1.5\" points=\"{}\"/>",
-            points.join(" ")
-        );
-        // A marker per epoch, so that a one-epoch curve still shows.
-        for p in &points {
-            let (x, y) = p.split_once(',').unwrap_or(("0", "0"));
-            let _ = write!(svg, "<circle cx=\"{x}\" cy=\"{y}\" r=\"2\" fill=\"rgb({r},{g},{b})\"/>");
-        }
+    let drawn = if values.is_empty() { &[][..] } else { series };
+    let series = drawn
+        .iter()
+        .enumerate()
+        .map(|(i, (_, v))| {
+            let [r, g, b] = coseg_ingest::formats::ply::label_colour(i as i32);
+            let markers: Vec<(String, String)> = v
+                .iter()
+                .enumerate()
+                .filter(|(_, y)| y.is_finite())
+                .map(|(x, y)| {
+                    let px = pad + (width - 2.0 * pad) * x as f64 / (longest.max(2) - 1) as f64;
+                    let py = height - pad - (height - 2.0 * pad) * (y - lo) / span;
+                    (format!("{px:.1}"), format!("{py:.1}"))
+                })
+                .collect();
+            let points = markers.iter().map(|(x, y)| format!("{x},{y}")).collect::<Vec<_>>().join(" ");
+            ChartSeries { colour: format!("rgb({r},{g},{b})"), points, markers }
+        })
+        .collect();
+    Chart {
+        title,
+        width,
+        height,
+        pad,
+        high: format!("{hi:.4}"),
+        low: format!("{lo:.4}"),
+        epochs: longest,
+        series,
+        legend: drawn.iter().map(|(name, _)| name.clone()).collect(),
     }
-    let _ = write!(
-        svg,
-        "<text x=\"{pad}\" y=\"16\" font-size=\"11\">{hi:.4}</text><text x=\"{pad}\" y=\"{}\" font-size=\"11\">{lo:.4}</text>\
-         <text x=\"{}\" y=\"{}\" font-size=\"11\" text-anchor=\"end\">epoch {longest}</text></svg>",
-        h - 8.0,
-        w - pad,
-        h - 8.0
-    );
-    let legend: Vec<String> = series.iter().map(|(n, _)| escape(n)).collect();
-    let _ = write!(svg, "<figcaption>{}: {}</figcaption></figure>", escape(title), legend.join(", "));
-    svg
 }
 
 fn number(value: Option<f64>) -> String {
     value.map_or("–".to_string(), |x| format!("{x:.4}"))
+}
+
+/// One category as the page shows it.
+#[derive(Debug, Serialize)]
+struct CategoryPage {
+    name: String,
+    key: String,
+    warnings: Vec<String>,
+    shapes: usize,
+    batches: usize,
+    batches_reused: usize,
+    labels_used: usize,
+    consistency: String,
+    low_overlaps: usize,
+    ri_error: String,
+    accuracy: String,
+    miou: String,
+    shape_count: usize,
+    gallery: Vec<ShapeTile>,
+    overlaps: Vec<OverlapRow>,
+    charts: Vec<Chart>,
+    prior_trained: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct ShapeTile {
+    id: String,
+    /// The images' paths relative to the page, one per view.
+    images: Vec<String>,
+    parts: usize,
+    /// Drawn from the sampled points (the source could not be read).
+    sampled: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct OverlapRow {
+    a: usize,
+    b: usize,
+    shared_shapes: usize,
+    shared_points: usize,
+    agreement: String,
+    low: bool,
+}
+
+/// The gallery of a category: each shape drawn from every view into `out/images/<key>/`
+/// (reading its source mesh and writing PNGs: the report's only I/O besides reading the run).
+fn draw_gallery(
+    data: &Dataset,
+    category: &str,
+    key: &CategoryKey,
+    out: &Path,
+    options: &ReportOptions,
+    report: &mut ReportSummary,
+) -> Result<(usize, Vec<ShapeTile>), ReportError> {
+    let labels: std::collections::HashMap<String, Vec<i32>> = data
+        .read_segmentations(category)?
+        .into_iter()
+        .filter(|s| s.kind == SegmentationKind::Predicted)
+        .map(|s| (s.shape_id, s.point_labels))
+        .collect();
+    let shapes = data.read_shapes(category)?;
+    let mut tiles = Vec::new();
+    for shape in shapes.iter().take(options.max_shapes) {
+        let Some(l) = labels.get(&shape.shape_id) else { continue };
+        let (drawable, from_source) = drawable(shape, l);
+        if !from_source {
+            report.drawn_as_points += 1;
+        }
+        let mut images = Vec::with_capacity(VIEWS.len());
+        for (v, view) in VIEWS.iter().enumerate() {
+            let rel = format!("images/{key}/{}-{v}.png", shape.shape_id);
+            write_file(&out.join(&rel), &render(&drawable, *view, options.size).png()?)?;
+            report.images += 1;
+            images.push(rel);
+        }
+        let mut used: Vec<i32> = l.clone();
+        used.sort_unstable();
+        used.dedup();
+        tiles.push(ShapeTile { id: shape.shape_id.clone(), images, parts: used.len(), sampled: !from_source });
+    }
+    Ok((shapes.len(), tiles))
+}
+
+/// Everything the page shows of one category of the run, its gallery drawn.
+fn category_page(
+    layout: &RunLayout,
+    run: &str,
+    c: &coseg_dataflow::CategorySummary,
+    out: &Path,
+    options: &ReportOptions,
+    report: &mut ReportSummary,
+) -> Result<CategoryPage, ReportError> {
+    let key = CategoryKey::of(&c.category);
+    let final_at = layout.final_labels(&key);
+    let data = Dataset::open(&final_at)?;
+    let category = data.categories().into_iter().next().ok_or_else(|| ReportError::NotARun {
+        run: run.to_string(),
+        why: format!("{} holds no category", final_at.url()),
+    })?;
+    let (shape_count, gallery) = draw_gallery(&data, &category, &key, out, options, report)?;
+    let stitch = StitchFile::read(&final_at)?;
+    let overlaps = stitch
+        .iter()
+        .flat_map(|s| &s.overlaps)
+        .map(|o| OverlapRow {
+            a: o.a,
+            b: o.b,
+            shared_shapes: o.shared_shapes,
+            shared_points: o.shared_points,
+            agreement: number(Some(o.agreement)),
+            low: o.low,
+        })
+        .collect();
+    let mut curves = Vec::new();
+    for (i, k) in stitch.iter().flat_map(|s| &s.batch_keys).enumerate() {
+        let Some(batch) = BatchResultFile::read(&layout.batch(&key, k))? else { continue };
+        curves.push((format!("batch {i}"), batch.result.epoch_losses.iter().map(|t| t.total).collect()));
+    }
+    let mut charts = vec![chart("co-segmentation loss per epoch", &curves)];
+    let training = Checkpoint::read_metadata(&layout.prior(&key))?;
+    if let Some(training) = &training {
+        charts.push(chart("prior training loss per epoch", &[("prior".to_string(), training.epoch_losses.clone())]));
+    }
+    Ok(CategoryPage {
+        name: c.category.clone(),
+        key: key.to_string(),
+        warnings: c.warnings.clone(),
+        shapes: c.shapes,
+        batches: c.batches,
+        batches_reused: c.batches_reused,
+        labels_used: c.labels_used,
+        consistency: number(Some(c.consistency)),
+        low_overlaps: c.low_overlaps,
+        ri_error: number(c.ri_error),
+        accuracy: number(c.accuracy),
+        miou: number(c.miou),
+        shape_count,
+        gallery,
+        overlaps,
+        charts,
+        prior_trained: training.is_some(),
+    })
+}
+
+/// The page's markup: the template (`templates/report.html`, escaping every value) filled
+/// with what was gathered. No I/O.
+fn markup(run: &str, size: usize, categories: &[CategoryPage]) -> Result<String, ReportError> {
+    let mut env = minijinja::Environment::new();
+    let template = |e: minijinja::Error| ReportError::Template(e.to_string());
+    env.add_template("report.html", include_str!("../templates/report.html")).map_err(template)?;
+    env.get_template("report.html")
+        .and_then(|t| t.render(minijinja::context! { run, size, categories }))
+        .map_err(template)
 }
 
 /// Writes `out/index.html` and its images for the job output at `run`.
@@ -170,145 +333,51 @@ pub fn write_report(run: &str, out: &Path, options: &ReportOptions) -> Result<Re
         run: run.to_string(),
         why: "no summary.json; has the job finished?".into(),
     })?;
-    let categories = summary.categories;
-    let mut html = String::from(
-        "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>coseg report</title><style>\
-         body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0}\
-         td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}th{background:#f0f0f0}\
-         .gallery{display:flex;flex-wrap:wrap;gap:12px}.shape{border:1px solid #ddd;padding:6px}\
-         .shape img{display:inline-block;margin:1px}.low{background:#fdd}.warning{background:#c00;color:#fff;font-weight:bold;padding:8px 12px;font-size:1.2em}.charts{display:flex;flex-wrap:wrap;gap:16px}\
-         </style></head><body>",
-    );
-    let _ = write!(html, "<h1>coseg report</h1><p>Job output: <code>{}</code></p>", escape(run));
-    let _ = write!(html, "<p id=\"image-check\">Checking images…</p>");
     let mut report = ReportSummary { categories: 0, images: 0, drawn_as_points: 0 };
-    for c in &categories {
-        let name = c.category.clone();
-        let key = CategoryKey::of(&name);
+    let mut pages = Vec::with_capacity(summary.categories.len());
+    for c in &summary.categories {
+        pages.push(category_page(&layout, run, c, out, options, &mut report)?);
         report.categories += 1;
-        let _ = write!(html, "<section id=\"{0}\"><h2>{0}</h2>", escape(&name));
-        for warning in &c.warnings {
-            let _ = write!(html, "<p class=\"warning\">Warning: {}</p>", escape(warning));
-        }
-        let _ = write!(
-            html,
-            "<table><tr><th>shapes</th><th>batches (reused)</th><th>labels used</th><th>consistency</th>\
-             <th>low overlaps</th><th>1 − RI</th><th>accuracy</th><th>mIoU</th></tr>\
-             <tr><td>{}</td><td>{} ({})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
-            c.shapes,
-            c.batches,
-            c.batches_reused,
-            c.labels_used,
-            number(Some(c.consistency)),
-            c.low_overlaps,
-            number(c.ri_error),
-            number(c.accuracy),
-            number(c.miou),
-        );
-
-        // Gallery.
-        let final_at = layout.final_labels(&key);
-        let data = Dataset::open(&final_at)?;
-        let category = data.categories().into_iter().next().ok_or_else(|| ReportError::NotARun {
-            run: run.to_string(),
-            why: format!("{} holds no category", final_at.url()),
-        })?;
-        let labels: std::collections::HashMap<String, Vec<i32>> = data
-            .read_segmentations(&category)?
-            .into_iter()
-            .filter(|s| s.kind == SegmentationKind::Predicted)
-            .map(|s| (s.shape_id, s.point_labels))
-            .collect();
-        let shapes = data.read_shapes(&category)?;
-        let _ = write!(
-            html,
-            "<h3>Shapes ({} of {})</h3><div class=\"gallery\">",
-            shapes.len().min(options.max_shapes),
-            shapes.len()
-        );
-        for shape in shapes.iter().take(options.max_shapes) {
-            let Some(l) = labels.get(&shape.shape_id) else { continue };
-            let (drawable, from_source) = drawable(shape, l);
-            if !from_source {
-                report.drawn_as_points += 1;
-            }
-            let _ = write!(html, "<div class=\"shape\"><div>");
-            for (v, view) in VIEWS.iter().enumerate() {
-                let rel = format!("images/{key}/{}-{v}.png", shape.shape_id);
-                write_file(&out.join(&rel), &render(&drawable, *view, options.size).png()?)?;
-                report.images += 1;
-                let _ = write!(
-                    html,
-                    "<img src=\"{}\" width=\"{s}\" height=\"{s}\" alt=\"{} view {v}\">",
-                    escape(&rel),
-                    escape(&shape.shape_id),
-                    s = options.size
-                );
-            }
-            let mut used: Vec<i32> = l.clone();
-            used.sort_unstable();
-            used.dedup();
-            let _ = write!(
-                html,
-                "</div><div>{} — parts: {}{}</div></div>",
-                escape(&shape.shape_id),
-                used.len(),
-                if from_source { "" } else { " (sampled points)" }
-            );
-        }
-        let _ = write!(html, "</div>");
-
-        // Stitching agreement and loss curves.
-        let stitch = StitchFile::read(&final_at)?;
-        let _ = write!(html, "<h3>Stitching</h3>");
-        match stitch.as_ref().map(|s| &s.overlaps) {
-            Some(overlaps) if !overlaps.is_empty() => {
-                let _ = write!(
-                    html,
-                    "<table><tr><th>batches</th><th>shared shapes</th><th>shared points</th><th>agreement</th></tr>"
-                );
-                for o in overlaps {
-                    let _ = write!(
-                        html,
-                        "<tr{}><td>{} – {}</td><td>{}</td><td>{}</td><td>{}{}</td></tr>",
-                        if o.low { " class=\"low\"" } else { "" },
-                        o.a,
-                        o.b,
-                        o.shared_shapes,
-                        o.shared_points,
-                        number(Some(o.agreement)),
-                        if o.low { " (low)" } else { "" }
-                    );
-                }
-                let _ = write!(html, "</table>");
-            }
-            _ => {
-                let _ = write!(html, "<p>One batch: nothing to stitch.</p>");
-            }
-        }
-        let mut curves = Vec::new();
-        for (i, k) in stitch.iter().flat_map(|s| &s.batch_keys).enumerate() {
-            let Some(batch) = BatchResultFile::read(&layout.batch(&key, k))? else { continue };
-            curves.push((format!("batch {i}"), batch.result.epoch_losses.iter().map(|t| t.total).collect()));
-        }
-        let _ = write!(html, "<h3>Loss curves</h3><div class=\"charts\">");
-        html.push_str(&svg_chart("co-segmentation loss per epoch", &curves));
-        if let Some(training) = Checkpoint::read_metadata(&layout.prior(&key))? {
-            let losses = training.epoch_losses;
-            html.push_str(&svg_chart("prior training loss per epoch", &[("prior".to_string(), losses)]));
-        } else {
-            let _ = write!(html, "<p>The prior was given, not trained by this job: no training curve here.</p>");
-        }
-        let _ = write!(html, "</div></section>");
     }
-    // Says in the page (and to a headless browser's DOM dump) whether every image loaded.
-    html.push_str(
-        "<script>window.addEventListener('load',()=>{const all=[...document.images];\
-         const ok=all.filter(i=>i.complete&&i.naturalWidth>0).length;\
-         document.body.dataset.imagesLoaded=ok+'/'+all.length;\
-         document.getElementById('image-check').textContent=ok===all.length?`All ${all.length} images loaded.`:\
-         `${all.length-ok} of ${all.length} images failed to load.`;});</script></body></html>",
-    );
-    write_file(&out.join("index.html"), html.as_bytes())?;
+    write_file(&out.join("index.html"), markup(run, options.size, &pages)?.as_bytes())?;
     Ok(report)
+}
+
+#[cfg(test)]
+mod markup_tests {
+    use super::*;
+
+    #[test]
+    fn every_value_on_the_page_is_escaped() {
+        let page = CategoryPage {
+            name: "<script>alert(1)</script>".into(),
+            key: "x".into(),
+            warnings: vec!["COLLAPSED: \"a\" & <b>".into()],
+            shapes: 1,
+            batches: 1,
+            batches_reused: 0,
+            labels_used: 1,
+            consistency: number(Some(1.0)),
+            low_overlaps: 0,
+            ri_error: number(None),
+            accuracy: number(None),
+            miou: number(None),
+            shape_count: 1,
+            gallery: vec![ShapeTile {
+                id: "a<b".into(),
+                images: vec!["images/x/a.png".into()],
+                parts: 1,
+                sampled: true,
+            }],
+            overlaps: Vec::new(),
+            charts: vec![chart("co-segmentation loss per epoch", &[("batch 0".into(), vec![1.0, 0.5])])],
+            prior_trained: false,
+        };
+        let html = markup("out/<run>", 64, &[page]).unwrap();
+        assert!(!html.contains("<script>alert"), "{html}");
+        assert!(html.contains("&lt;script&gt;alert(1)&lt;"), "{html}");
+        assert!(html.contains("&amp; &lt;b&gt;") && html.contains("a&lt;b") && html.contains("&lt;run&gt;"));
+        assert!(html.contains("<polyline") && html.contains("(sampled points)") && html.contains("given, not trained"));
+        assert_eq!(html.matches("<img ").count(), 1);
+    }
 }
