@@ -74,8 +74,9 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
 
     // The same figure from `coseg eval` on faces.
     let run = bench.join("run");
-    let final_chair = run.join("final/chair");
-    let truth = run.join("dataset");
+    let layout = coseg_store::RunLayout::parse(run.to_str().unwrap()).unwrap();
+    let final_chair = PathBuf::from(layout.final_labels(&coseg_store::CategoryKey::of("chair")).url());
+    let truth = PathBuf::from(layout.dataset().url());
     let eval_json = |extra: &[&str]| -> serde_json::Value {
         let pred = ["eval", "--pred", final_chair.to_str().unwrap(), "--truth", truth.to_str().unwrap()];
         serde_json::from_str(&ok(&[&pred[..], &["--on", "faces", "--json"], extra].concat())).unwrap()
@@ -127,11 +128,11 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     assert!(!bad.status.success() && err.contains(&format!("{}:2:", names.display())), "{err}");
 
     // The job's warnings reach benchmark.json; the report shows them at the top, escaped.
-    let summary_file = run.join("summary.json");
-    let mut summary: serde_json::Value = serde_json::from_slice(&std::fs::read(&summary_file).unwrap()).unwrap();
-    assert_eq!(summary["categories"][0]["warnings"], chair["warnings"]);
-    summary["categories"][0]["warnings"] = serde_json::json!(["COLLAPSED: label <0> covers 99.0% of all points"]);
-    std::fs::write(&summary_file, serde_json::to_vec(&summary).unwrap()).unwrap();
+    let mut summary = coseg_dataflow::JobSummary::read(&layout).unwrap().unwrap();
+    assert_eq!(serde_json::json!(summary.categories[0].warnings), chair["warnings"]);
+    summary.categories[0].warnings = vec!["COLLAPSED: label <0> covers 99.0% of all points".into()];
+    let file = coseg_store::RunLayout::SUMMARY;
+    layout.root().put(file, serde_json::to_vec(&summary).unwrap().into()).unwrap();
 
     // The report, loaded in headless Chromium: every image must load.
     let report = dir.path().join("report");

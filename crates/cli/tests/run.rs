@@ -5,6 +5,9 @@
 
 mod common;
 use common::{coseg, ok, ok_with_log, walk};
+use coseg_cosegment::BatchResultFile;
+use coseg_dataflow::{JobSummary, StitchFile};
+use coseg_store::{CategoryKey, RunLayout};
 use std::path::Path;
 
 fn job(dir: &Path) -> std::path::PathBuf {
@@ -19,11 +22,25 @@ fn job_with(dir: &Path, batches: &str) -> std::path::PathBuf {
     file
 }
 
+/// The run's layout at `out` (the paths the job writes, as the job names them).
+fn layout(out: &Path) -> RunLayout {
+    RunLayout::parse(out.to_str().unwrap()).unwrap()
+}
+
+/// The chair category's stitch record.
+fn stitch(out: &Path) -> StitchFile {
+    StitchFile::read(&layout(out).final_labels(&CategoryKey::of("chair"))).unwrap().unwrap()
+}
+
+/// A chair batch's `cosegment.json`.
+fn batch_result(out: &Path, key: &str) -> BatchResultFile {
+    BatchResultFile::read(&layout(out).batch(&CategoryKey::of("chair"), key)).unwrap().unwrap()
+}
+
 /// The stitched labels, shape by shape (the shapes table names the job's own folder, so
 /// files differ between output locations; labels must not).
 fn final_labels(out: &Path) -> Vec<(String, Vec<i32>)> {
-    let at = coseg_store::Location::parse(out.join("final/chair").to_str().unwrap()).unwrap();
-    let ds = coseg_store::Dataset::open(&at).unwrap();
+    let ds = coseg_store::Dataset::open(&layout(out).final_labels(&CategoryKey::of("chair"))).unwrap();
     ds.read_segmentations("chair").unwrap().into_iter().map(|s| (s.shape_id, s.point_labels)).collect()
 }
 
@@ -33,13 +50,10 @@ fn a_job_runs_reuses_its_batches_and_resumes_after_a_kill() {
     let file = job(dir.path());
     let text = ok(&["run", file.to_str().unwrap()]);
     assert!(text.contains("| chair | 10 | 3 (0) |"), "{text}");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("job/summary.json")).unwrap()).unwrap();
-    let chair = &summary["categories"][0];
-    assert!(chair["ri_error"].as_f64().is_some() && chair["consistency"].as_f64().is_some(), "{summary}");
-    let stitch: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("job/final/chair/stitch.json")).unwrap()).unwrap();
-    assert_eq!(stitch["overlaps"].as_array().unwrap().len(), 2, "a chain of 3 batches has 2 overlaps");
+    let summary = JobSummary::read(&layout(&dir.path().join("job"))).unwrap().unwrap();
+    let chair = &summary.categories[0];
+    assert!(chair.ri_error.is_some() && chair.consistency > 0.0, "{summary:?}");
+    assert_eq!(stitch(&dir.path().join("job")).overlaps.len(), 2, "a chain of 3 batches has 2 overlaps");
     let first = final_labels(&dir.path().join("job"));
 
     // A rerun recomputes no batch and gives the same labels.
@@ -109,26 +123,15 @@ fn a_job_runs_reuses_its_batches_and_resumes_after_a_kill() {
 
 /// The stitch record's per-batch maps.
 fn maps(out: &Path) -> Vec<Vec<usize>> {
-    let stitch: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
-    serde_json::from_value(stitch["maps"].clone()).unwrap()
+    stitch(out).maps
 }
 
 /// Each batch's co-segmentation losses per epoch, in batch order: finer than labels (a
 /// collapsed tiny job labels alike whatever it computed), and they differ with libtorch's
 /// thread count.
 fn batch_losses(out: &Path) -> Vec<Vec<f64>> {
-    let stitch: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
-    let keys = stitch["batch_keys"].as_array().unwrap();
-    keys.iter()
-        .map(|key| {
-            let at = out.join("batches/chair").join(key.as_str().unwrap()).join("cosegment.json");
-            let result: serde_json::Value = serde_json::from_slice(&std::fs::read(at).unwrap()).unwrap();
-            let losses = result["result"]["epoch_losses"].as_array().unwrap();
-            losses.iter().map(|l| l["total"].as_f64().unwrap()).collect()
-        })
-        .collect()
+    let keys = stitch(out).batch_keys;
+    keys.iter().map(|key| batch_result(out, key).result.epoch_losses.iter().map(|l| l.total).collect()).collect()
 }
 
 fn free_ports(n: usize) -> Vec<u16> {
@@ -365,22 +368,17 @@ fn warm_started_batches_start_from_batch_zero_and_share_its_label_space() {
     let frozen = warm_job(dir.path(), "frozen.toml", "warm_start = { epochs = 0 }");
     let text = ok(&["run", frozen.to_str().unwrap()]);
     assert!(text.contains("| chair | 10 | 3 (0) |"), "{text}");
-    let stitch: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
-    for overlap in stitch["overlaps"].as_array().unwrap() {
-        assert_eq!(overlap["agreement"].as_f64().unwrap(), 1.0, "{overlap}");
+    let first = stitch(&out);
+    for overlap in &first.overlaps {
+        assert_eq!(overlap.agreement, 1.0, "{overlap:?}");
     }
-    assert_eq!(stitch["consistency"].as_f64().unwrap(), 1.0);
-    let provenance = |key: &str| -> serde_json::Value {
-        let at = out.join("batches/chair").join(key).join("cosegment.json");
-        serde_json::from_slice::<serde_json::Value>(&std::fs::read(at).unwrap()).unwrap()["provenance"].clone()
-    };
-    let keys: Vec<String> =
-        stitch["batch_keys"].as_array().unwrap().iter().map(|k| k.as_str().unwrap().into()).collect();
-    assert!(provenance(&keys[0])["init"].is_null());
+    assert_eq!(first.consistency, 1.0);
+    let keys = first.batch_keys;
+    assert!(batch_result(&out, &keys[0]).result.init.is_none());
+    let batch_zero = layout(&out).batch(&CategoryKey::of("chair"), &keys[0]);
     for key in &keys[1..] {
-        let init = provenance(key)["init"].as_str().unwrap().to_string();
-        assert!(init.ends_with(&format!("batches/chair/{}", keys[0])), "{init}");
+        let init = batch_result(&out, key).result.init.unwrap();
+        assert_eq!(init, batch_zero.url(), "batch {key} starts from batch 0");
     }
 
     // Fine-tuning them instead keeps batch 0 (its key does not depend on the others) and
@@ -388,8 +386,7 @@ fn warm_started_batches_start_from_batch_zero_and_share_its_label_space() {
     let tuned = warm_job(dir.path(), "tuned.toml", "warm_start = { epochs = 1 }");
     let text = ok(&["run", tuned.to_str().unwrap()]);
     assert!(text.contains("| chair | 10 | 3 (1) |"), "{text}");
-    let stitch: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("final/chair/stitch.json")).unwrap()).unwrap();
-    assert_eq!(stitch["batch_keys"][0].as_str().unwrap(), keys[0]);
-    assert_ne!(stitch["batch_keys"][1].as_str().unwrap(), keys[1]);
+    let tuned_keys = stitch(&out).batch_keys;
+    assert_eq!(tuned_keys[0], keys[0]);
+    assert_ne!(tuned_keys[1], keys[1]);
 }
