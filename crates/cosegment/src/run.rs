@@ -467,7 +467,11 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
         out.put(&format!("ply/{category_key}/{}.ply", shape.shape_id), ply.into_bytes().into())?;
     }
     // Written last: its presence says the whole result is there (jobs skip such batches).
-    let summary = BatchResultFile { result: result.clone(), provenance: provenance.clone() };
+    let summary = BatchResultFile {
+        layout_version: coseg_store::RunLayout::VERSION,
+        result: result.clone(),
+        provenance: provenance.clone(),
+    };
     let text = serde_json::to_vec_pretty(&summary).map_err(|e| CosegError::Output { message: e.to_string() })?;
     out.put(coseg_store::RunLayout::BATCH_RESULT, text.into())?;
     Ok(())
@@ -477,6 +481,8 @@ pub fn write_result(result: &CosegResult, out: &Location, provenance: &serde_jso
 /// labels are the folder's dataset) and how it was produced.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct BatchResultFile {
+    #[serde(default)]
+    pub layout_version: u32,
     pub result: CosegResult,
     pub provenance: serde_json::Value,
 }
@@ -484,9 +490,7 @@ pub struct BatchResultFile {
 impl BatchResultFile {
     /// The record under `at`; `None` while the co-segmentation has not finished.
     pub fn read(at: &Location) -> Result<Option<Self>, CosegError> {
-        let Some(bytes) = at.get(coseg_store::RunLayout::BATCH_RESULT)? else { return Ok(None) };
-        let file = at.child(coseg_store::RunLayout::BATCH_RESULT).url().to_string();
-        serde_json::from_slice(&bytes).map(Some).map_err(|e| CosegError::Output { message: format!("{file}: {e}") })
+        Ok(coseg_store::RunLayout::read_json(at, coseg_store::RunLayout::BATCH_RESULT)?)
     }
 }
 

@@ -1,15 +1,29 @@
-//! The JSON files a job writes beside its datasets, one type each, and their readers. Each
-//! carries the layout version it was written in; a file of another version (or of none, an
-//! older coseg's) is refused by name rather than half-read.
+//! Every file a job writes, one type each, listed here (paths: [`RunLayout`]):
+//!
+//! | file | type |
+//! |---|---|
+//! | `dataset/`, `prior-data/<category>/`, `final/<category>/`, `added/<key>/` (datasets) | [`coseg_store::Manifest`] and the Parquet records |
+//! | `_stage.json` in each input stage's folder | `StageRecord` (`crate::inputs`) |
+//! | `priors/<category>/prior.safetensors` | [`coseg_prior::Checkpoint`] |
+//! | `plans/<category>/<key>.json` | [`coseg_stitch::OverlapPlan`] |
+//! | `batches/<category>/<key>/cosegment.json` | [`coseg_cosegment::BatchResultFile`] |
+//! | `final/<category>/stitch.json` | [`StitchFile`] |
+//! | `summary.json` | [`JobSummary`] |
+//!
+//! The JSON files carry the layout version they were written in ([`RunLayout::VERSION`]);
+//! one of another version (or of none, an older coseg's) is refused by name.
+pub use coseg_cosegment::BatchResultFile;
+pub use coseg_prior::Checkpoint;
 use coseg_stitch::{Overlap, OverlapPlan};
-use coseg_store::{Location, RunLayout};
+use coseg_store::Location;
+pub use coseg_store::{Manifest, RunLayout};
 use serde::{Deserialize, Serialize};
 
 use crate::JobError;
 use crate::stages::CategorySummary;
 
-/// The version of `summary.json` and `stitch.json` this coseg writes and reads.
-pub const LAYOUT_VERSION: u32 = 2;
+/// The version of the job's JSON files this coseg writes and reads.
+pub const LAYOUT_VERSION: u32 = RunLayout::VERSION;
 
 /// `summary.json`: the job's result, per category.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,43 +47,17 @@ pub struct StitchFile {
     pub consistency: f64,
 }
 
-fn read<T: serde::de::DeserializeOwned>(
-    at: &Location,
-    rel: &str,
-    version: fn(&T) -> u32,
-) -> Result<Option<T>, JobError> {
-    let Some(bytes) = at.get(rel)? else { return Ok(None) };
-    let file = at.child(rel).url().to_string();
-    // The version first, so that a file of another layout is named as such, not as damaged.
-    let found = serde_json::from_slice::<serde_json::Value>(&bytes)
-        .map_err(|e| JobError::Job { file: file.clone(), message: e.to_string() })?
-        .get("layout_version")
-        .and_then(serde_json::Value::as_u64);
-    if found != Some(u64::from(LAYOUT_VERSION)) {
-        let written = found.map_or("an older coseg (no layout version)".to_string(), |v| format!("layout version {v}"));
-        return Err(JobError::Job {
-            file,
-            message: format!(
-                "written by {written}; this coseg reads layout version {LAYOUT_VERSION} (remove it, or run the job into a new --out)"
-            ),
-        });
-    }
-    let value: T = serde_json::from_slice(&bytes).map_err(|e| JobError::Job { file, message: e.to_string() })?;
-    debug_assert_eq!(version(&value), LAYOUT_VERSION);
-    Ok(Some(value))
-}
-
 impl JobSummary {
     /// The summary of the job whose output is `layout`; `None` before the job finished.
     pub fn read(layout: &RunLayout) -> Result<Option<Self>, JobError> {
-        read(layout.root(), RunLayout::SUMMARY, |s: &Self| s.layout_version)
+        Ok(RunLayout::read_json(layout.root(), RunLayout::SUMMARY)?)
     }
 }
 
 impl StitchFile {
     /// The stitch record in a category's `final/` folder; `None` before its first stitch.
     pub fn read(final_labels: &Location) -> Result<Option<Self>, JobError> {
-        read(final_labels, RunLayout::STITCH, |s: &Self| s.layout_version)
+        Ok(RunLayout::read_json(final_labels, RunLayout::STITCH)?)
     }
 
     pub fn write(&self, final_labels: &Location) -> Result<(), JobError> {

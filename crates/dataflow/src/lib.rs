@@ -27,7 +27,7 @@
 
 mod benchmark;
 mod cluster;
-mod files;
+pub mod files;
 mod inputs;
 mod job;
 mod run;

@@ -31,6 +31,12 @@ pub enum StoreError {
     },
     #[error("{url}: written as {found}, which this coseg does not read (it reads {expected})")]
     Version { url: String, found: String, expected: String },
+    #[error("{url}: invalid JSON: {source}")]
+    Json {
+        url: String,
+        #[source]
+        source: serde_json::Error,
+    },
     #[error("{url}: no coseg dataset here (no {file})")]
     NotADataset { url: String, file: String },
     #[error("category '{category}' is not in {url} (it has: {available})")]

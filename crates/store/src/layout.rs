@@ -33,6 +33,31 @@ impl RunLayout {
     /// In `final/<category>`: the batches' keys and maps into the category's labels.
     pub const STITCH: &'static str = "stitch.json";
     pub const SUMMARY: &'static str = "summary.json";
+    /// The layout version of the JSON files a run writes (`summary.json`, `stitch.json`,
+    /// `cosegment.json`), each in its `layout_version` field.
+    pub const VERSION: u32 = 2;
+
+    /// Reads a run's JSON file `rel` under `at` (`None` when absent), refusing by name one
+    /// written in another layout version, or in none (an older coseg's), rather than
+    /// half-reading it.
+    pub fn read_json<T: serde::de::DeserializeOwned>(at: &Location, rel: &str) -> Result<Option<T>, StoreError> {
+        let Some(bytes) = at.get(rel)? else { return Ok(None) };
+        let url = at.child(rel).url().to_string();
+        let json = |source| StoreError::Json { url: url.clone(), source };
+        let found = serde_json::from_slice::<serde_json::Value>(&bytes)
+            .map_err(json)?
+            .get("layout_version")
+            .and_then(serde_json::Value::as_u64);
+        if found != Some(u64::from(Self::VERSION)) {
+            return Err(StoreError::Version {
+                url,
+                found: found
+                    .map_or("an older coseg's layout (no version)".to_string(), |v| format!("layout version {v}")),
+                expected: format!("layout version {} (remove it, or run into a new --out)", Self::VERSION),
+            });
+        }
+        serde_json::from_slice(&bytes).map(Some).map_err(json)
+    }
 
     pub fn new(root: Location) -> Self {
         Self { root }
