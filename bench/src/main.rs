@@ -332,7 +332,8 @@ fn job_scale(shapes: &[usize], processes: usize, settings: &coseg_bench::JobSett
         coseg_synth::generate(&raw, &options)?;
         let job = settings.write_job(dir.path(), &format!("scale-{n}"), n, Some(&given), Some(&raw))?;
         let (mut all_cores, mut one_core) = (0.0, 0.0);
-        // One process with one worker (libtorch gets every core); the same pinned to one core
+        // One process with one worker (with the job's `[compute] threads_per_task`, 1 unless
+        // set: before it, libtorch got every core here); the same pinned to one core
         // (how much one process does on one core: the baseline a cluster scales from); one
         // process with one worker per process of the cluster run; and the cluster run itself.
         for (p, w, pinned) in [(1, 1, false), (1, 1, true), (1, processes, false), (processes, 1, false)] {
