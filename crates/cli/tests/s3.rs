@@ -64,16 +64,18 @@ fn start_server(binary: &Path) -> S3Server {
     S3Server { child, port, root }
 }
 
-fn coseg(server: &S3Server, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_coseg"))
-        .args(args)
+/// `command` with the S3 client's settings for `server` (it reads them from the environment).
+fn with_server_env<'a>(command: &'a mut Command, server: &S3Server) -> &'a mut Command {
+    command
         .env("AWS_ENDPOINT", format!("http://127.0.0.1:{}", server.port))
         .env("AWS_ALLOW_HTTP", "true")
         .env("AWS_ACCESS_KEY_ID", "test")
         .env("AWS_SECRET_ACCESS_KEY", "testsecret")
         .env("AWS_REGION", "us-east-1")
-        .output()
-        .unwrap()
+}
+
+fn coseg(server: &S3Server, args: &[&str]) -> Output {
+    with_server_env(Command::new(env!("CARGO_BIN_EXE_coseg")).args(args), server).output().unwrap()
 }
 
 fn ok(server: &S3Server, args: &[&str]) -> String {
@@ -189,16 +191,9 @@ fn a_dataset_commit_failing_at_any_step_on_s3_leaves_the_old_or_the_new_dataset(
     let Some(binary) = s3s_fs() else { return };
     let server = start_server(&binary);
     let name = "a_dataset_commit_failing_at_any_step_on_s3_leaves_the_old_or_the_new_dataset";
-    let out = Command::new(std::env::current_exe().unwrap())
-        .args([name, "--exact", "--nocapture"])
-        .env(CHILD, "1")
-        .env("AWS_ENDPOINT", format!("http://127.0.0.1:{}", server.port))
-        .env("AWS_ALLOW_HTTP", "true")
-        .env("AWS_ACCESS_KEY_ID", "test")
-        .env("AWS_SECRET_ACCESS_KEY", "testsecret")
-        .env("AWS_REGION", "us-east-1")
-        .output()
-        .unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap());
+    child.args([name, "--exact", "--nocapture"]).env(CHILD, "1");
+    let out = with_server_env(&mut child, &server).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.contains("checked"), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
 }

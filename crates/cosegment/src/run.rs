@@ -211,6 +211,14 @@ fn recalibrate_batch_norm(
     Ok(())
 }
 
+/// The set's shapes in epoch `epoch`'s order, shuffled by a seed of its own for each phase.
+fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<usize> {
+    let mut rng = SeededRng::new(derive_seed(seed, &format!("{phase}-{epoch}")));
+    let mut order: Vec<usize> = (0..shapes).collect();
+    rng.shuffle(&mut order);
+    order
+}
+
 /// Fits the classifier to one K-means clustering of the set's points in the prior's feature
 /// space (cross-entropy, the schedule's minibatches), for `kmeans_init_epochs` epochs.
 fn fit_to_set_kmeans(
@@ -226,9 +234,7 @@ fn fit_to_set_kmeans(
     let device = shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device);
     let minibatch = config.schedule.minibatch.min(shapes.len()).max(1);
     for epoch in 0..config.schedule.kmeans_init_epochs {
-        let mut rng = SeededRng::new(derive_seed(seed, &format!("kmeans-init-epoch-{epoch}")));
-        let mut order: Vec<usize> = (0..shapes.len()).collect();
-        rng.shuffle(&mut order);
+        let order = epoch_order(seed, "kmeans-init-epoch", epoch, shapes.len());
         let mut total = 0.0;
         for chunk in order.chunks(minibatch) {
             let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
@@ -291,9 +297,7 @@ pub fn cosegment(
     let mut last_good = snapshot(&vs);
     let mut stopped = None;
     'epochs: for epoch in 0..epochs {
-        let mut rng = SeededRng::new(derive_seed(seed, &format!("coseg-epoch-{epoch}")));
-        let mut order: Vec<usize> = (0..shapes.len()).collect();
-        rng.shuffle(&mut order);
+        let order = epoch_order(seed, "coseg-epoch", epoch, shapes.len());
         let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch).map(<[usize]>::to_vec).collect();
         // A lone shape says nothing about consistency: it joins the previous minibatch.
         if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {

@@ -22,9 +22,6 @@ use serde::{Deserialize, Serialize};
 use crate::JobError;
 use crate::stages::CategorySummary;
 
-/// The version of the job's JSON files this coseg writes and reads.
-pub const LAYOUT_VERSION: u32 = RunLayout::VERSION;
-
 /// `summary.json`: the job's result, per category.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobSummary {
@@ -74,7 +71,7 @@ mod tests {
     fn a_file_of_another_layout_version_is_refused_by_name() {
         let layout = RunLayout::parse("memory://files-test/run").unwrap();
         assert!(JobSummary::read(&layout).unwrap().is_none());
-        let summary = JobSummary { layout_version: LAYOUT_VERSION, out: "x".into(), categories: Vec::new() };
+        let summary = JobSummary { layout_version: RunLayout::VERSION, out: "x".into(), categories: Vec::new() };
         layout.root().put(RunLayout::SUMMARY, serde_json::to_vec(&summary).unwrap().into()).unwrap();
         assert_eq!(JobSummary::read(&layout).unwrap(), Some(summary));
         layout.root().put(RunLayout::SUMMARY, br#"{"out": "x", "categories": []}"#.to_vec().into()).unwrap();

@@ -76,6 +76,20 @@ pub(crate) fn make_ready(at: &Location, inputs: &Inputs) -> Result<Option<String
     Ok(Some(why))
 }
 
+/// Reuses `at` when its record names `inputs`; otherwise empties it, runs `make` into it and
+/// records `inputs` after, so that a kill mid-way leaves no record of a half-made folder.
+pub(crate) fn remake_unless_current(
+    at: &Location,
+    stage: &str,
+    inputs: &Inputs,
+    make: impl FnOnce() -> Result<(), JobError>,
+) -> Result<StageOutcome, JobError> {
+    let Some(why) = make_ready(at, inputs)? else { return Ok(StageOutcome::Reused) };
+    make()?;
+    record(at, stage, inputs)?;
+    Ok(StageOutcome::Computed(why))
+}
+
 /// Records that `at` now holds what `inputs` make.
 pub(crate) fn record(at: &Location, stage: &str, inputs: &Inputs) -> Result<(), JobError> {
     let record = StageRecord { stage: stage.to_string(), inputs: inputs.clone() };

@@ -35,7 +35,7 @@ mod stages;
 
 pub use benchmark::{BenchmarkCategory, BenchmarkReport, run_benchmark};
 pub use cluster::Cluster;
-pub use files::{JobSummary, LAYOUT_VERSION, StitchFile};
+pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
     BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorSource, PriorStage, ShapeOrder,

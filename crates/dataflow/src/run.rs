@@ -16,7 +16,7 @@ use timely::dataflow::operators::vec::Input;
 use timely::dataflow::operators::{Inspect, Operator, Probe};
 use timely::dataflow::{InputHandleVec, ProbeHandle};
 
-use crate::files::{JobSummary, LAYOUT_VERSION};
+use crate::files::JobSummary;
 use crate::inputs::StageOutcome;
 use crate::stages::{CategorySummary, Presets, Stages, stage_error, to_json};
 use crate::{Cluster, Job, JobError};
@@ -229,7 +229,7 @@ fn summary(out: String, outcomes: &[Outcome]) -> JobSummary {
     }
     // Category order does not depend on which worker finished first.
     categories.sort_by(|a, b| a.category.cmp(&b.category));
-    JobSummary { layout_version: LAYOUT_VERSION, out, categories }
+    JobSummary { layout_version: coseg_store::RunLayout::VERSION, out, categories }
 }
 
 /// One worker's part of the job.

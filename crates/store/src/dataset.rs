@@ -66,6 +66,13 @@ pub struct ManifestCategory {
     pub produced_by: serde_json::Value,
 }
 
+impl ManifestCategory {
+    /// Every part of the category, shapes then segmentations.
+    pub fn parts(&self) -> impl Iterator<Item = &String> {
+        self.shape_parts.iter().chain(&self.segmentation_parts)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkippedInput {
     /// The category the input would have belonged to.
@@ -258,7 +265,7 @@ impl DatasetWriter {
     fn remove_own_parts(&mut self) -> Result<(), StoreError> {
         self.published = true;
         for buffer in self.categories.values() {
-            for rel in buffer.entry.shape_parts.iter().chain(&buffer.entry.segmentation_parts) {
+            for rel in buffer.entry.parts() {
                 self.root.delete(rel)?;
             }
         }
@@ -295,11 +302,8 @@ fn read_manifest(bytes: &[u8], url: &str) -> Result<Manifest, StoreError> {
 /// and any a failed or killed writer left), and an old layout's staging area.
 fn remove_unlisted_parts(root: &Location, manifest: &Manifest, keys: &[CategoryKey]) -> Result<(), StoreError> {
     for key in keys {
-        let listed: std::collections::BTreeSet<&String> = manifest
-            .categories
-            .get(key)
-            .map(|c| c.shape_parts.iter().chain(&c.segmentation_parts).collect())
-            .unwrap_or_default();
+        let listed: std::collections::BTreeSet<&String> =
+            manifest.categories.get(key).map(|c| c.parts().collect()).unwrap_or_default();
         for table in TABLES {
             for rel in root.list(&format!("{table}/{key}"))? {
                 if !listed.contains(&rel) {
@@ -467,8 +471,7 @@ mod tests {
         assert!(ds.read_shapes_of("chair", &[]).unwrap().is_empty());
         let mut stored = root.list("").unwrap();
         stored.retain(|rel| rel != MANIFEST);
-        let mut listed: Vec<&String> =
-            manifest.categories.values().flat_map(|c| c.shape_parts.iter().chain(&c.segmentation_parts)).collect();
+        let mut listed: Vec<&String> = manifest.categories.values().flat_map(ManifestCategory::parts).collect();
         listed.sort();
         assert_eq!(stored.iter().collect::<Vec<_>>(), listed, "nothing but the manifest and its parts");
     }

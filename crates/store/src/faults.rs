@@ -220,12 +220,7 @@ pub fn check_atomic_commit(root: &crate::Location) -> Result<usize, String> {
             return Err(format!("operation {n} failed: the rerun left {rerun:?}"));
         }
         let dataset = crate::Dataset::open(&case).map_err(fail(format!("case {n}")))?;
-        let mut listed: Vec<String> = dataset
-            .manifest()
-            .categories
-            .values()
-            .flat_map(|c| c.shape_parts.iter().chain(&c.segmentation_parts).cloned())
-            .collect();
+        let mut listed: Vec<String> = dataset.manifest().categories.values().flat_map(|c| c.parts().cloned()).collect();
         listed.push(crate::MANIFEST.to_string());
         listed.sort();
         let stored = case.list("").map_err(fail(format!("case {n}: listing")))?;

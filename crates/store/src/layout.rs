@@ -71,10 +71,6 @@ impl RunLayout {
         &self.root
     }
 
-    pub fn raw(&self) -> Location {
-        self.root.child(Self::RAW)
-    }
-
     pub fn dataset(&self) -> Location {
         self.root.child("dataset")
     }

@@ -53,8 +53,9 @@ impl ClusterArgs {
 
     /// The cluster for `job`.
     pub fn cluster(&self, job: &Job) -> Cluster {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let threads = self.threads.unwrap_or((cores / job.compute.threads_per_task.max(1)).max(1));
+        // Default: as many workers as the host's cores hold tasks of `threads_per_task`.
+        let threads =
+            self.threads.unwrap_or_else(|| coseg_nn::Runtime::threads_per_worker(job.compute.threads_per_task));
         Cluster {
             threads,
             processes: self.processes,

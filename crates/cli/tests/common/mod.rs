@@ -26,16 +26,20 @@ pub fn coseg(args: &[&str]) -> Output {
         .expect("coseg binary runs")
 }
 
-pub fn ok(args: &[&str]) -> String {
+/// Runs `coseg`, failing the test (with its stderr) unless it succeeds.
+fn succeeded(args: &[&str]) -> Output {
     let out = coseg(args);
     assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    out
+}
+
+pub fn ok(args: &[&str]) -> String {
+    String::from_utf8_lossy(&succeeded(args).stdout).into_owned()
 }
 
 /// Runs `coseg` and returns its stdout then its stderr (a job's stage lines are on stderr).
 pub fn ok_with_log(args: &[&str]) -> String {
-    let out = coseg(args);
-    assert!(out.status.success(), "coseg {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let out = succeeded(args);
     format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
 }
 

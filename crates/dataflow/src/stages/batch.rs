@@ -22,10 +22,15 @@ impl Stages {
             .ok_or_else(|| stage_error("cosegment", format!("{category} has no batch {index}")))?;
         let ids: Vec<String> = batch.iter().map(|&s| plan.shape_ids[s].clone()).collect();
         let epochs = self.job.cosegment.epochs.map(|e| e.to_string()).unwrap_or_default();
-        let mut parts =
-            vec![self.presets.coseg_text.clone(), self.presets.k.to_string(), epochs, prior.key.clone(), ids.join(",")];
-        parts.push(format!("dataset:{}", self.dataset_key()?));
-        parts.push(format!("threads per task:{}", self.job.compute.threads_per_task));
+        let mut parts = vec![
+            self.presets.coseg_text.clone(),
+            self.presets.k.to_string(),
+            epochs,
+            prior.key.clone(),
+            ids.join(","),
+            format!("dataset:{}", self.dataset_key()?),
+            format!("threads per task:{}", self.job.compute.threads_per_task),
+        ];
         if let (true, Some(warm)) = (self.warm_started(index), self.job.cosegment.warm_start.clone()) {
             let (_, first_key, _) = self.batch_location(category, 0)?;
             parts.push(format!("warm:{first_key}:{}:{:?}", warm.epochs, warm.learning_rate));

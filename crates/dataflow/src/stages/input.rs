@@ -13,13 +13,13 @@ impl Stages {
             ("shapes".into(), synth.shapes.to_string()),
             ("seed".into(), synth.seed.to_string()),
         ]);
-        let Some(why) = make_ready(&at, &inputs)? else { return Ok(StageOutcome::Reused) };
-        let categories =
-            synth.categories.iter().map(|c| coseg_synth::Category::parse(c)).collect::<Result<Vec<_>, _>>()?;
-        let options = coseg_synth::SynthOptions { categories, shapes: synth.shapes, seed: synth.seed };
-        coseg_synth::generate(&raw, &options)?;
-        record(&at, "synth", &inputs)?;
-        Ok(StageOutcome::Computed(why))
+        remake_unless_current(&at, "synth", &inputs, || {
+            let categories =
+                synth.categories.iter().map(|c| coseg_synth::Category::parse(c)).collect::<Result<Vec<_>, _>>()?;
+            let options = coseg_synth::SynthOptions { categories, shapes: synth.shapes, seed: synth.seed };
+            coseg_synth::generate(&raw, &options)?;
+            Ok(())
+        })
     }
 
     pub(super) fn input_options(&self) -> IngestOptions {
@@ -48,11 +48,9 @@ impl Stages {
         let at = self.dataset_at();
         let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
         let inputs = self.ingest_inputs(&input)?;
-        let mut outcome = StageOutcome::Reused;
-        if let Some(why) = make_ready(&at, &inputs)? {
+        let mut outcome = remake_unless_current(&at, "ingest", &inputs, || {
             let (input_format, options) = (self.job.input.format, self.input_options());
-            let at = &at;
-            let run = || ingest(input_format, Path::new(&input), at, &options, &mut |_| {});
+            let run = || ingest(input_format, Path::new(&input), &at, &options, &mut |_| {});
             // The job's other workers wait while one ingests: the sampling gets every core of
             // the host, not this process's share (`run` sizes the global pool to that share).
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -60,9 +58,8 @@ impl Stages {
                 Ok(pool) => pool.install(run)?,
                 Err(_) => run()?,
             };
-            record(at, "ingest", &inputs)?;
-            outcome = StageOutcome::Computed(why);
-        }
+            Ok(())
+        })?;
         if let Some(url) = self.add.clone()
             && self.merge_added(&url)?
             && outcome.reused()

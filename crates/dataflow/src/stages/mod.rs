@@ -26,7 +26,9 @@ use coseg_store::{
 use serde::{Deserialize, Serialize};
 
 use crate::files::StitchFile;
-use crate::inputs::{Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key};
+use crate::inputs::{
+    Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key, remake_unless_current,
+};
 use crate::{Job, JobError, PriorSource, ShapeOrder};
 
 /// One category's result, as `summary.json` and the CLI's table report it.
@@ -102,7 +104,6 @@ struct CategoryPrior {
 pub(crate) struct Stages {
     job: Job,
     out_dir: String,
-    root: Location,
     layout: RunLayout,
     presets: Presets,
     add: Option<String>,
@@ -119,8 +120,7 @@ impl Stages {
         Ok(Self {
             job: job.clone(),
             out_dir: out_dir.to_string(),
-            layout: RunLayout::new(root.clone()),
-            root,
+            layout: RunLayout::new(root),
             dataset_key: None,
             presets: presets.clone(),
             add: add.map(str::to_string),

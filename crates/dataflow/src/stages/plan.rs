@@ -29,7 +29,7 @@ impl Stages {
                         "plan",
                         format!(
                             "{}: shape '{gone}' of the stored plan is no longer in {category}",
-                            self.root.child(&file).url()
+                            self.layout.root().child(&file).url()
                         ),
                     ));
                 }
@@ -47,17 +47,17 @@ impl Stages {
                 OverlapPlan::new(b.strategy, &ordered, b.size, b.overlap, b.seed)?
             }
         };
-        self.root.put(&file, to_json("plan", &plan)?.into())?;
+        self.layout.root().put(&file, to_json("plan", &plan)?.into())?;
         let plan = Rc::new(plan);
         self.plans.insert(category.to_string(), plan.clone());
         Ok(plan)
     }
 
     pub(super) fn read_plan(&self, file: &str) -> Result<Option<OverlapPlan>, JobError> {
-        let Some(bytes) = self.root.get(file)? else { return Ok(None) };
+        let Some(bytes) = self.layout.root().get(file)? else { return Ok(None) };
         serde_json::from_slice(&bytes)
             .map(Some)
-            .map_err(|e| stage_error("plan", format!("{}: {e}", self.root.child(file).url())))
+            .map_err(|e| stage_error("plan", format!("{}: {e}", self.layout.root().child(file).url())))
     }
 
     pub(super) fn plan(&mut self, category: &str) -> Result<Rc<OverlapPlan>, JobError> {
@@ -67,7 +67,7 @@ impl Stages {
         let file = self.plan_file(category)?;
         let plan = self
             .read_plan(&file)?
-            .ok_or_else(|| stage_error("plan", format!("{}: no plan", self.root.child(&file).url())))?;
+            .ok_or_else(|| stage_error("plan", format!("{}: no plan", self.layout.root().child(&file).url())))?;
         let plan = Rc::new(plan);
         self.plans.insert(category.to_string(), plan.clone());
         Ok(plan)

@@ -34,11 +34,11 @@ impl Stages {
                     ("files".into(), files_fingerprint(&input)?),
                     ("points".into(), points.to_string()),
                 ]);
-                if make_ready(&prior_data_at, &data_inputs)?.is_some() {
+                remake_unless_current(&prior_data_at, "prior data", &data_inputs, || {
                     let options = IngestOptions { points, ..IngestOptions::default() };
                     ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
-                    record(&prior_data_at, "prior data", &data_inputs)?;
-                }
+                    Ok(())
+                })?;
                 let prior_data = Dataset::open(&prior_data_at)?;
                 let wanted = self.job.prior.category.as_deref().unwrap_or(category);
                 let prior_category =

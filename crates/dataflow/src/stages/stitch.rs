@@ -106,7 +106,7 @@ fn write_stitched(
     let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": count});
     writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
     StitchFile {
-        layout_version: crate::files::LAYOUT_VERSION,
+        layout_version: RunLayout::VERSION,
         plan: plan.clone(),
         batch_keys,
         maps: stitched.maps.clone(),
