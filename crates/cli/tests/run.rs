@@ -303,20 +303,8 @@ fn added_shapes_join_as_new_batches_and_old_labels_keep_their_ids() {
     let (before, old_maps) = (final_labels(&out), maps(&out));
 
     // Four more chairs of the same generator (ids 10..13) in the job's input layout.
+    let add_dir = common::synth_chairs_from(dir.path(), 10, 14);
     let extra = dir.path().join("extra");
-    ok(&["synth", "--out", extra.to_str().unwrap(), "--categories", "chair", "--shapes", "14"]);
-    let add = dir.path().join("add/chair");
-    for sub in ["shapes", "gt"] {
-        std::fs::create_dir_all(add.join(sub)).unwrap();
-        for entry in std::fs::read_dir(extra.join("coseg/chair").join(sub)).unwrap() {
-            let path = entry.unwrap().path();
-            let id: usize = path.file_stem().unwrap().to_str().unwrap().parse().unwrap();
-            if id >= 10 {
-                std::fs::copy(&path, add.join(sub).join(path.file_name().unwrap())).unwrap();
-            }
-        }
-    }
-    let add_dir = dir.path().join("add");
     let text = ok(&["run", file, "--add", add_dir.to_str().unwrap()]);
     // 3 old batches reused, 4 new shapes in 2 new batches of 3 new + 2 old shapes.
     assert!(text.contains("| chair | 14 | 5 (3) |"), "{text}");

@@ -29,7 +29,8 @@ pub use config::{
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
 pub use run::{
-    BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, write_result,
+    BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, epoch_order,
+    recalibrate_batch_norm, write_result,
 };
 
 #[derive(Debug, thiserror::Error)]

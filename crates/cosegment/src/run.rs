@@ -191,7 +191,7 @@ const RECALIBRATION_UPDATES: usize = 60;
 /// move faster than a momentum of 0.1 follows, and labelling in eval mode with those stale
 /// statistics collapsed shapes that training mode split (the demo's 8 first chairs, after a
 /// K-means start: 1 − RI 0.6497, one part per shape, against 0.3134 recalibrated).
-fn recalibrate_batch_norm(
+pub fn recalibrate_batch_norm(
     classifier: &PartClassifier,
     shapes: &[ShapeRecord],
     plans: &[GroupingPlan],
@@ -212,7 +212,7 @@ fn recalibrate_batch_norm(
 }
 
 /// The set's shapes in epoch `epoch`'s order, shuffled by a seed of its own for each phase.
-fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<usize> {
+pub fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<usize> {
     let mut rng = SeededRng::new(derive_seed(seed, &format!("{phase}-{epoch}")));
     let mut order: Vec<usize> = (0..shapes).collect();
     rng.shuffle(&mut order);
@@ -397,13 +397,9 @@ fn load_classifier(vs: &nn::VarStore, init: &Location) -> Result<(), CosegError>
     let file = init.child(CLASSIFIER_FILE).url().to_string();
     let refuse = |message: String| CosegError::Init { file: file.clone(), message };
     let bytes = init.get(CLASSIFIER_FILE)?.ok_or_else(|| refuse("no trained classifier there".into()))?;
-    let stored: std::collections::HashMap<String, Tensor> =
-        Tensor::load_multi_from_stream_with_device(std::io::Cursor::new(bytes.to_vec()), vs.device())
-            .map_err(|e| refuse(format!("not a classifier archive: {e}")))?
-            .into_iter()
-            .collect();
-    coseg_nn::load_exact(vs, &stored).map_err(|mismatch| match mismatch {
+    coseg_nn::load_archive_exact(vs, &bytes).map_err(|mismatch| match mismatch {
         WeightMismatch::Torch(e) => CosegError::Torch(e),
+        WeightMismatch::NotAnArchive(e) => refuse(format!("not a classifier archive: {e}")),
         WeightMismatch::Missing { .. } | WeightMismatch::Extra { .. } => {
             refuse(format!("{mismatch}: made with another prior preset"))
         }

@@ -8,6 +8,8 @@
 //! | `plans/<category>/<key>.json` | [`coseg_stitch::OverlapPlan`] |
 //! | `batches/<category>/<key>/cosegment.json` | [`coseg_cosegment::BatchResultFile`] |
 //! | `final/<category>/stitch.json` | [`StitchFile`] |
+//! | `final/<category>/model/model.json` (and its weights) | [`coseg_model::ModelFile`] |
+//! | `labels/<category>/<key>/<shape part>.json` | [`ModelLabelsFile`] |
 //! | `summary.json` | [`JobSummary`] |
 //!
 //! The JSON files carry the layout version they were written in ([`RunLayout::VERSION`]);
@@ -21,6 +23,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::JobError;
 use crate::stages::CategorySummary;
+
+/// `labels/<category>/<key>/<shape part>.json`: the labels the category model gave the
+/// shapes of one of the dataset's shape parts that no batch holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelLabelsFile {
+    #[serde(default)]
+    pub layout_version: u32,
+    pub shapes: Vec<coseg_model::ShapeLabels>,
+}
 
 /// `summary.json`: the job's result, per category.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -19,6 +19,9 @@ pub struct Job {
     pub prior: PriorStage,
     pub cosegment: CosegStage,
     pub batches: BatchStage,
+    /// A category model distilled from each category's stitched labels, which labels the
+    /// shapes no batch holds (`[batches] sample`, `--add`).
+    pub model: Option<ModelStage>,
     /// What every task computes with (part of every trained stage's key).
     #[serde(default)]
     pub compute: ComputeStage,
@@ -178,6 +181,33 @@ pub struct BatchStage {
     /// The order shapes are partitioned in.
     #[serde(default)]
     pub order: ShapeOrder,
+    /// Co-segment only this many shapes of each category (spread along the descriptor
+    /// order, so the sample spans the category); `[model]` labels the rest.
+    pub sample: Option<usize>,
+}
+
+/// `[model]`: one classifier per category trained on the stitched labels of its batches'
+/// shapes, which labels every shape the batches do not hold by one forward pass.
+#[derive(Debug, Clone, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelStage {
+    /// The co-segmentation preset whose classifier the model is (its `[classifier]` and
+    /// minibatch); the job's `[cosegment] config` when absent.
+    pub config: Option<PathBuf>,
+    #[serde(default = "default_model_epochs")]
+    pub epochs: usize,
+    #[serde(default = "default_model_learning_rate")]
+    pub learning_rate: f64,
+    /// Only the shapes of each category's first `batches` batches feed it (all when absent).
+    pub batches: Option<usize>,
+}
+
+fn default_model_epochs() -> usize {
+    30
+}
+
+fn default_model_learning_rate() -> f64 {
+    1e-3
 }
 
 /// How a category's shapes are ordered before the partition.
@@ -202,6 +232,17 @@ impl Job {
             toml::from_str(&text).map_err(|e| JobError::Job { file: file.clone(), message: e.to_string() })?;
         if job.batches.size < 2 || job.batches.overlap >= job.batches.size {
             return Err(JobError::Job { file, message: "batches need size >= 2 and overlap < size".into() });
+        }
+        if let Some(sample) = job.batches.sample {
+            if job.model.is_none() {
+                return Err(JobError::Job {
+                    file,
+                    message: "[batches] sample needs a [model] to label the shapes outside the sample".into(),
+                });
+            }
+            if sample < job.batches.size {
+                return Err(JobError::Job { file, message: "[batches] sample must be at least the batch size".into() });
+            }
         }
         if job.compute.threads_per_task == 0 {
             return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });

@@ -38,11 +38,11 @@ pub use cluster::Cluster;
 pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
-    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, PriorSource, PriorStage, ShapeOrder,
-    SynthStage,
+    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, ModelStage, PriorSource, PriorStage,
+    ShapeOrder, SynthStage,
 };
 pub use run::{JobEvent, RunOptions, run};
-pub use stages::CategorySummary;
+pub use stages::{CategorySummary, ModelSummary};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
@@ -73,6 +73,8 @@ pub enum JobError {
     Stitch(#[from] coseg_stitch::StitchError),
     #[error(transparent)]
     Eval(#[from] coseg_eval::EvalError),
+    #[error(transparent)]
+    Model(#[from] coseg_model::ModelError),
     #[error(transparent)]
     Store(#[from] coseg_store::StoreError),
 }

@@ -59,13 +59,33 @@ enum Task {
         category: String,
         slot: usize,
     },
+    Distil {
+        category: String,
+        slot: usize,
+    },
+    /// One shape part of the dataset labelled by the category model; `slot` spreads the
+    /// parts of every category over the workers.
+    Label {
+        category: String,
+        part: usize,
+        slot: usize,
+    },
+    Finish {
+        category: String,
+        slot: usize,
+    },
 }
 
 impl Task {
     fn route(&self) -> u64 {
         match self {
             Task::Synth | Task::Ingest => 0,
-            Task::Prior { slot, .. } | Task::Batch { slot, .. } | Task::Stitch { slot, .. } => *slot as u64,
+            Task::Prior { slot, .. }
+            | Task::Batch { slot, .. }
+            | Task::Stitch { slot, .. }
+            | Task::Distil { slot, .. }
+            | Task::Label { slot, .. }
+            | Task::Finish { slot, .. } => *slot as u64,
         }
     }
 
@@ -76,6 +96,9 @@ impl Task {
             Task::Prior { category, .. } => format!("prior {category}"),
             Task::Batch { category, index, .. } => format!("cosegment {category} batch {index}"),
             Task::Stitch { category, .. } => format!("stitch {category}"),
+            Task::Distil { category, .. } => format!("model {category}"),
+            Task::Label { category, part, .. } => format!("label {category} part {part}"),
+            Task::Finish { category, .. } => format!("finish {category}"),
         }
     }
 }
@@ -83,10 +106,28 @@ impl Task {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Report {
     Synth(StageOutcome),
-    Ingest { outcome: StageOutcome, categories: Vec<String> },
-    Prior { outcome: StageOutcome, batches: usize },
-    Batch { skipped: bool },
+    Ingest {
+        outcome: StageOutcome,
+        categories: Vec<String>,
+    },
+    Prior {
+        outcome: StageOutcome,
+        batches: usize,
+    },
+    Batch {
+        skipped: bool,
+    },
     Stitch(CategorySummary),
+    /// The model's outcome, and the category's shape parts for the labelling stage.
+    Distil {
+        outcome: StageOutcome,
+        parts: usize,
+    },
+    Label {
+        skipped: bool,
+        shapes: usize,
+    },
+    Finish(CategorySummary),
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,6 +150,15 @@ fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
         }
         Task::Batch { category, index, .. } => Report::Batch { skipped: stages.batch(category, *index)? },
         Task::Stitch { category, .. } => Report::Stitch(stages.stitch(category)?),
+        Task::Distil { category, .. } => {
+            let (outcome, parts) = stages.distil(category)?;
+            Report::Distil { outcome, parts }
+        }
+        Task::Label { category, part, .. } => {
+            let (skipped, shapes) = stages.label_part(category, *part)?;
+            Report::Label { skipped, shapes }
+        }
+        Task::Finish { category, .. } => Report::Finish(stages.finish(category)?),
     })
 }
 
@@ -116,13 +166,22 @@ fn event_of(outcome: &Outcome) -> Option<JobEvent> {
     let Ok(report) = &outcome.result else { return None };
     let stage = |how: &StageOutcome| JobEvent::Stage { stage: outcome.task.describe(), outcome: how.clone() };
     Some(match (report, &outcome.task) {
-        (Report::Synth(how) | Report::Ingest { outcome: how, .. } | Report::Prior { outcome: how, .. }, _) => {
-            stage(how)
-        }
+        (
+            Report::Synth(how)
+            | Report::Ingest { outcome: how, .. }
+            | Report::Prior { outcome: how, .. }
+            | Report::Distil { outcome: how, .. },
+            _,
+        ) => stage(how),
         (Report::Batch { skipped }, Task::Batch { category, index, batches, .. }) => {
             JobEvent::Batch { category: category.clone(), batch: *index, batches: *batches, skipped: *skipped }
         }
         (Report::Stitch(_), _) => stage(&StageOutcome::Computed("every run stitches".into())),
+        (Report::Label { skipped: true, .. }, _) => stage(&StageOutcome::Reused),
+        (Report::Label { shapes, .. }, _) => {
+            stage(&StageOutcome::Computed(format!("{shapes} shapes outside the batches")))
+        }
+        (Report::Finish(_), _) => stage(&StageOutcome::Computed("the batches' and the model's labels joined".into())),
         (Report::Batch { .. }, _) => return None,
     })
 }
@@ -141,11 +200,26 @@ enum Stage {
     Batches,
     /// Stitching and evaluation, per category.
     Stitch,
+    /// Each category's model (`[model]`), distilled from its stitched labels.
+    Distil,
+    /// The shapes outside the batches labelled by the model, one shape part per task.
+    Label,
+    /// The stitched and the model's labels joined and scored, per category.
+    Finish,
 }
 
 impl Stage {
-    const ALL: [Stage; 6] =
-        [Stage::Synth, Stage::Ingest, Stage::Priors, Stage::FirstBatches, Stage::Batches, Stage::Stitch];
+    const ALL: [Stage; 9] = [
+        Stage::Synth,
+        Stage::Ingest,
+        Stage::Priors,
+        Stage::FirstBatches,
+        Stage::Batches,
+        Stage::Stitch,
+        Stage::Distil,
+        Stage::Label,
+        Stage::Finish,
+    ];
 
     /// The timely epoch the stage's tasks are sent at.
     fn epoch(self) -> u64 {
@@ -154,8 +228,9 @@ impl Stage {
 }
 
 /// The tasks of `stage`, from the outcomes so far (worker 0 only sends them); with
-/// `warm_start`, batch 0 of every category runs in a stage of its own before the others.
-fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
+/// `warm_start`, batch 0 of every category runs in a stage of its own before the others;
+/// without `model`, the model's stages have none.
+fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> Vec<Task> {
     let categories: Vec<String> = outcomes
         .iter()
         .find_map(|o| match &o.result {
@@ -198,6 +273,33 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool) -> Vec<Task> {
         Stage::Stitch => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect()
         }
+        Stage::Distil | Stage::Label | Stage::Finish if !model => Vec::new(),
+        Stage::Distil => {
+            categories.into_iter().enumerate().map(|(slot, category)| Task::Distil { category, slot }).collect()
+        }
+        Stage::Label => {
+            let mut slot = 0;
+            let mut tasks = Vec::new();
+            for category in &categories {
+                let parts = outcomes
+                    .iter()
+                    .find_map(|o| match (&o.task, &o.result) {
+                        (Task::Distil { category: c, .. }, Ok(Report::Distil { parts, .. })) if c == category => {
+                            Some(*parts)
+                        }
+                        _ => None,
+                    })
+                    .unwrap_or(0);
+                for part in 0..parts {
+                    tasks.push(Task::Label { category: category.clone(), part, slot });
+                    slot += 1;
+                }
+            }
+            tasks
+        }
+        Stage::Finish => {
+            categories.into_iter().enumerate().map(|(slot, category)| Task::Finish { category, slot }).collect()
+        }
     }
 }
 
@@ -211,10 +313,20 @@ fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
 
 /// The summary of a finished job, from its outcomes.
 fn summary(out: String, outcomes: &[Outcome]) -> JobSummary {
+    // A category's finished summary (over the model's labels too) replaces its stitch's.
+    let finished: Vec<&CategorySummary> = outcomes
+        .iter()
+        .filter_map(|o| match &o.result {
+            Ok(Report::Finish(summary)) => Some(summary),
+            _ => None,
+        })
+        .collect();
     let mut categories: Vec<CategorySummary> = outcomes
         .iter()
         .filter_map(|o| match &o.result {
-            Ok(Report::Stitch(summary)) => Some(summary.clone()),
+            Ok(Report::Stitch(summary)) => {
+                Some(finished.iter().find(|f| f.category == summary.category).map_or(summary, |f| *f).clone())
+            }
             _ => None,
         })
         .collect();
@@ -290,7 +402,7 @@ fn work(
 
     for stage in Stage::ALL {
         if index == 0 {
-            for task in tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some()) {
+            for task in tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some(), job.model.is_some()) {
                 input.send(task);
             }
         }
@@ -364,7 +476,7 @@ mod tests {
             Task::Ingest,
             Report::Ingest { outcome: StageOutcome::Reused, categories: vec!["chair".into(), "table".into()] },
         )];
-        assert_eq!(tasks(Stage::Priors, &outcomes, false).len(), 2);
+        assert_eq!(tasks(Stage::Priors, &outcomes, false, false).len(), 2);
         outcomes.push(done(
             Task::Prior { category: "chair".into(), slot: 0 },
             Report::Prior { outcome: StageOutcome::Reused, batches: 3 },
@@ -373,8 +485,11 @@ mod tests {
             Task::Prior { category: "table".into(), slot: 1 },
             Report::Prior { outcome: StageOutcome::Computed("not made yet".into()), batches: 2 },
         ));
-        assert!(tasks(Stage::FirstBatches, &outcomes, false).is_empty(), "no first-batch stage without warm_start");
-        let batches = tasks(Stage::Batches, &outcomes, false);
+        assert!(
+            tasks(Stage::FirstBatches, &outcomes, false, false).is_empty(),
+            "no first-batch stage without warm_start"
+        );
+        let batches = tasks(Stage::Batches, &outcomes, false, false);
         // Slots run across categories, so the batches of small categories spread over workers too.
         let slots: Vec<usize> =
             batches.iter().map(|t| if let Task::Batch { slot, .. } = t { *slot } else { 99 }).collect();
@@ -382,18 +497,19 @@ mod tests {
         assert_eq!(batches.iter().map(Task::route).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
         assert!(matches!(&batches[3], Task::Batch { category, index: 0, batches: 2, .. } if category == "table"));
         // Categories spread over the workers; a category's prior and stitch go to the same one.
-        let priors: Vec<u64> = tasks(Stage::Priors, &outcomes, false).iter().map(Task::route).collect();
+        let priors: Vec<u64> = tasks(Stage::Priors, &outcomes, false, false).iter().map(Task::route).collect();
         assert_eq!(priors, vec![0, 1]);
-        let stitches = tasks(Stage::Stitch, &outcomes, false);
+        let stitches = tasks(Stage::Stitch, &outcomes, false, false);
         assert_eq!(stitches.iter().map(Task::route).collect::<Vec<_>>(), priors);
         assert!(matches!(&stitches[1], Task::Stitch { category, .. } if category == "table"));
 
         // With warm_start, every category's batch 0 runs a stage before its other batches.
         let index_of =
             |t: &Task| if let Task::Batch { category, index, .. } = t { (category.clone(), *index) } else { panic!() };
-        let first: Vec<(String, usize)> = tasks(Stage::FirstBatches, &outcomes, true).iter().map(index_of).collect();
+        let first: Vec<(String, usize)> =
+            tasks(Stage::FirstBatches, &outcomes, true, false).iter().map(index_of).collect();
         assert_eq!(first, vec![("chair".into(), 0), ("table".into(), 0)]);
-        let rest: Vec<(String, usize)> = tasks(Stage::Batches, &outcomes, true).iter().map(index_of).collect();
+        let rest: Vec<(String, usize)> = tasks(Stage::Batches, &outcomes, true, false).iter().map(index_of).collect();
         assert_eq!(rest, vec![("chair".into(), 1), ("chair".into(), 2), ("table".into(), 1)]);
     }
 
@@ -412,6 +528,7 @@ mod tests {
             miou: None,
             parts_per_shape: 2.0,
             warnings: Vec::new(),
+            model: None,
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

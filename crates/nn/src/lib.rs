@@ -15,7 +15,7 @@ mod optim;
 mod weights;
 pub use init::{seeded_dropout, seeded_init};
 pub use optim::Adam;
-pub use weights::{WeightMismatch, load_exact};
+pub use weights::{WeightMismatch, load_archive_exact, load_exact};
 
 use tch::{Device, Kind, Tensor};
 

@@ -12,8 +12,21 @@ pub enum WeightMismatch {
     Shape { name: String, stored: Vec<i64>, needed: Vec<i64> },
     #[error("weights '{name}' belong to no layer")]
     Extra { name: String },
+    #[error("not a weights archive: {0}")]
+    NotAnArchive(tch::TchError),
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
+}
+
+/// Copies the weights of a libtorch archive (`VarStore::save_to_stream`'s bytes) into `vs`,
+/// all or nothing, as [`load_exact`].
+pub fn load_archive_exact(vs: &nn::VarStore, archive: &[u8]) -> Result<(), WeightMismatch> {
+    let stored: HashMap<String, Tensor> =
+        Tensor::load_multi_from_stream_with_device(std::io::Cursor::new(archive), vs.device())
+            .map_err(WeightMismatch::NotAnArchive)?
+            .into_iter()
+            .collect();
+    load_exact(vs, &stored)
 }
 
 /// Copies `stored` (variable name → tensor) into `vs`. Every variable must be there with its

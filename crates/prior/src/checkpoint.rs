@@ -153,7 +153,7 @@ impl Checkpoint {
             WeightMismatch::Extra { name } => {
                 corrupt(file, format!("weights '{name}' belong to no layer of preset '{preset}'"))
             }
-            WeightMismatch::Torch(e) => PriorError::Torch(e),
+            WeightMismatch::Torch(e) | WeightMismatch::NotAnArchive(e) => PriorError::Torch(e),
         })
     }
 

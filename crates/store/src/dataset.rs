@@ -383,6 +383,22 @@ impl Dataset {
         self.read_parts(&parts, None, shapes_from_batch, each)
     }
 
+    /// The shapes of the `index`-th shape part of a category (the unit a data-parallel reader
+    /// takes: one part's rows at a time, whatever the category's size).
+    pub fn read_shape_part(&self, category: &str, index: usize) -> Result<Vec<ShapeRecord>, StoreError> {
+        let entry = self.category(category)?;
+        let part = entry.shape_parts.get(index).cloned().ok_or_else(|| StoreError::NotADataset {
+            url: self.root.url().to_string(),
+            file: format!("shape part {index} of {} (it has {})", entry.name, entry.shape_parts.len()),
+        })?;
+        let mut rows = Vec::new();
+        self.read_parts(&[part], None, shapes_from_batch, |some| {
+            rows.extend(some);
+            Ok(())
+        })?;
+        Ok(rows)
+    }
+
     /// The shapes of a category whose ids are in `ids`, in the dataset's order. Only their
     /// rows are decoded, so a batch of a large category does not decode the whole category.
     pub fn read_shapes_of(&self, category: &str, ids: &[String]) -> Result<Vec<ShapeRecord>, StoreError> {

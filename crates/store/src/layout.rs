@@ -9,7 +9,9 @@
 //! OUT/priors/<category>/            the trained prior
 //! OUT/plans/<category>/<key>.json   the category's batch plan
 //! OUT/batches/<category>/<key>/     one co-segmented batch (cosegment.json last)
-//! OUT/final/<category>/             stitched labels (a dataset) and stitch.json
+//! OUT/final/<category>/             the category's labels (a dataset) and stitch.json
+//! OUT/final/<category>/model/       its category model ([model]; model.json last)
+//! OUT/labels/<category>/<key>/      labels the model gave, one file per shape part
 //! OUT/summary.json                  the job's summary
 //! ```
 //!
@@ -98,5 +100,15 @@ impl RunLayout {
 
     pub fn final_labels(&self, category: &CategoryKey) -> Location {
         self.root.child(&format!("final/{category}"))
+    }
+
+    /// The category model distilled from the category's stitched labels.
+    pub fn model(&self, category: &CategoryKey) -> Location {
+        self.root.child(&format!("final/{category}/model"))
+    }
+
+    /// The labels a model (of key `key`) gave the category's shapes outside its batches.
+    pub fn model_labels(&self, category: &CategoryKey, key: &str) -> Location {
+        self.root.child(&format!("labels/{category}/{key}"))
     }
 }

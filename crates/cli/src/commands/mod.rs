@@ -4,6 +4,7 @@ pub mod env;
 pub mod eval;
 pub mod export;
 pub mod ingest;
+pub mod label;
 pub mod prior;
 pub mod report;
 pub mod run;

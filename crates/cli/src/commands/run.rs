@@ -17,7 +17,8 @@ pub struct RunArgs {
     #[arg(long)]
     out: Option<String>,
     /// A folder in the job's input format: its shapes join their (finished) categories as
-    /// new batches overlapping the old ones; old batches and label ids are kept.
+    /// new batches overlapping the old ones (old batches and label ids are kept), or, when
+    /// the job has a `[model]`, are labelled by the category's model without new batches.
     #[arg(long)]
     add: Option<String>,
     #[command(flatten)]
@@ -83,6 +84,20 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             "| {} | {} | {} ({}) | {} | {:.3} | {} | {ri} | {accuracy} | {miou} |",
             c.category, c.shapes, c.batches, c.batches_reused, c.labels_used, c.consistency, c.low_overlaps
         );
+    }
+    for c in &summary.categories {
+        if let Some(m) = &c.model {
+            let least: Vec<String> = m.least_confident.iter().map(|(id, c)| format!("{id} ({c:.3})")).collect();
+            let mean = m.mean_confidence.map_or("–".to_string(), |c| format!("{c:.3}"));
+            println!(
+                "model {}: learnt the stitched labels of {} shapes (agreement {:.3}); labelled {} other shapes, mean confidence {mean}{}",
+                c.category,
+                m.trained_on,
+                m.agreement,
+                m.labelled,
+                if least.is_empty() { String::new() } else { format!("; least confident: {}", least.join(", ")) }
+            );
+        }
     }
     for c in &summary.categories {
         for warning in &c.warnings {

@@ -76,3 +76,22 @@ overlap = 2
         out = out.display()
     )
 }
+
+/// Synthetic chairs `from..to` of the built-in generator, in the COSEG layout a tiny job
+/// ingests (`<dir>/add/chair/{shapes,gt}`), for `coseg run --add`; returns the `add` folder.
+pub fn synth_chairs_from(dir: &Path, from: usize, to: usize) -> PathBuf {
+    let extra = dir.join("extra");
+    ok(&["synth", "--out", extra.to_str().unwrap(), "--categories", "chair", "--shapes", &to.to_string()]);
+    let add = dir.join("add/chair");
+    for sub in ["shapes", "gt"] {
+        std::fs::create_dir_all(add.join(sub)).unwrap();
+        for entry in std::fs::read_dir(extra.join("coseg/chair").join(sub)).unwrap() {
+            let path = entry.unwrap().path();
+            let id: usize = path.file_stem().unwrap().to_str().unwrap().parse().unwrap();
+            if id >= from {
+                std::fs::copy(&path, add.join(sub).join(path.file_name().unwrap())).unwrap();
+            }
+        }
+    }
+    dir.join("add")
+}

@@ -3,12 +3,16 @@
 //! stage hands to the next goes through the job's output location, so any worker (in any
 //! process sharing that location) can run any task. One module per stage: `input` (built-in
 //! data, ingest, `--add`), `prior` (a category's prior), `plan` (its batch plan), `batch`
-//! (one co-segmented batch), `stitch` (the category's labels and their scores).
+//! (one co-segmented batch), `stitch` (the category's labels and their scores), `model`
+//! (the category model distilled from them, and the labels it gives the other shapes).
 mod batch;
 mod input;
+mod model;
 mod plan;
 mod prior;
 mod stitch;
+
+pub use model::ModelSummary;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -17,8 +21,9 @@ use std::rc::Rc;
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
 use coseg_geometry::global_descriptor;
 use coseg_ingest::{IngestOptions, ingest};
+use coseg_model::ShapeLabels;
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
-use coseg_stitch::{BatchLabels, OverlapPlan, Stitched, similarity_order, stitch_with_fixed};
+use coseg_stitch::{BatchLabels, OverlapPlan, similarity_order, stitch_with_fixed};
 use coseg_store::{
     CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
     ShapeRecord,
@@ -60,6 +65,9 @@ pub struct CategorySummary {
     /// with the shapes concerned: printed by `run`, shown by `report`.
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// What the category model did, when the job has one.
+    #[serde(default)]
+    pub model: Option<ModelSummary>,
 }
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
@@ -82,6 +90,8 @@ pub(crate) struct Presets {
     pub coseg: CosegConfig,
     pub coseg_text: String,
     pub k: usize,
+    /// The category model's presets (`[model]`).
+    pub model: Option<coseg_model::ModelPresets>,
 }
 
 impl Presets {
@@ -91,7 +101,16 @@ impl Presets {
         let coseg_text = read_text(&job.cosegment.config)?;
         let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
         let k = job.cosegment.k.unwrap_or(coseg.k);
-        Ok(Self { prior, prior_text, coseg, coseg_text, k })
+        let model = match &job.model {
+            Some(stage) => {
+                let file = stage.config.as_ref().unwrap_or(&job.cosegment.config);
+                let text = read_text(file)?;
+                let (prior_file, coseg_file) = (job.prior.config.display().to_string(), file.display().to_string());
+                Some(coseg_model::ModelPresets::from_texts(&prior_text, &prior_file, &text, &coseg_file, Some(k))?)
+            }
+            None => None,
+        };
+        Ok(Self { prior, prior_text, coseg, coseg_text, k, model })
     }
 }
 
@@ -110,6 +129,7 @@ pub(crate) struct Stages {
     dataset: Option<Rc<Dataset>>,
     priors: HashMap<String, Rc<CategoryPrior>>,
     plans: HashMap<String, Rc<OverlapPlan>>,
+    models: HashMap<String, Rc<coseg_model::CategoryModel>>,
     /// The key of the ingest's inputs (in plan and batch keys), read once.
     dataset_key: Option<String>,
 }
@@ -127,6 +147,7 @@ impl Stages {
             dataset: None,
             priors: HashMap::new(),
             plans: HashMap::new(),
+            models: HashMap::new(),
         })
     }
 

@@ -23,9 +23,71 @@ impl Stages {
         };
         let k = self.presets.k;
         let stitched = stitch_with_fixed(&plan, &batch_labels, k, &fixed)?;
+        StitchFile {
+            layout_version: RunLayout::VERSION,
+            plan: (*plan).clone(),
+            batch_keys: keys,
+            maps: stitched.maps.clone(),
+            overlaps: stitched.overlaps.clone(),
+            consistency: stitched.consistency,
+        }
+        .write(&final_at)?;
+        let labels: HashMap<String, Vec<i32>> = plan.shape_ids.iter().cloned().zip(stitched.labels).collect();
+        self.write_final(category, &labels, &[])
+    }
+
+    /// Joins the stitched labels and those the category's model gave the shapes outside the
+    /// batches into the category's final labels, and scores them.
+    pub fn finish(&mut self, category: &str) -> Result<CategorySummary, JobError> {
+        let final_at = self.layout.final_labels(&CategoryKey::of(category));
+        let stitched = model::read_labels(&Dataset::open(&final_at)?, category, model::STITCHED)?;
+        let by_model = self.model_labels(category)?;
+        let mut summary = self.write_final(category, &stitched, &by_model)?;
+        summary.model = Some(self.model_summary(category, &by_model)?);
+        Ok(summary)
+    }
+
+    /// Writes the category's final labels (each shape's stitched labels, or else the model's,
+    /// with its confidence) and scores them against the ground truth where there is one.
+    fn write_final(
+        &mut self,
+        category: &str,
+        stitched: &HashMap<String, Vec<i32>>,
+        by_model: &[ShapeLabels],
+    ) -> Result<CategorySummary, JobError> {
+        let plan = self.plan(category)?;
+        let final_at = self.layout.final_labels(&CategoryKey::of(category));
+        let record = StitchFile::read(&final_at)?
+            .ok_or_else(|| stage_error("stitch", format!("{}: no stitch record", final_at.url())))?;
+        let modelled: HashMap<&str, &ShapeLabels> = by_model.iter().map(|s| (s.shape_id.as_str(), s)).collect();
         let dataset = self.dataset()?;
-        let shapes = dataset.read_shapes(category)?;
-        write_stitched(&final_at, shapes, category, &stitched, &plan, keys)?;
+        let mut writer = DatasetWriter::create(&final_at)?;
+        let mut written: Vec<(String, Vec<i32>)> = Vec::new();
+        for shape in dataset.read_shapes(category)? {
+            let segmentation = match (stitched.get(&shape.shape_id), modelled.get(shape.shape_id.as_str())) {
+                (Some(labels), _) => SegmentationRecord {
+                    category: shape.category.clone(),
+                    shape_id: shape.shape_id.clone(),
+                    segmentation_id: model::STITCHED.into(),
+                    kind: SegmentationKind::Predicted,
+                    point_labels: labels.clone(),
+                    element_labels: None,
+                    label_names: None,
+                    provenance: None,
+                },
+                (None, Some(by_model)) => by_model.segmentation(&shape.category),
+                // The model labels it in the next stages.
+                (None, None) if self.job.model.is_some() => continue,
+                (None, None) => {
+                    return Err(stage_error("stitch", format!("shape '{}' is in no batch", shape.shape_id)));
+                }
+            };
+            written.push((shape.shape_id.clone(), segmentation.point_labels.clone()));
+            writer.add_segmentation(segmentation)?;
+            writer.add_shape(shape)?;
+        }
+        let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": written.len()});
+        writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
 
         let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
         let score = if has_truth {
@@ -35,25 +97,24 @@ impl Stages {
         } else {
             None
         };
-        let mut used: Vec<i32> = stitched.labels.iter().flatten().copied().collect();
+        let mut used: Vec<i32> = written.iter().flat_map(|(_, l)| l.iter().copied()).collect();
         used.sort_unstable();
         used.dedup();
-        let parts = coseg_eval::part_counts(
-            plan.shape_ids.iter().map(String::as_str).zip(stitched.labels.iter().map(Vec::as_slice)),
-        );
+        let parts = coseg_eval::part_counts(written.iter().map(|(id, l)| (id.as_str(), l.as_slice())));
         Ok(CategorySummary {
             category: category.to_string(),
-            shapes: plan.shape_ids.len(),
+            shapes: written.len(),
             batches: plan.batches.len(),
             batches_reused: 0,
-            consistency: stitched.consistency,
-            low_overlaps: stitched.overlaps.iter().filter(|o| o.low).count(),
+            consistency: record.consistency,
+            low_overlaps: record.overlaps.iter().filter(|o| o.low).count(),
             labels_used: used.len(),
             ri_error: score.map(|s| s.0),
             accuracy: score.and_then(|s| s.1),
             miou: score.and_then(|s| s.2),
             parts_per_shape: parts.parts_per_shape,
             warnings: parts.warnings,
+            model: None,
         })
     }
 }
@@ -74,45 +135,4 @@ fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabe
         })
         .collect::<Result<_, _>>()?;
     Ok(BatchLabels { shapes })
-}
-
-fn write_stitched(
-    at: &Location,
-    shapes: Vec<ShapeRecord>,
-    category: &str,
-    stitched: &Stitched,
-    plan: &OverlapPlan,
-    batch_keys: Vec<String>,
-) -> Result<(), JobError> {
-    let by_id: HashMap<&str, &Vec<i32>> = plan.shape_ids.iter().map(String::as_str).zip(&stitched.labels).collect();
-    let mut writer = DatasetWriter::create(at)?;
-    let count = shapes.len();
-    for shape in shapes {
-        let labels = by_id
-            .get(shape.shape_id.as_str())
-            .ok_or_else(|| stage_error("stitch", format!("shape '{}' is in no batch", shape.shape_id)))?;
-        writer.add_segmentation(SegmentationRecord {
-            category: shape.category.clone(),
-            shape_id: shape.shape_id.clone(),
-            segmentation_id: "stitched".into(),
-            kind: SegmentationKind::Predicted,
-            point_labels: (*labels).clone(),
-            element_labels: None,
-            label_names: None,
-            provenance: None,
-        })?;
-        writer.add_shape(shape)?;
-    }
-    let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": count});
-    writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
-    StitchFile {
-        layout_version: RunLayout::VERSION,
-        plan: plan.clone(),
-        batch_keys,
-        maps: stitched.maps.clone(),
-        overlaps: stitched.overlaps.clone(),
-        consistency: stitched.consistency,
-    }
-    .write(at)?;
-    Ok(())
 }

@@ -1,0 +1,206 @@
+//! A category model (`[model]`): distilled from the stitched labels of the category's batches,
+//! it labels every shape no batch holds (outside `[batches] sample`, or brought by `--add`),
+//! one shape part of the dataset per task, and the category's final labels join both.
+use coseg_model::{CategoryModel, DistilOptions, ModelFile, ShapeLabels, distil};
+
+use super::*;
+use crate::files::ModelLabelsFile;
+
+/// Shapes named in a category's summary as the model's least confident.
+const LEAST_CONFIDENT_LISTED: usize = 5;
+
+/// What the category model did for a category, in its summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    /// Shapes whose labels the model learnt (the stitched labels of its batches).
+    pub trained_on: usize,
+    /// Share of those shapes' points the model labels as the stitch did.
+    pub agreement: f64,
+    /// Shapes labelled by the model (in no batch).
+    pub labelled: usize,
+    /// Their mean confidence (the model's mean probability of the labels it gave).
+    pub mean_confidence: Option<f64>,
+    /// The least confident of them, lowest first.
+    pub least_confident: Vec<(String, f64)>,
+}
+
+/// The segmentation id of the labels the stitch gave.
+pub(crate) const STITCHED: &str = "stitched";
+
+impl Stages {
+    /// The key of the category's model: its stage settings and presets, and the keys and
+    /// label maps of the batches that feed it (the stitched labels it learns).
+    fn model_key(&mut self, category: &str) -> Result<(String, Vec<String>), JobError> {
+        let Some(stage) = self.job.model.clone() else {
+            return Err(stage_error("model", "the job has no [model]"));
+        };
+        let presets = self.model_presets()?;
+        let plan = self.plan(category)?;
+        let feeding = stage.batches.unwrap_or(plan.batches.len()).min(plan.batches.len());
+        let stitch = StitchFile::read(&self.layout.final_labels(&CategoryKey::of(category)))?
+            .ok_or_else(|| stage_error("model", format!("{category} is not stitched")))?;
+        let mut parts = vec![
+            serde_json::to_string(&stage).map_err(|e| stage_error("model", e.to_string()))?,
+            presets.prior_text.clone(),
+            presets.coseg_text.clone(),
+            presets.k.to_string(),
+            format!("threads per task:{}", self.job.compute.threads_per_task),
+        ];
+        for index in 0..feeding {
+            let map =
+                stitch.maps.get(index).ok_or_else(|| stage_error("model", format!("no map for batch {index}")))?;
+            parts.push(format!("{}:{map:?}", stitch.batch_keys.get(index).cloned().unwrap_or_default()));
+        }
+        let refs: Vec<&str> = parts.iter().map(String::as_str).collect();
+        let ids: Vec<String> = {
+            let mut seen = std::collections::BTreeSet::new();
+            plan.batches[..feeding]
+                .iter()
+                .flatten()
+                .filter(|&&s| seen.insert(s))
+                .map(|&s| plan.shape_ids[s].clone())
+                .collect()
+        };
+        Ok((key(&refs), ids))
+    }
+
+    pub(super) fn model_presets(&self) -> Result<coseg_model::ModelPresets, JobError> {
+        self.presets.model.clone().ok_or_else(|| stage_error("model", "the job has no [model]"))
+    }
+
+    /// Distils (or reuses) the category's model; returns how, and the number of shape parts
+    /// of the category the labelling stage goes through.
+    pub fn distil(&mut self, category: &str) -> Result<(StageOutcome, usize), JobError> {
+        let (model_key, ids) = self.model_key(category)?;
+        let at = self.layout.model(&CategoryKey::of(category));
+        let parts = self.dataset()?.category(category)?.shape_parts.len();
+        let found = ModelFile::read(&at)?;
+        let why = match &found {
+            Some(file) if file.key == model_key => return Ok((StageOutcome::Reused, parts)),
+            Some(_) => "its inputs changed (other batches, labels or settings)".to_string(),
+            None => "not made yet".to_string(),
+        };
+        let stage = self.job.model.clone().ok_or_else(|| stage_error("model", "the job has no [model]"))?;
+        let dataset = self.dataset()?;
+        let shapes = dataset.read_shapes_of(category, &ids)?;
+        let stitched =
+            read_labels(&Dataset::open(&self.layout.final_labels(&CategoryKey::of(category)))?, category, STITCHED)?;
+        let labels = shapes
+            .iter()
+            .map(|s| {
+                stitched
+                    .get(&s.shape_id)
+                    .cloned()
+                    .ok_or_else(|| stage_error("model", format!("shape '{}' has no stitched labels", s.shape_id)))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let options = DistilOptions {
+            epochs: stage.epochs,
+            learning_rate: stage.learning_rate,
+            seed: self.presets.coseg.schedule.seed,
+            key: model_key,
+            label_names: None,
+        };
+        let model = distil(&self.model_presets()?, category, &shapes, &labels, &options)?;
+        model.save(&at)?;
+        self.models.remove(category);
+        Ok((StageOutcome::Computed(why), parts))
+    }
+
+    /// The category's finished model, loaded once per worker and checked against the job.
+    fn category_model(&mut self, category: &str) -> Result<Rc<CategoryModel>, JobError> {
+        let (model_key, _) = self.model_key(category)?;
+        if let Some(model) = self.models.get(category).filter(|m| m.file.key == model_key) {
+            return Ok(model.clone());
+        }
+        let at = self.layout.model(&CategoryKey::of(category));
+        let model = CategoryModel::load(&at)?;
+        if model.file.key != model_key {
+            return Err(stage_error("label", format!("{}: the model is not the one of this job's batches", at.url())));
+        }
+        let presets = self.model_presets()?;
+        model.check_fits(at.url(), category, presets.k, &presets.prior.name)?;
+        let model = Rc::new(model);
+        self.models.insert(category.to_string(), model.clone());
+        Ok(model)
+    }
+
+    /// Where the model's labels of one shape part go (keyed by the model and the dataset).
+    fn model_labels_file(&mut self, category: &str, part: usize) -> Result<(Location, String), JobError> {
+        let (model_key, _) = self.model_key(category)?;
+        let labels_key = key(&[&model_key, &self.dataset_key()?]);
+        let dataset = self.dataset()?;
+        let parts = &dataset.category(category)?.shape_parts;
+        let part_file =
+            parts.get(part).ok_or_else(|| stage_error("label", format!("{category} has no shape part {part}")))?;
+        let stem = Path::new(part_file).file_stem().and_then(|s| s.to_str()).unwrap_or("part").to_string();
+        Ok((self.layout.model_labels(&CategoryKey::of(category), &labels_key), format!("{stem}.json")))
+    }
+
+    /// Labels, with the category's model, the shapes of one shape part that no batch holds;
+    /// returns whether they were already labelled, and how many it labelled.
+    pub fn label_part(&mut self, category: &str, part: usize) -> Result<(bool, usize), JobError> {
+        let (at, file) = self.model_labels_file(category, part)?;
+        if let Some(done) = RunLayout::read_json::<ModelLabelsFile>(&at, &file)? {
+            return Ok((true, done.shapes.len()));
+        }
+        let plan = self.plan(category)?;
+        let in_batches: std::collections::HashSet<&String> = plan.shape_ids.iter().collect();
+        let shapes: Vec<ShapeRecord> = self
+            .dataset()?
+            .read_shape_part(category, part)?
+            .into_iter()
+            .filter(|s| !in_batches.contains(&s.shape_id))
+            .collect();
+        let labelled = if shapes.is_empty() { Vec::new() } else { self.category_model(category)?.label(&shapes)? };
+        let count = labelled.len();
+        let record = ModelLabelsFile { layout_version: RunLayout::VERSION, shapes: labelled };
+        at.put(&file, to_json("label", &record)?.into())?;
+        Ok((false, count))
+    }
+
+    /// Every label the model gave the category's shapes (after the labelling stage).
+    pub(super) fn model_labels(&mut self, category: &str) -> Result<Vec<ShapeLabels>, JobError> {
+        let parts = self.dataset()?.category(category)?.shape_parts.len();
+        let mut all = Vec::new();
+        for part in 0..parts {
+            let (at, file) = self.model_labels_file(category, part)?;
+            let record: ModelLabelsFile = RunLayout::read_json(&at, &file)?
+                .ok_or_else(|| stage_error("finish", format!("{}: not labelled", at.child(&file).url())))?;
+            all.extend(record.shapes);
+        }
+        Ok(all)
+    }
+
+    /// The category's summary over the stitched and the model's labels.
+    pub(super) fn model_summary(&mut self, category: &str, labelled: &[ShapeLabels]) -> Result<ModelSummary, JobError> {
+        let model = self.category_model(category)?;
+        let mut by_confidence: Vec<(String, f64)> =
+            labelled.iter().map(|s| (s.shape_id.clone(), s.confidence)).collect();
+        by_confidence.sort_by(|a, b| a.1.total_cmp(&b.1).then_with(|| a.0.cmp(&b.0)));
+        let mean =
+            (!labelled.is_empty()).then(|| labelled.iter().map(|s| s.confidence).sum::<f64>() / labelled.len() as f64);
+        by_confidence.truncate(LEAST_CONFIDENT_LISTED);
+        Ok(ModelSummary {
+            trained_on: model.file.training.shapes,
+            agreement: model.file.training.agreement,
+            labelled: labelled.len(),
+            mean_confidence: mean,
+            least_confident: by_confidence,
+        })
+    }
+}
+
+/// The labels of segmentation `id` in a category's labels, by shape.
+pub(super) fn read_labels(
+    final_labels: &Dataset,
+    category: &str,
+    id: &str,
+) -> Result<HashMap<String, Vec<i32>>, JobError> {
+    Ok(final_labels
+        .read_segmentations(category)?
+        .into_iter()
+        .filter(|s| s.kind == SegmentationKind::Predicted && s.segmentation_id == id)
+        .map(|s| (s.shape_id, s.point_labels))
+        .collect())
+}
