@@ -64,7 +64,7 @@ fn coseg_label_gives_every_shape_labels_and_the_stitched_ones_back_where_the_mod
     let (mut agree, mut total) = (0usize, 0usize);
     for (id, predicted) in &by_model {
         assert_eq!(predicted.segmentation_id, "model");
-        let confidence = coseg_model::ShapeLabels::confidence_of(predicted).expect("a confidence");
+        let confidence = predicted.model_confidence().expect("a confidence");
         assert!((1.0 / 3.0..=1.0).contains(&confidence), "{confidence}");
         if learnt.contains(&id) {
             let truth = &stitched[id].point_labels;

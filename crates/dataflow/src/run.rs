@@ -251,24 +251,15 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
                 (_, true) => 1..usize::MAX,
                 (_, false) => 0..usize::MAX,
             };
-            let mut slot = 0;
-            let mut tasks = Vec::new();
-            for category in &categories {
-                let batches = outcomes
-                    .iter()
-                    .find_map(|o| match (&o.task, &o.result) {
-                        (Task::Prior { category: c, .. }, Ok(Report::Prior { batches, .. })) if c == category => {
-                            Some(*batches)
-                        }
-                        _ => None,
-                    })
-                    .unwrap_or(0);
-                for index in (0..batches).filter(|i| first.contains(i)) {
-                    tasks.push(Task::Batch { category: category.clone(), index, batches, slot });
-                    slot += 1;
-                }
-            }
-            tasks
+            let batches = |category: &str| {
+                reported(outcomes, |task, report| match (task, report) {
+                    (Task::Prior { category: c, .. }, Report::Prior { batches, .. }) if c == category => Some(*batches),
+                    _ => None,
+                })
+            };
+            spread(&categories, batches, |category, index, batches, slot| {
+                first.contains(&index).then(|| Task::Batch { category: category.to_string(), index, batches, slot })
+            })
         }
         Stage::Stitch => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect()
@@ -278,29 +269,45 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
             categories.into_iter().enumerate().map(|(slot, category)| Task::Distil { category, slot }).collect()
         }
         Stage::Label => {
-            let mut slot = 0;
-            let mut tasks = Vec::new();
-            for category in &categories {
-                let parts = outcomes
-                    .iter()
-                    .find_map(|o| match (&o.task, &o.result) {
-                        (Task::Distil { category: c, .. }, Ok(Report::Distil { parts, .. })) if c == category => {
-                            Some(*parts)
-                        }
-                        _ => None,
-                    })
-                    .unwrap_or(0);
-                for part in 0..parts {
-                    tasks.push(Task::Label { category: category.clone(), part, slot });
-                    slot += 1;
-                }
-            }
-            tasks
+            let parts = |category: &str| {
+                reported(outcomes, |task, report| match (task, report) {
+                    (Task::Distil { category: c, .. }, Report::Distil { parts, .. }) if c == category => Some(*parts),
+                    _ => None,
+                })
+            };
+            spread(&categories, parts, |category, part, _, slot| {
+                Some(Task::Label { category: category.to_string(), part, slot })
+            })
         }
         Stage::Finish => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Finish { category, slot }).collect()
         }
     }
+}
+
+/// The first successful outcome's count that `count` reads (0 when none has one).
+fn reported(outcomes: &[Outcome], count: impl Fn(&Task, &Report) -> Option<usize>) -> usize {
+    outcomes.iter().find_map(|o| o.result.as_ref().ok().and_then(|r| count(&o.task, r))).unwrap_or(0)
+}
+
+/// The tasks of every category's units (`units` of each: batches, shape parts), through
+/// `task`, which may skip a unit; slots run across categories, so the units of small
+/// categories spread over the workers too.
+fn spread(
+    categories: &[String],
+    units: impl Fn(&str) -> usize,
+    task: impl Fn(&str, usize, usize, usize) -> Option<Task>,
+) -> Vec<Task> {
+    let mut tasks = Vec::new();
+    for category in categories {
+        let count = units(category);
+        for unit in 0..count {
+            if let Some(t) = task(category, unit, count, tasks.len()) {
+                tasks.push(t);
+            }
+        }
+    }
+    tasks
 }
 
 fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
@@ -511,6 +518,27 @@ mod tests {
         assert_eq!(first, vec![("chair".into(), 0), ("table".into(), 0)]);
         let rest: Vec<(String, usize)> = tasks(Stage::Batches, &outcomes, true, false).iter().map(index_of).collect();
         assert_eq!(rest, vec![("chair".into(), 1), ("chair".into(), 2), ("table".into(), 1)]);
+
+        // The model's stages have tasks only with a [model]; labelling has one per shape part,
+        // slots running across categories.
+        for stage in [Stage::Distil, Stage::Label, Stage::Finish] {
+            assert!(tasks(stage, &outcomes, false, false).is_empty());
+        }
+        assert_eq!(tasks(Stage::Distil, &outcomes, false, true).iter().map(Task::route).collect::<Vec<_>>(), priors);
+        for (category, parts) in [("chair", 2), ("table", 1)] {
+            outcomes.push(done(
+                Task::Distil { category: category.into(), slot: 0 },
+                Report::Distil { outcome: StageOutcome::Reused, parts },
+            ));
+        }
+        let labels: Vec<(String, usize, u64)> = tasks(Stage::Label, &outcomes, false, true)
+            .iter()
+            .map(|t| match t {
+                Task::Label { category, part, .. } => (category.clone(), *part, t.route()),
+                _ => panic!("{t:?}"),
+            })
+            .collect();
+        assert_eq!(labels, vec![("chair".into(), 0, 0), ("chair".into(), 1, 1), ("table".into(), 0, 2)]);
     }
 
     #[test]

@@ -130,6 +130,8 @@ pub struct ExportedCategory {
     pub shapes: usize,
     pub files: Vec<PathBuf>,
     pub labels: Vec<ExportedLabel>,
+    /// Shapes whose labels a category model gave (not a batch), with its confidence in them.
+    pub labelled_by_model: BTreeMap<String, f64>,
 }
 
 /// Writes every predicted shape of `data` (all categories) under `out/<category key>/` (`coseg_store::CategoryKey`).
@@ -148,10 +150,14 @@ fn export_category(
     options: &ExportOptions,
 ) -> Result<ExportedCategory, ExportError> {
     let mut found: BTreeMap<String, Vec<Vec<i32>>> = BTreeMap::new();
+    let mut labelled_by_model = BTreeMap::new();
     for s in data.read_segmentations(category)? {
         if s.kind == SegmentationKind::Predicted
             && options.segmentation.as_ref().is_none_or(|id| *id == s.segmentation_id)
         {
+            if let Some(confidence) = s.model_confidence() {
+                labelled_by_model.insert(s.shape_id.clone(), confidence);
+            }
             found.entry(s.shape_id).or_default().push(s.point_labels);
         }
     }
@@ -206,8 +212,8 @@ fn export_category(
             shapes,
         })
         .collect();
-    let summary =
-        ExportedCategory { category: name, shapes: files.len() / if options.ply { 2 } else { 1 }, files, labels };
+    let shapes = files.len() / if options.ply { 2 } else { 1 };
+    let summary = ExportedCategory { category: name, shapes, files, labels, labelled_by_model };
     let json = serde_json::to_vec_pretty(&summary).unwrap_or_default();
     write_atomically(&dir.join("labels.json"), &json)?;
     Ok(summary)

@@ -32,7 +32,6 @@ impl ShapeLabels {
     /// The labels as a `predicted` segmentation of `category`, the model and its confidence
     /// in its provenance (`{"labelled_by": "model", "confidence": …}`).
     pub fn segmentation(&self, category: &str) -> SegmentationRecord {
-        let provenance = serde_json::json!({"labelled_by": "model", "confidence": self.confidence});
         SegmentationRecord {
             category: category.to_string(),
             shape_id: self.shape_id.clone(),
@@ -41,15 +40,8 @@ impl ShapeLabels {
             point_labels: self.labels.clone(),
             element_labels: None,
             label_names: None,
-            provenance: Some(provenance.to_string()),
+            provenance: Some(SegmentationRecord::model_provenance(self.confidence)),
         }
-    }
-
-    /// The confidence a segmentation's provenance records, when a model gave it.
-    pub fn confidence_of(segmentation: &SegmentationRecord) -> Option<f64> {
-        let provenance: serde_json::Value = serde_json::from_str(segmentation.provenance.as_deref()?).ok()?;
-        (provenance.get("labelled_by")?.as_str()? == "model").then_some(())?;
-        provenance.get("confidence")?.as_f64()
     }
 }
 

@@ -47,6 +47,8 @@ pub enum ReportError {
     Prior(#[from] coseg_prior::PriorError),
     #[error(transparent)]
     Cosegment(#[from] coseg_cosegment::CosegError),
+    #[error(transparent)]
+    Model(#[from] coseg_model::ModelError),
     /// The page's template failed: a bug in coseg (the template is built in).
     #[error("internal error (a bug in coseg, please report it): the report's template: {0}")]
     Template(String),
@@ -193,6 +195,17 @@ struct CategoryPage {
     overlaps: Vec<OverlapRow>,
     charts: Vec<Chart>,
     prior_trained: bool,
+    model: Option<ModelPage>,
+}
+
+/// What the category model (`[model]`) did, as the page shows it.
+#[derive(Debug, Serialize)]
+struct ModelPage {
+    trained_on: usize,
+    agreement: String,
+    labelled: usize,
+    mean_confidence: String,
+    least_confident: Vec<(String, String)>,
 }
 
 #[derive(Debug, Serialize)]
@@ -203,6 +216,8 @@ struct ShapeTile {
     parts: usize,
     /// Drawn from the sampled points (the source could not be read).
     sampled: bool,
+    /// Labelled by the category model, with this confidence (not by a batch).
+    by_model: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -225,16 +240,19 @@ fn draw_gallery(
     options: &ReportOptions,
     report: &mut ReportSummary,
 ) -> Result<(usize, Vec<ShapeTile>), ReportError> {
-    let labels: std::collections::HashMap<String, Vec<i32>> = data
+    let labels: std::collections::HashMap<String, (Vec<i32>, Option<f64>)> = data
         .read_segmentations(category)?
         .into_iter()
         .filter(|s| s.kind == SegmentationKind::Predicted)
-        .map(|s| (s.shape_id, s.point_labels))
+        .map(|s| {
+            let confidence = s.model_confidence();
+            (s.shape_id, (s.point_labels, confidence))
+        })
         .collect();
     let shapes = data.read_shapes(category)?;
     let mut tiles = Vec::new();
     for shape in shapes.iter().take(options.max_shapes) {
-        let Some(l) = labels.get(&shape.shape_id) else { continue };
+        let Some((l, confidence)) = labels.get(&shape.shape_id) else { continue };
         let (drawable, from_source) = drawable(shape, l);
         if !from_source {
             report.drawn_as_points += 1;
@@ -249,7 +267,13 @@ fn draw_gallery(
         let mut used: Vec<i32> = l.clone();
         used.sort_unstable();
         used.dedup();
-        tiles.push(ShapeTile { id: shape.shape_id.clone(), images, parts: used.len(), sampled: !from_source });
+        tiles.push(ShapeTile {
+            id: shape.shape_id.clone(),
+            images,
+            parts: used.len(),
+            sampled: !from_source,
+            by_model: confidence.map(|c| number(Some(c))),
+        });
     }
     Ok((shapes.len(), tiles))
 }
@@ -294,6 +318,17 @@ fn category_page(
     if let Some(training) = &training {
         charts.push(chart("prior training loss per epoch", &[("prior".to_string(), training.epoch_losses.clone())]));
     }
+    if let Some(model) = coseg_model::ModelFile::read(&layout.model(&key))? {
+        let losses = model.training.epoch_losses.clone();
+        charts.push(chart("category model's distillation loss per epoch", &[("model".to_string(), losses)]));
+    }
+    let model = c.model.as_ref().map(|m| ModelPage {
+        trained_on: m.trained_on,
+        agreement: number(Some(m.agreement)),
+        labelled: m.labelled,
+        mean_confidence: number(m.mean_confidence),
+        least_confident: m.least_confident.iter().map(|(id, c)| (id.clone(), number(Some(*c)))).collect(),
+    });
     Ok(CategoryPage {
         name: c.category.clone(),
         key: key.to_string(),
@@ -312,6 +347,7 @@ fn category_page(
         overlaps,
         charts,
         prior_trained: training.is_some(),
+        model,
     })
 }
 
@@ -368,10 +404,18 @@ mod markup_tests {
                 images: vec!["images/x/a.png".into()],
                 parts: 1,
                 sampled: true,
+                by_model: Some(number(Some(0.5))),
             }],
             overlaps: Vec::new(),
             charts: vec![chart("co-segmentation loss per epoch", &[("batch 0".into(), vec![1.0, 0.5])])],
             prior_trained: false,
+            model: Some(ModelPage {
+                trained_on: 2,
+                agreement: number(Some(0.9)),
+                labelled: 1,
+                mean_confidence: number(Some(0.5)),
+                least_confident: vec![("a<b".into(), number(Some(0.5)))],
+            }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
@@ -379,5 +423,10 @@ mod markup_tests {
         assert!(html.contains("&amp; &lt;b&gt;") && html.contains("a&lt;b") && html.contains("&lt;run&gt;"));
         assert!(html.contains("<polyline") && html.contains("(sampled points)") && html.contains("given, not trained"));
         assert_eq!(html.matches("<img ").count(), 1);
+        assert!(
+            html.contains("labelled by the model, confidence 0.5000")
+                && html.contains("least confident: a&lt;b (0.5000)"),
+            "{html}"
+        );
     }
 }

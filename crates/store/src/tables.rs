@@ -105,6 +105,20 @@ pub struct SegmentationRecord {
     pub provenance: Option<String>,
 }
 
+impl SegmentationRecord {
+    /// The provenance of labels a category model gave: `{"labelled_by": "model", "confidence": c}`.
+    pub fn model_provenance(confidence: f64) -> String {
+        serde_json::json!({"labelled_by": "model", "confidence": confidence}).to_string()
+    }
+
+    /// The confidence of the category model that gave these labels (`None`: no model did).
+    pub fn model_confidence(&self) -> Option<f64> {
+        let provenance: serde_json::Value = serde_json::from_str(self.provenance.as_deref()?).ok()?;
+        (provenance.get("labelled_by")?.as_str()? == "model").then_some(())?;
+        provenance.get("confidence")?.as_f64()
+    }
+}
+
 type PointListBuilder = ListBuilder<FixedSizeListBuilder<Float32Builder>>;
 
 fn point_list_builder() -> PointListBuilder {

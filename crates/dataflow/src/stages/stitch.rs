@@ -63,28 +63,32 @@ impl Stages {
         let dataset = self.dataset()?;
         let mut writer = DatasetWriter::create(&final_at)?;
         let mut written: Vec<(String, Vec<i32>)> = Vec::new();
-        for shape in dataset.read_shapes(category)? {
-            let segmentation = match (stitched.get(&shape.shape_id), modelled.get(shape.shape_id.as_str())) {
-                (Some(labels), _) => SegmentationRecord {
-                    category: shape.category.clone(),
-                    shape_id: shape.shape_id.clone(),
-                    segmentation_id: model::STITCHED.into(),
-                    kind: SegmentationKind::Predicted,
-                    point_labels: labels.clone(),
-                    element_labels: None,
-                    label_names: None,
-                    provenance: None,
-                },
-                (None, Some(by_model)) => by_model.segmentation(&shape.category),
-                // The model labels it in the next stages.
-                (None, None) if self.job.model.is_some() => continue,
-                (None, None) => {
-                    return Err(stage_error("stitch", format!("shape '{}' is in no batch", shape.shape_id)));
-                }
-            };
-            written.push((shape.shape_id.clone(), segmentation.point_labels.clone()));
-            writer.add_segmentation(segmentation)?;
-            writer.add_shape(shape)?;
+        // One shape part at a time (the writer flushes its own parts as it goes): memory stays
+        // flat in the category's size.
+        for part in 0..dataset.category(category)?.shape_parts.len() {
+            for shape in dataset.read_shape_part(category, part)? {
+                let segmentation = match (stitched.get(&shape.shape_id), modelled.get(shape.shape_id.as_str())) {
+                    (Some(labels), _) => SegmentationRecord {
+                        category: shape.category.clone(),
+                        shape_id: shape.shape_id.clone(),
+                        segmentation_id: model::STITCHED.into(),
+                        kind: SegmentationKind::Predicted,
+                        point_labels: labels.clone(),
+                        element_labels: None,
+                        label_names: None,
+                        provenance: None,
+                    },
+                    (None, Some(by_model)) => by_model.segmentation(&shape.category),
+                    // The model labels it in the next stages.
+                    (None, None) if self.job.model.is_some() => continue,
+                    (None, None) => {
+                        return Err(stage_error("stitch", format!("shape '{}' is in no batch", shape.shape_id)));
+                    }
+                };
+                written.push((shape.shape_id.clone(), segmentation.point_labels.clone()));
+                writer.add_segmentation(segmentation)?;
+                writer.add_shape(shape)?;
+            }
         }
         let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": written.len()});
         writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
