@@ -1,5 +1,6 @@
 //! Every shipped job file reads, names presets that exist and published tables that ship; the
-//! benchmark jobs find their category (and their prior's) in `../shared/data`.
+//! benchmark jobs find their category (and their prior's) in `../shared/data`, or generate
+//! them (`[synth]`).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use coseg_dataflow::Job;
@@ -31,7 +32,10 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
             "lpsb-chair",
             "lpsb-table",
             "meshcnn-chairs",
-            "shapenet-cap"
+            "shapenet-cap",
+            "synth-chairs-batches",
+            "synth-chairs-model",
+            "synth-chairs-sample"
         ]
     );
     for file in job_files("pipelines").into_iter().chain(benchmarks.iter().cloned()) {
@@ -47,6 +51,10 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
     }
     for file in &benchmarks {
         let job = Job::from_file(file).unwrap();
+        // Built-in data: the job generates its shapes and its prior's.
+        if job.synth.is_some() {
+            continue;
+        }
         let input = root.join(&job.input.path);
         let shapes = discover(job.input.format, &input).unwrap();
         for category in &job.input.categories {

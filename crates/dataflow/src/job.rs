@@ -289,6 +289,16 @@ mod tests {
         assert!(both.to_string().contains("job.toml") && both.to_string().contains("not both"), "{both}");
         let neither = parse(&job_text("format = \"psb\"", "coseg")).unwrap_err();
         assert!(neither.to_string().contains("needs `given`"), "{neither}");
+        let sampled = job_text("given = \"g\"", "coseg").replace("overlap = 1\n", "overlap = 1\nsample = 10\n");
+        let err = parse(&sampled).unwrap_err().to_string();
+        assert!(err.contains("job.toml") && err.contains("sample needs a [model]"), "{err}");
+        let modelled = parse(&format!("{sampled}[model]\nepochs = 3\n")).unwrap();
+        assert_eq!(
+            (modelled.batches.sample, modelled.model.map(|m| (m.epochs, m.batches))),
+            (Some(10), Some((3, None)))
+        );
+        let too_small = parse(&format!("{}[model]\n", sampled.replace("sample = 10", "sample = 3"))).unwrap_err();
+        assert!(too_small.to_string().contains("at least the batch size"), "{too_small}");
         let unknown = parse(&job_text("given = \"g\"", "obj")).unwrap_err().to_string();
         assert!(unknown.contains("job.toml") && unknown.contains("unknown variant `obj`"), "{unknown}");
     }

@@ -5,20 +5,22 @@
 //! labels a shape in milliseconds and needs no batch for a shape added later.
 //!
 //! ```no_run
+//! use std::collections::HashMap;
+//!
 //! use coseg_model::{CategoryModel, DistilOptions, ModelPresets, distil};
 //! use coseg_store::{Dataset, Location, SegmentationKind};
 //!
-//! let presets = ModelPresets::read("configs/prior-fast.toml".as_ref(), "configs/coseg-fast.toml".as_ref(), 4)?;
+//! let presets = ModelPresets::read("configs/prior-fast.toml".as_ref(), "configs/coseg-fast.toml".as_ref(), Some(4))?;
+//! // A job's stitched labels of its chairs: the targets.
 //! let data = Dataset::open(&Location::parse("out/demo/final/chair")?)?;
 //! let shapes = data.read_shapes("chair")?;
-//! let labels: Vec<Vec<i32>> = shapes
-//!     .iter()
-//!     .map(|s| {
-//!         let segs = data.read_segmentations("chair")?;
-//!         let seg = segs.into_iter().find(|g| g.shape_id == s.shape_id && g.kind == SegmentationKind::Predicted);
-//!         Ok(seg.map(|g| g.point_labels).unwrap_or_default())
-//!     })
-//!     .collect::<Result<_, coseg_store::StoreError>>()?;
+//! let mut stitched: HashMap<String, Vec<i32>> = data
+//!     .read_segmentations("chair")?
+//!     .into_iter()
+//!     .filter(|s| s.kind == SegmentationKind::Predicted)
+//!     .map(|s| (s.shape_id, s.point_labels))
+//!     .collect();
+//! let labels: Vec<Vec<i32>> = shapes.iter().map(|s| stitched.remove(&s.shape_id).unwrap_or_default()).collect();
 //! let model = distil(&presets, "chair", &shapes, &labels, &DistilOptions::default())?;
 //! model.save(&Location::parse("out/chair-model")?)?;
 //!
