@@ -108,6 +108,33 @@ fn a_sampled_job_labels_the_rest_and_added_shapes_without_new_batches() {
 }
 
 #[test]
+fn shapes_the_model_is_unsure_of_go_to_new_batches() {
+    let dir = tempfile::tempdir().unwrap();
+    // A threshold above any confidence: every shape the model labels is refined.
+    let job = write_job(dir.path(), 10, "sample = 6\n[model]\nepochs = 2\nrefine_below = 1.01\n");
+    let job = job.to_str().unwrap();
+    let out = dir.path().join("out");
+    let log = ok_with_log(&["run", job]);
+    // 2 batches over the sample, then the 4 others in 2 more (chains of 5 overlapping by 2).
+    assert!(log.contains("refine chair: done (2 new batches"), "{log}");
+    assert!(
+        log.contains("| chair | 10 | 4 (0) |") && log.contains("(4 it was unsure of went to new batches)"),
+        "{log}"
+    );
+    let labels = final_chairs(&out);
+    assert!(labels.values().all(|s| s.segmentation_id == "stitched"), "the refined shapes take stitched labels");
+    let model = JobSummary::read(&layout(&out)).unwrap().unwrap().categories[0].model.clone().unwrap();
+    assert_eq!((model.labelled, model.refined), (0, 4));
+    // A rerun reuses every batch, the refinement's too, and labels alike.
+    let again = ok(&["run", job]);
+    assert!(again.contains("| chair | 10 | 4 (4) |"), "{again}");
+    let rerun = final_chairs(&out);
+    for (id, s) in &labels {
+        assert_eq!(rerun[id].point_labels, s.point_labels, "shape {id}");
+    }
+}
+
+#[test]
 fn a_cut_short_labelling_stage_resumes_without_relabelling_finished_parts() {
     let dir = tempfile::tempdir().unwrap();
     // 130 chairs: two shape parts of the dataset (128 shapes each), so two labelling tasks.

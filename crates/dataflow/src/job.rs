@@ -200,6 +200,9 @@ pub struct ModelStage {
     pub learning_rate: f64,
     /// Only the shapes of each category's first `batches` batches feed it (all when absent).
     pub batches: Option<usize>,
+    /// Shapes the model labels with a confidence below this are co-segmented in new batches
+    /// overlapping the old ones, and take the stitched labels instead of the model's.
+    pub refine_below: Option<f64>,
 }
 
 fn default_model_epochs() -> usize {

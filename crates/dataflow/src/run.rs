@@ -70,6 +70,11 @@ enum Task {
         part: usize,
         slot: usize,
     },
+    /// Sends the shapes the model was unsure of to new batches (`[model] refine_below`).
+    Refine {
+        category: String,
+        slot: usize,
+    },
     Finish {
         category: String,
         slot: usize,
@@ -85,6 +90,7 @@ impl Task {
             | Task::Stitch { slot, .. }
             | Task::Distil { slot, .. }
             | Task::Label { slot, .. }
+            | Task::Refine { slot, .. }
             | Task::Finish { slot, .. } => *slot as u64,
         }
     }
@@ -98,6 +104,7 @@ impl Task {
             Task::Stitch { category, .. } => format!("stitch {category}"),
             Task::Distil { category, .. } => format!("model {category}"),
             Task::Label { category, part, .. } => format!("label {category} part {part}"),
+            Task::Refine { category, .. } => format!("refine {category}"),
             Task::Finish { category, .. } => format!("finish {category}"),
         }
     }
@@ -126,6 +133,11 @@ enum Report {
     Label {
         skipped: bool,
         shapes: usize,
+    },
+    /// The category's batches before the refinement, and with its new ones.
+    Refine {
+        base: usize,
+        batches: usize,
     },
     Finish(CategorySummary),
 }
@@ -158,6 +170,10 @@ fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
             let (skipped, shapes) = stages.label_part(category, *part)?;
             Report::Label { skipped, shapes }
         }
+        Task::Refine { category, .. } => {
+            let (base, batches) = stages.refine(category)?;
+            Report::Refine { base, batches }
+        }
         Task::Finish { category, .. } => Report::Finish(stages.finish(category)?),
     })
 }
@@ -181,6 +197,11 @@ fn event_of(outcome: &Outcome) -> Option<JobEvent> {
         (Report::Label { shapes, .. }, _) => {
             stage(&StageOutcome::Computed(format!("{shapes} shapes outside the batches")))
         }
+        (Report::Refine { base, batches }, _) if batches == base => return None,
+        (Report::Refine { base, batches }, _) => stage(&StageOutcome::Computed(format!(
+            "{} new batches for the shapes the model was unsure of",
+            batches - base
+        ))),
         (Report::Finish(_), _) => stage(&StageOutcome::Computed("the batches' and the model's labels joined".into())),
         (Report::Batch { .. }, _) => return None,
     })
@@ -204,12 +225,16 @@ enum Stage {
     Distil,
     /// The shapes outside the batches labelled by the model, one shape part per task.
     Label,
+    /// Each category's shapes the model was unsure of, planned into new batches.
+    Refine,
+    /// Those batches.
+    RefineBatches,
     /// The stitched and the model's labels joined and scored, per category.
     Finish,
 }
 
 impl Stage {
-    const ALL: [Stage; 9] = [
+    const ALL: [Stage; 11] = [
         Stage::Synth,
         Stage::Ingest,
         Stage::Priors,
@@ -218,6 +243,8 @@ impl Stage {
         Stage::Stitch,
         Stage::Distil,
         Stage::Label,
+        Stage::Refine,
+        Stage::RefineBatches,
         Stage::Finish,
     ];
 
@@ -264,7 +291,7 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
         Stage::Stitch => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Stitch { category, slot }).collect()
         }
-        Stage::Distil | Stage::Label | Stage::Finish if !model => Vec::new(),
+        Stage::Distil | Stage::Label | Stage::Refine | Stage::RefineBatches | Stage::Finish if !model => Vec::new(),
         Stage::Distil => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Distil { category, slot }).collect()
         }
@@ -278,6 +305,32 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
             spread(&categories, parts, |category, part, _, slot| {
                 Some(Task::Label { category: category.to_string(), part, slot })
             })
+        }
+        Stage::Refine => {
+            categories.into_iter().enumerate().map(|(slot, category)| Task::Refine { category, slot }).collect()
+        }
+        Stage::RefineBatches => {
+            // The refinement's batches come after the category's own (`base` of them).
+            let refined = |category: &str, base: bool| {
+                reported(outcomes, |task, report| match (task, report) {
+                    (Task::Refine { category: c, .. }, Report::Refine { base: b, batches }) if c == category => {
+                        Some(if base { *b } else { *batches })
+                    }
+                    _ => None,
+                })
+            };
+            spread(
+                &categories,
+                |c| refined(c, false),
+                |category, index, batches, slot| {
+                    (index >= refined(category, true)).then(|| Task::Batch {
+                        category: category.to_string(),
+                        index,
+                        batches,
+                        slot,
+                    })
+                },
+            )
         }
         Stage::Finish => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Finish { category, slot }).collect()

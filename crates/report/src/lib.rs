@@ -206,6 +206,7 @@ struct ModelPage {
     labelled: usize,
     mean_confidence: String,
     least_confident: Vec<(String, String)>,
+    refined: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -328,6 +329,7 @@ fn category_page(
         labelled: m.labelled,
         mean_confidence: number(m.mean_confidence),
         least_confident: m.least_confident.iter().map(|(id, c)| (id.clone(), number(Some(*c)))).collect(),
+        refined: m.refined,
     });
     Ok(CategoryPage {
         name: c.category.clone(),
@@ -415,6 +417,7 @@ mod markup_tests {
                 labelled: 1,
                 mean_confidence: number(Some(0.5)),
                 least_confident: vec![("a<b".into(), number(Some(0.5)))],
+                refined: 3,
             }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();

@@ -90,11 +90,16 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             let least: Vec<String> = m.least_confident.iter().map(|(id, c)| format!("{id} ({c:.3})")).collect();
             let mean = m.mean_confidence.map_or("–".to_string(), |c| format!("{c:.3}"));
             println!(
-                "model {}: learnt the stitched labels of {} shapes (agreement {:.3}); labelled {} other shapes, mean confidence {mean}{}",
+                "model {}: learnt the stitched labels of {} shapes (agreement {:.3}); labelled {} other shapes, mean confidence {mean}{}{}",
                 c.category,
                 m.trained_on,
                 m.agreement,
                 m.labelled,
+                if m.refined > 0 {
+                    format!(" ({} it was unsure of went to new batches)", m.refined)
+                } else {
+                    String::new()
+                },
                 if least.is_empty() { String::new() } else { format!("; least confident: {}", least.join(", ")) }
             );
         }

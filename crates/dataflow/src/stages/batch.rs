@@ -14,7 +14,7 @@ impl Stages {
         category: &str,
         index: usize,
     ) -> Result<(Vec<String>, String, Location), JobError> {
-        let plan = self.plan(category)?;
+        let plan = self.plan_holding(category, index)?;
         let prior = self.category_prior(category)?;
         let batch = plan
             .batches

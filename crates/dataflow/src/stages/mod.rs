@@ -130,6 +130,8 @@ pub(crate) struct Stages {
     priors: HashMap<String, Rc<CategoryPrior>>,
     plans: HashMap<String, Rc<OverlapPlan>>,
     models: HashMap<String, Rc<coseg_model::CategoryModel>>,
+    /// Each category's plan with the refinement's batches (`[model] refine_below`).
+    refined: HashMap<String, Rc<OverlapPlan>>,
     /// The key of the ingest's inputs (in plan and batch keys), read once.
     dataset_key: Option<String>,
 }
@@ -148,6 +150,7 @@ impl Stages {
             priors: HashMap::new(),
             plans: HashMap::new(),
             models: HashMap::new(),
+            refined: HashMap::new(),
         })
     }
 

@@ -22,6 +22,9 @@ pub struct ModelSummary {
     pub mean_confidence: Option<f64>,
     /// The least confident of them, lowest first.
     pub least_confident: Vec<(String, f64)>,
+    /// Shapes the model was unsure of (`[model] refine_below`) that new batches co-segmented.
+    #[serde(default)]
+    pub refined: usize,
 }
 
 /// The segmentation id of the labels the stitch gave.
@@ -187,7 +190,97 @@ impl Stages {
             labelled: labelled.len(),
             mean_confidence: mean,
             least_confident: by_confidence,
+            refined: 0,
         })
+    }
+}
+
+impl Stages {
+    /// Where the plan extended by the refinement's batches is stored (keyed by the base plan,
+    /// the model and the threshold, so the base plan and the model's key never change).
+    fn refined_plan_file(&mut self, category: &str, threshold: f64) -> Result<String, JobError> {
+        let base = self.plan_file(category)?;
+        let (model_key, _) = self.model_key(category)?;
+        let refined_key = key(&[&base, &model_key, &format!("refine below {threshold}")]);
+        Ok(self.layout.plan_file(&CategoryKey::of(category), &refined_key))
+    }
+
+    /// Sends the shapes the model labelled with a confidence below `[model] refine_below` to
+    /// new batches overlapping the old ones (the stored refinement, extended by shapes it
+    /// does not hold yet); returns the plan's batch count before and after.
+    pub fn refine(&mut self, category: &str) -> Result<(usize, usize), JobError> {
+        let base = self.plan(category)?;
+        let Some(threshold) = self.job.model.as_ref().and_then(|m| m.refine_below) else {
+            return Ok((base.batches.len(), base.batches.len()));
+        };
+        let low: Vec<String> =
+            self.model_labels(category)?.into_iter().filter(|s| s.confidence < threshold).map(|s| s.shape_id).collect();
+        let file = self.refined_plan_file(category, threshold)?;
+        let stored = self.read_plan(&file)?.unwrap_or_else(|| (*base).clone());
+        let new: Vec<String> = low.into_iter().filter(|id| !stored.shape_ids.contains(id)).collect();
+        let b = &self.job.batches;
+        let plan = if new.is_empty() { stored } else { stored.extended(&new, b.size, b.overlap)? };
+        if plan.batches.len() > base.batches.len() {
+            self.layout.root().put(&file, to_json("refine", &plan)?.into())?;
+        }
+        let counts = (base.batches.len(), plan.batches.len());
+        self.refined.insert(category.to_string(), Rc::new(plan));
+        Ok(counts)
+    }
+
+    /// The plan that holds batch `index`: the category's, or for a refinement's batch the
+    /// refined one (which starts with the category's batches).
+    pub(super) fn plan_holding(&mut self, category: &str, index: usize) -> Result<Rc<OverlapPlan>, JobError> {
+        let base = self.plan(category)?;
+        if index < base.batches.len() {
+            return Ok(base);
+        }
+        self.refined_plan(category)?.ok_or_else(|| stage_error("cosegment", format!("{category} has no batch {index}")))
+    }
+
+    /// The batches of the refined plan (0 without a refinement).
+    pub(super) fn refined_plan_batches(&mut self, category: &str) -> Result<usize, JobError> {
+        Ok(self.refined_plan(category)?.map_or(0, |p| p.batches.len()))
+    }
+
+    /// The refined plan, when the refinement added batches.
+    fn refined_plan(&mut self, category: &str) -> Result<Option<Rc<OverlapPlan>>, JobError> {
+        if let Some(plan) = self.refined.get(category) {
+            return Ok(Some(plan.clone()));
+        }
+        let Some(threshold) = self.job.model.as_ref().and_then(|m| m.refine_below) else { return Ok(None) };
+        let file = self.refined_plan_file(category, threshold)?;
+        let Some(plan) = self.read_plan(&file)? else { return Ok(None) };
+        let plan = Rc::new(plan);
+        self.refined.insert(category.to_string(), plan.clone());
+        Ok(Some(plan))
+    }
+
+    /// The stitched labels of the shapes the refinement's batches hold that the category's
+    /// batches do not: the refined plan stitched with the category's batches' maps kept.
+    pub(super) fn refined_labels(&mut self, category: &str) -> Result<HashMap<String, Vec<i32>>, JobError> {
+        let base = self.plan(category)?;
+        let Some(plan) = self.refined_plan(category)?.filter(|p| p.batches.len() > base.batches.len()) else {
+            return Ok(HashMap::new());
+        };
+        let stitch = StitchFile::read(&self.layout.final_labels(&CategoryKey::of(category)))?
+            .ok_or_else(|| stage_error("refine", format!("{category} is not stitched")))?;
+        let mut batches = Vec::with_capacity(plan.batches.len());
+        for index in 0..plan.batches.len() {
+            let (ids, _, at) = self.batch_location(category, index)?;
+            batches.push(super::stitch::read_batch(&at, category, &ids)?);
+        }
+        let fixed: Vec<Option<Vec<usize>>> =
+            (0..plan.batches.len()).map(|i| stitch.maps.get(i).filter(|_| i < base.batches.len()).cloned()).collect();
+        let stitched = stitch_with_fixed(&plan, &batches, self.presets.k, &fixed)?;
+        let in_base: std::collections::HashSet<&String> = base.shape_ids.iter().collect();
+        Ok(plan
+            .shape_ids
+            .iter()
+            .zip(stitched.labels)
+            .filter(|(id, _)| !in_base.contains(id))
+            .map(|(id, labels)| (id.clone(), labels))
+            .collect())
     }
 }
 

@@ -40,10 +40,16 @@ impl Stages {
     /// batches into the category's final labels, and scores them.
     pub fn finish(&mut self, category: &str) -> Result<CategorySummary, JobError> {
         let final_at = self.layout.final_labels(&CategoryKey::of(category));
-        let stitched = model::read_labels(&Dataset::open(&final_at)?, category, model::STITCHED)?;
-        let by_model = self.model_labels(category)?;
+        let mut stitched = model::read_labels(&Dataset::open(&final_at)?, category, model::STITCHED)?;
+        // Shapes the refinement co-segmented take their stitched labels over the model's.
+        let refined = self.refined_labels(category)?;
+        let (refined_shapes, refined_batches) = (refined.len(), self.refined_plan_batches(category)?);
+        stitched.extend(refined);
+        let by_model: Vec<ShapeLabels> =
+            self.model_labels(category)?.into_iter().filter(|s| !stitched.contains_key(&s.shape_id)).collect();
         let mut summary = self.write_final(category, &stitched, &by_model)?;
-        summary.model = Some(self.model_summary(category, &by_model)?);
+        summary.batches = summary.batches.max(refined_batches);
+        summary.model = Some(ModelSummary { refined: refined_shapes, ..self.model_summary(category, &by_model)? });
         Ok(summary)
     }
 
@@ -124,7 +130,7 @@ impl Stages {
 }
 
 /// A finished batch's labels, in the batch's shape order.
-fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabels, JobError> {
+pub(super) fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabels, JobError> {
     let ds = Dataset::open(at)?;
     let mut by_id: HashMap<String, Vec<i32>> = ds
         .read_segmentations(category)?
