@@ -125,13 +125,17 @@ fn shapes_the_model_is_unsure_of_go_to_new_batches() {
     assert!(labels.values().all(|s| s.segmentation_id == "stitched"), "the refined shapes take stitched labels");
     let model = JobSummary::read(&layout(&out)).unwrap().unwrap().categories[0].model.clone().unwrap();
     assert_eq!((model.labelled, model.refined), (0, 4));
-    // A rerun reuses every batch, the refinement's too, and labels alike.
-    let again = ok(&["run", job]);
-    assert!(again.contains("| chair | 10 | 4 (4) |"), "{again}");
+    // A rerun reuses every batch, the refinement's too, and labels alike; the threshold is
+    // not part of the model's key (another one reuses the model).
+    let again = ok_with_log(&["run", job]);
+    assert!(again.contains("| chair | 10 | 4 (4) |") && again.contains("model chair: reused"), "{again}");
     let rerun = final_chairs(&out);
     for (id, s) in &labels {
         assert_eq!(rerun[id].point_labels, s.point_labels, "shape {id}");
     }
+    write_job(dir.path(), 10, "sample = 6\n[model]\nepochs = 2\nrefine_below = 1.02\n");
+    let other = ok_with_log(&["run", job]);
+    assert!(other.contains("model chair: reused") && other.contains("| chair | 10 | 4 (4) |"), "{other}");
 }
 
 #[test]

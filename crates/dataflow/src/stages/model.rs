@@ -4,6 +4,7 @@
 use coseg_model::{CategoryModel, DistilOptions, ModelFile, ShapeLabels, distil};
 
 use super::*;
+use crate::ModelStage;
 use crate::files::ModelLabelsFile;
 
 /// Shapes named in a category's summary as the model's least confident.
@@ -42,8 +43,10 @@ impl Stages {
         let feeding = stage.batches.unwrap_or(plan.batches.len()).min(plan.batches.len());
         let stitch = StitchFile::read(&self.layout.final_labels(&CategoryKey::of(category)))?
             .ok_or_else(|| stage_error("model", format!("{category} is not stitched")))?;
+        // What the model learns from and how; not what is done with its labels afterwards.
+        let learning = ModelStage { refine_below: None, ..stage };
         let mut parts = vec![
-            serde_json::to_string(&stage).map_err(|e| stage_error("model", e.to_string()))?,
+            serde_json::to_string(&learning).map_err(|e| stage_error("model", e.to_string()))?,
             presets.prior_text.clone(),
             presets.coseg_text.clone(),
             presets.k.to_string(),
