@@ -32,6 +32,13 @@ fn final_chairs(out: &Path) -> HashMap<String, SegmentationRecord> {
     segmentations(&layout(out).final_labels(&CategoryKey::of("chair")))
 }
 
+/// Every shape of `before` has the same labels in `after`.
+fn assert_kept(before: &HashMap<String, SegmentationRecord>, after: &HashMap<String, SegmentationRecord>) {
+    for (id, old) in before {
+        assert_eq!(after[id].point_labels, old.point_labels, "shape {id} kept its labels");
+    }
+}
+
 #[test]
 fn coseg_label_gives_every_shape_labels_and_the_stitched_ones_back_where_the_model_learnt_them() {
     let dir = tempfile::tempdir().unwrap();
@@ -102,9 +109,7 @@ fn a_sampled_job_labels_the_rest_and_added_shapes_without_new_batches() {
     let after = final_chairs(&out);
     assert_eq!(after.len(), 14);
     assert_eq!(after.values().filter(|s| s.segmentation_id == "model").count(), 8);
-    for (id, old) in &before {
-        assert_eq!(after[id].point_labels, old.point_labels, "shape {id} kept its labels");
-    }
+    assert_kept(&before, &after);
 }
 
 #[test]
@@ -129,10 +134,7 @@ fn shapes_the_model_is_unsure_of_go_to_new_batches() {
     // not part of the model's key (another one reuses the model).
     let again = ok_with_log(&["run", job]);
     assert!(again.contains("| chair | 10 | 4 (4) |") && again.contains("model chair: reused"), "{again}");
-    let rerun = final_chairs(&out);
-    for (id, s) in &labels {
-        assert_eq!(rerun[id].point_labels, s.point_labels, "shape {id}");
-    }
+    assert_kept(&labels, &final_chairs(&out));
     write_job(dir.path(), 10, "sample = 6\n[model]\nepochs = 2\nrefine_below = 1.02\n");
     let other = ok_with_log(&["run", job]);
     assert!(other.contains("model chair: reused") && other.contains("| chair | 10 | 4 (4) |"), "{other}");
@@ -160,9 +162,7 @@ fn a_cut_short_labelling_stage_resumes_without_relabelling_finished_parts() {
     assert!(parts[1].exists());
     let again = final_chairs(&out);
     assert_eq!(again.len(), 130);
-    for (id, s) in &labels {
-        assert_eq!(again[id].point_labels, s.point_labels, "shape {id}");
-    }
+    assert_kept(&labels, &again);
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The whole-repository job (`coseg run pipelines/<job>.toml`): built-in data or an input
 //! collection → one prior per category → overlapping batches co-segmented → stitched into
-//! one label space per category → evaluated where ground truth exists.
+//! one label space per category → evaluated where ground truth exists; with `[model]`, a
+//! category model distilled from the stitched labels labels the shapes no batch holds.
 //!
 //! The job is one timely dataflow whose epochs are its stages; the tasks of a stage (a
 //! category's prior, a batch) are spread over the workers of all the job's processes
