@@ -18,9 +18,9 @@ use crate::label::CategoryModel;
 pub struct ModelPresets {
     pub prior: PriorConfig,
     pub prior_text: String,
+    /// Its K is the category's label count.
     pub coseg: CosegConfig,
     pub coseg_text: String,
-    pub k: usize,
 }
 
 impl ModelPresets {
@@ -35,9 +35,13 @@ impl ModelPresets {
     ) -> Result<Self, ModelError> {
         let prior = PriorConfig::from_toml_str(prior_text, prior_file)?;
         let mut coseg = CosegConfig::from_toml_str(coseg_text, coseg_file)?;
-        let k = k.unwrap_or(coseg.k);
-        coseg.k = k;
-        Ok(Self { prior, prior_text: prior_text.to_string(), coseg, coseg_text: coseg_text.to_string(), k })
+        coseg.k = k.unwrap_or(coseg.k);
+        Ok(Self { prior, prior_text: prior_text.to_string(), coseg, coseg_text: coseg_text.to_string() })
+    }
+
+    /// The category's label count, the model's outputs.
+    pub fn k(&self) -> usize {
+        self.coseg.k
     }
 
     /// Presets read from their files.
@@ -71,7 +75,7 @@ fn training_error(category: &str, message: String) -> ModelError {
     ModelError::Training { category: category.to_string(), message }
 }
 
-/// Trains a category model on `shapes` with `labels` (per point, in `0..presets.k`) as
+/// Trains a category model on `shapes` with `labels` (per point, in `0..presets.k()`) as
 /// targets. Deterministic for a fixed seed and thread count.
 pub fn distil(
     presets: &ModelPresets,
@@ -81,7 +85,7 @@ pub fn distil(
     options: &DistilOptions,
 ) -> Result<CategoryModel, ModelError> {
     let started = Instant::now();
-    let k = presets.k;
+    let k = presets.k();
     if shapes.is_empty() {
         return Err(training_error(category, "no shapes to learn from".into()));
     }

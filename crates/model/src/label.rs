@@ -104,17 +104,26 @@ impl CategoryModel {
         Ok(Self { file, presets, vs, classifier })
     }
 
-    /// Refuses, by name, to serve a job or command of another category, K or prior preset.
-    pub fn check_fits(&self, model: &str, category: &str, k: usize, prior_preset: &str) -> Result<(), ModelError> {
-        let refuse = |message: String| Err(ModelError::Mismatch { model: model.to_string(), message });
-        if !same_category(&self.file.category, category) {
-            return refuse(format!(
+    /// Refuses, by name, to label shapes of another category.
+    pub fn check_category(&self, model: &str, category: &str) -> Result<(), ModelError> {
+        if same_category(&self.file.category, category) {
+            return Ok(());
+        }
+        Err(ModelError::Mismatch {
+            model: model.to_string(),
+            message: format!(
                 "a model of category '{}' (key {}), not of '{category}' (key {})",
                 self.file.category,
                 CategoryKey::of(&self.file.category),
                 CategoryKey::of(category)
-            ));
-        }
+            ),
+        })
+    }
+
+    /// Refuses, by name, to serve a job of another category, K or prior preset.
+    pub fn check_fits(&self, model: &str, category: &str, k: usize, prior_preset: &str) -> Result<(), ModelError> {
+        self.check_category(model, category)?;
+        let refuse = |message: String| Err(ModelError::Mismatch { model: model.to_string(), message });
         if self.file.k != k {
             return refuse(format!("a model of K = {}, not K = {k}", self.file.k));
         }

@@ -30,8 +30,7 @@ pub fn run(args: LabelArgs, progress: &crate::progress::Progress) -> anyhow::Res
     let model = CategoryModel::load(&Location::parse(&args.model)?)?;
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
     let category = dataset.category(&args.category)?.clone();
-    let f = &model.file;
-    model.check_fits(&args.model, &category.name, f.k, &f.prior_preset)?;
+    model.check_category(&args.model, &category.name)?;
     if category.points != model.points() {
         anyhow::bail!(
             "{}: {} has shapes of {} points, and the model at {} labels shapes of {} (its prior preset '{}'): ingest them with --points {}",
@@ -40,7 +39,7 @@ pub fn run(args: LabelArgs, progress: &crate::progress::Progress) -> anyhow::Res
             category.points,
             args.model,
             model.points(),
-            f.prior_preset,
+            model.file.prior_preset,
             model.points()
         );
     }

@@ -49,7 +49,7 @@ impl Stages {
             serde_json::to_string(&learning).map_err(|e| stage_error("model", e.to_string()))?,
             presets.prior_text.clone(),
             presets.coseg_text.clone(),
-            presets.k.to_string(),
+            presets.k().to_string(),
             format!("threads per task:{}", self.job.compute.threads_per_task),
         ];
         for index in 0..feeding {
@@ -89,8 +89,11 @@ impl Stages {
         let stage = self.job.model.clone().ok_or_else(|| stage_error("model", "the job has no [model]"))?;
         let dataset = self.dataset()?;
         let shapes = dataset.read_shapes_of(category, &ids)?;
-        let stitched =
-            read_labels(&Dataset::open(&self.layout.final_labels(&CategoryKey::of(category)))?, category, STITCHED)?;
+        let stitched = read_labels(
+            &Dataset::open(&self.layout.final_labels(&CategoryKey::of(category)))?,
+            category,
+            Some(STITCHED),
+        )?;
         let labels = shapes
             .iter()
             .map(|s| {
@@ -125,29 +128,28 @@ impl Stages {
             return Err(stage_error("label", format!("{}: the model is not the one of this job's batches", at.url())));
         }
         let presets = self.model_presets()?;
-        model.check_fits(at.url(), category, presets.k, &presets.prior.name)?;
+        model.check_fits(at.url(), category, presets.k(), &presets.prior.name)?;
         let model = Rc::new(model);
         self.models.insert(category.to_string(), model.clone());
         Ok(model)
     }
 
-    /// Where the model's labels of one shape part go (keyed by the model and the dataset).
-    fn model_labels_file(&mut self, category: &str, part: usize) -> Result<(Location, String), JobError> {
+    /// Where the model's labels of the category's shape parts go (keyed by the model and the
+    /// dataset), and the file of each part there.
+    fn model_labels_at(&mut self, category: &str) -> Result<(Location, Vec<String>), JobError> {
         let (model_key, _) = self.model_key(category)?;
         let labels_key = key(&[&model_key, &self.dataset_key()?]);
-        let dataset = self.dataset()?;
-        let parts = &dataset.category(category)?.shape_parts;
-        let part_file =
-            parts.get(part).ok_or_else(|| stage_error("label", format!("{category} has no shape part {part}")))?;
-        let stem = Path::new(part_file).file_stem().and_then(|s| s.to_str()).unwrap_or("part").to_string();
-        Ok((self.layout.model_labels(&CategoryKey::of(category), &labels_key), format!("{stem}.json")))
+        let files = self.dataset()?.category(category)?.shape_parts.iter().map(|part| part_labels_file(part)).collect();
+        Ok((self.layout.model_labels(&CategoryKey::of(category), &labels_key), files))
     }
 
     /// Labels, with the category's model, the shapes of one shape part that no batch holds;
     /// returns whether they were already labelled, and how many it labelled.
     pub fn label_part(&mut self, category: &str, part: usize) -> Result<(bool, usize), JobError> {
-        let (at, file) = self.model_labels_file(category, part)?;
-        if let Some(done) = RunLayout::read_json::<ModelLabelsFile>(&at, &file)? {
+        let (at, files) = self.model_labels_at(category)?;
+        let file =
+            files.get(part).ok_or_else(|| stage_error("label", format!("{category} has no shape part {part}")))?;
+        if let Some(done) = RunLayout::read_json::<ModelLabelsFile>(&at, file)? {
             return Ok((true, done.shapes.len()));
         }
         let plan = self.plan(category)?;
@@ -161,18 +163,17 @@ impl Stages {
         let labelled = if shapes.is_empty() { Vec::new() } else { self.category_model(category)?.label(&shapes)? };
         let count = labelled.len();
         let record = ModelLabelsFile { layout_version: RunLayout::VERSION, shapes: labelled };
-        at.put(&file, to_json("label", &record)?.into())?;
+        at.put(file, to_json("label", &record)?.into())?;
         Ok((false, count))
     }
 
     /// Every label the model gave the category's shapes (after the labelling stage).
     pub(super) fn model_labels(&mut self, category: &str) -> Result<Vec<ShapeLabels>, JobError> {
-        let parts = self.dataset()?.category(category)?.shape_parts.len();
+        let (at, files) = self.model_labels_at(category)?;
         let mut all = Vec::new();
-        for part in 0..parts {
-            let (at, file) = self.model_labels_file(category, part)?;
-            let record: ModelLabelsFile = RunLayout::read_json(&at, &file)?
-                .ok_or_else(|| stage_error("finish", format!("{}: not labelled", at.child(&file).url())))?;
+        for file in &files {
+            let record: ModelLabelsFile = RunLayout::read_json(&at, file)?
+                .ok_or_else(|| stage_error("finish", format!("{}: not labelled", at.child(file).url())))?;
             all.extend(record.shapes);
         }
         Ok(all)
@@ -261,13 +262,15 @@ impl Stages {
 
     /// The stitched labels of the shapes the refinement's batches hold that the category's
     /// batches do not: the refined plan stitched with the category's batches' maps kept.
-    pub(super) fn refined_labels(&mut self, category: &str) -> Result<HashMap<String, Vec<i32>>, JobError> {
+    pub(super) fn refined_labels(
+        &mut self,
+        category: &str,
+        stitch: &StitchFile,
+    ) -> Result<HashMap<String, Vec<i32>>, JobError> {
         let base = self.plan(category)?;
         let Some(plan) = self.refined_plan(category)?.filter(|p| p.batches.len() > base.batches.len()) else {
             return Ok(HashMap::new());
         };
-        let stitch = StitchFile::read(&self.layout.final_labels(&CategoryKey::of(category)))?
-            .ok_or_else(|| stage_error("refine", format!("{category} is not stitched")))?;
         let mut batches = Vec::with_capacity(plan.batches.len());
         for index in 0..plan.batches.len() {
             let (ids, _, at) = self.batch_location(category, index)?;
@@ -287,16 +290,22 @@ impl Stages {
     }
 }
 
-/// The labels of segmentation `id` in a category's labels, by shape.
+/// The file, in the model's labels folder, of the labels of a dataset's shape part.
+fn part_labels_file(part: &str) -> String {
+    let stem = Path::new(part).file_stem().and_then(|s| s.to_str()).unwrap_or("part");
+    format!("{stem}.json")
+}
+
+/// A category's predicted labels in `labels` (of segmentation `id` only, when given), by shape.
 pub(super) fn read_labels(
-    final_labels: &Dataset,
+    labels: &Dataset,
     category: &str,
-    id: &str,
+    id: Option<&str>,
 ) -> Result<HashMap<String, Vec<i32>>, JobError> {
-    Ok(final_labels
+    Ok(labels
         .read_segmentations(category)?
         .into_iter()
-        .filter(|s| s.kind == SegmentationKind::Predicted && s.segmentation_id == id)
+        .filter(|s| s.kind == SegmentationKind::Predicted && id.is_none_or(|id| s.segmentation_id == id))
         .map(|s| (s.shape_id, s.point_labels))
         .collect())
 }

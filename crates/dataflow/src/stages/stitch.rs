@@ -23,31 +23,33 @@ impl Stages {
         };
         let k = self.presets.k;
         let stitched = stitch_with_fixed(&plan, &batch_labels, k, &fixed)?;
-        StitchFile {
+        let record = StitchFile {
             layout_version: RunLayout::VERSION,
             plan: (*plan).clone(),
             batch_keys: keys,
             maps: stitched.maps.clone(),
             overlaps: stitched.overlaps.clone(),
             consistency: stitched.consistency,
-        }
-        .write(&final_at)?;
+        };
+        record.write(&final_at)?;
         let labels: HashMap<String, Vec<i32>> = plan.shape_ids.iter().cloned().zip(stitched.labels).collect();
-        self.write_final(category, &labels, &[])
+        self.write_final(category, &record, &labels, &[])
     }
 
     /// Joins the stitched labels and those the category's model gave the shapes outside the
     /// batches into the category's final labels, and scores them.
     pub fn finish(&mut self, category: &str) -> Result<CategorySummary, JobError> {
         let final_at = self.layout.final_labels(&CategoryKey::of(category));
-        let mut stitched = model::read_labels(&Dataset::open(&final_at)?, category, model::STITCHED)?;
+        let record = StitchFile::read(&final_at)?
+            .ok_or_else(|| stage_error("finish", format!("{}: no stitch record", final_at.url())))?;
+        let mut stitched = model::read_labels(&Dataset::open(&final_at)?, category, Some(model::STITCHED))?;
         // Shapes the refinement co-segmented take their stitched labels over the model's.
-        let refined = self.refined_labels(category)?;
+        let refined = self.refined_labels(category, &record)?;
         let (refined_shapes, refined_batches) = (refined.len(), self.refined_plan_batches(category)?);
         stitched.extend(refined);
         let by_model: Vec<ShapeLabels> =
             self.model_labels(category)?.into_iter().filter(|s| !stitched.contains_key(&s.shape_id)).collect();
-        let mut summary = self.write_final(category, &stitched, &by_model)?;
+        let mut summary = self.write_final(category, &record, &stitched, &by_model)?;
         summary.batches = summary.batches.max(refined_batches);
         summary.model = Some(ModelSummary { refined: refined_shapes, ..self.model_summary(category, &by_model)? });
         Ok(summary)
@@ -58,13 +60,11 @@ impl Stages {
     fn write_final(
         &mut self,
         category: &str,
+        record: &StitchFile,
         stitched: &HashMap<String, Vec<i32>>,
         by_model: &[ShapeLabels],
     ) -> Result<CategorySummary, JobError> {
-        let plan = self.plan(category)?;
         let final_at = self.layout.final_labels(&CategoryKey::of(category));
-        let record = StitchFile::read(&final_at)?
-            .ok_or_else(|| stage_error("stitch", format!("{}: no stitch record", final_at.url())))?;
         let modelled: HashMap<&str, &ShapeLabels> = by_model.iter().map(|s| (s.shape_id.as_str(), s)).collect();
         let dataset = self.dataset()?;
         let mut writer = DatasetWriter::create(&final_at)?;
@@ -114,7 +114,7 @@ impl Stages {
         Ok(CategorySummary {
             category: category.to_string(),
             shapes: written.len(),
-            batches: plan.batches.len(),
+            batches: record.plan.batches.len(),
             batches_reused: 0,
             consistency: record.consistency,
             low_overlaps: record.overlaps.iter().filter(|o| o.low).count(),
@@ -131,13 +131,7 @@ impl Stages {
 
 /// A finished batch's labels, in the batch's shape order.
 pub(super) fn read_batch(at: &Location, category: &str, ids: &[String]) -> Result<BatchLabels, JobError> {
-    let ds = Dataset::open(at)?;
-    let mut by_id: HashMap<String, Vec<i32>> = ds
-        .read_segmentations(category)?
-        .into_iter()
-        .filter(|s| s.kind == SegmentationKind::Predicted)
-        .map(|s| (s.shape_id, s.point_labels))
-        .collect();
+    let mut by_id = model::read_labels(&Dataset::open(at)?, category, None)?;
     let shapes = ids
         .iter()
         .map(|id| {
