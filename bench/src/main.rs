@@ -79,6 +79,30 @@ enum Bench {
         )]
         runs: Vec<String>,
     },
+    /// The co-segmentation loss of fixed labellings of one set under one prior (truth, a
+    /// run's labels, the truth permuted per shape…): lower than the truth's means the
+    /// objective, not the search, is what a wrong labelling comes from.
+    GroupLoss {
+        /// The category's trained prior.
+        #[arg(long)]
+        prior: String,
+        /// The dataset holding the shapes.
+        #[arg(long)]
+        data: String,
+        #[arg(long)]
+        category: String,
+        /// The co-segmentation preset whose loss scores them.
+        #[arg(long)]
+        config: PathBuf,
+        /// `NAME=DATASET[#SEGMENTATION]` per labelling (the segmentation may be left out when
+        /// the dataset has one per shape); only the shapes every labelling has are scored.
+        #[arg(long, required = true)]
+        labels: Vec<String>,
+        /// Also score these labellings with each shape's labels permuted (seeded per shape):
+        /// the same parts, no longer consistent.
+        #[arg(long)]
+        permuted: Vec<String>,
+    },
     /// (internal) One co-segmentation run; prints `s_per_step total_s steps peak_kib`.
     CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
@@ -250,10 +274,100 @@ fn main() -> anyhow::Result<()> {
             ingest_once(&input, &out)?;
             println!("{}", peak_rss_kib()?);
         }
+        Bench::GroupLoss { prior, data, category, config, labels, permuted } => {
+            group_loss(&prior, &data, &category, &config, &labels, &permuted)?;
+        }
         Bench::JobScale { shapes, processes, prior, coseg, epochs, batch, overlap } => {
             let settings = coseg_bench::JobSettings { prior, coseg, epochs, batch, overlap };
             job_scale(&shapes, processes, &settings)?;
         }
+    }
+    Ok(())
+}
+
+/// One labelling per shape of a category, from `NAME=DATASET[#SEGMENTATION]`, its labels
+/// renumbered 0.. over the category (sorted values).
+fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, Vec<(String, Vec<i32>)>)> {
+    let (name, rest) =
+        spec.split_once('=').with_context(|| format!("--labels {spec}: expected NAME=DATASET[#SEGMENTATION]"))?;
+    let (url, segmentation) = match rest.split_once('#') {
+        Some((url, id)) => (url, Some(id)),
+        None => (rest, None),
+    };
+    let dataset = coseg_store::Dataset::open(&Location::parse(url)?)?;
+    let records = dataset.read_segmentations(category)?;
+    let mut rows: Vec<(String, Vec<i32>)> = Vec::new();
+    for record in records {
+        if segmentation.is_some_and(|id| id != record.segmentation_id) {
+            continue;
+        }
+        if rows.iter().any(|(id, _)| *id == record.shape_id) {
+            bail!("{url}: shape '{}' has several segmentations: name one (#ID)", record.shape_id);
+        }
+        rows.push((record.shape_id, record.point_labels));
+    }
+    if rows.is_empty() {
+        bail!("{url}: no segmentation {} of category '{category}'", segmentation.unwrap_or(""));
+    }
+    let mut values: Vec<i32> = rows.iter().flat_map(|(_, l)| l.iter().copied()).collect();
+    values.sort_unstable();
+    values.dedup();
+    for (_, row) in &mut rows {
+        for l in row.iter_mut() {
+            *l = values.binary_search(l).unwrap_or(0) as i32;
+        }
+    }
+    Ok((name.to_string(), rows))
+}
+
+fn group_loss(
+    prior: &str,
+    data: &str,
+    category: &str,
+    config: &Path,
+    specs: &[String],
+    permuted: &[String],
+) -> anyhow::Result<()> {
+    let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
+    let prior = coseg_prior::TrainedPrior::load(&Location::parse(prior)?, runtime.device)?;
+    let dataset = coseg_store::Dataset::open(&Location::parse(data)?)?;
+    let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
+    let mut labellings = specs.iter().map(|s| read_labelling(s, category)).collect::<anyhow::Result<Vec<_>>>()?;
+    for name in permuted {
+        let (_, rows) = labellings
+            .iter()
+            .find(|(n, _)| n == name)
+            .with_context(|| format!("--permuted {name}: no --labels of that name"))?;
+        let k = rows.iter().flat_map(|(_, l)| l.iter()).max().map_or(1, |&m| m as usize + 1);
+        let rows = rows
+            .iter()
+            .map(|(id, labels)| {
+                let mut perm: Vec<i32> = (0..k as i32).collect();
+                coseg_geometry::SeededRng::new(coseg_geometry::derive_seed(0, id)).shuffle(&mut perm);
+                (id.clone(), labels.iter().map(|&l| perm[l as usize]).collect())
+            })
+            .collect();
+        labellings.push((format!("{name}, permuted per shape"), rows));
+    }
+    // Every labelling scored at one K, and on the shapes all of them have.
+    let most = labellings.iter().flat_map(|(_, rows)| rows.iter().flat_map(|(_, l)| l.iter())).max().copied();
+    config.k = config.k.max(most.map_or(0, |m| m as usize + 1));
+    let common: Vec<String> = labellings[0]
+        .1
+        .iter()
+        .map(|(id, _)| id.clone())
+        .filter(|id| labellings.iter().all(|(_, rows)| rows.iter().any(|(other, _)| other == id)))
+        .collect();
+    println!("group-loss: {category}, {} shapes, K = {}, preset {}", common.len(), config.k, config.name);
+    println!("| labelling | total | group | max rank | min pair rank | completeness |");
+    println!("|---|---|---|---|---|---|");
+    for (name, rows) in &labellings {
+        let rows: Vec<(String, Vec<i32>)> = rows.iter().filter(|(id, _)| common.contains(id)).cloned().collect();
+        let t = coseg_cosegment::labeling_loss(&prior, &dataset, &config, category, &rows)?;
+        println!(
+            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            t.total, t.group, t.max_rank, t.min_pair_rank, t.completeness
+        );
     }
     Ok(())
 }

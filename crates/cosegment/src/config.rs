@@ -111,6 +111,15 @@ pub struct Schedule {
     /// nothing, and the loss then settles on one part per shape.
     #[serde(default)]
     pub kmeans_init_epochs: usize,
+    /// Optimisations of the set from this many seeds (the preset's first, then seeds derived
+    /// from it); the labelling whose co-segmentation loss is lowest is kept (no ground truth
+    /// involved). 1: one optimisation, as before restarts existed.
+    #[serde(default = "one_restart")]
+    pub restarts: usize,
+}
+
+fn one_restart() -> usize {
+    1
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -162,6 +171,9 @@ impl CosegConfig {
         let s = &config.schedule;
         if s.minibatch < 2 || s.epochs == 0 || s.learning_rate <= 0.0 {
             return bad("schedule needs minibatch >= 2, epochs >= 1 and learning_rate > 0");
+        }
+        if s.restarts == 0 {
+            return bad("schedule.restarts must be at least 1");
         }
         let l = &config.loss;
         if l.confidence < 0.0 || l.completeness < 0.0 {

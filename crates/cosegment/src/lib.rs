@@ -29,8 +29,8 @@ pub use config::{
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
 pub use run::{
-    BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, cosegment, epoch_order,
-    recalibrate_batch_norm, write_result,
+    BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelStat, RestartScore, cosegment,
+    epoch_order, labeling_loss, recalibrate_batch_norm, write_result,
 };
 
 #[derive(Debug, thiserror::Error)]
@@ -49,6 +49,8 @@ pub enum CosegError {
     TooFewShapes { category: String, shapes: usize },
     #[error("{data}: category '{category}' has no shapes {shapes:?}")]
     UnknownShapes { data: String, category: String, shapes: Vec<String> },
+    #[error("shape '{shape}': {message}")]
+    BadLabels { shape: String, message: String },
     #[error("{file}: cannot start from it: {message}")]
     Init { file: String, message: String },
     #[error("cannot write the result: {message}")]

@@ -52,6 +52,37 @@ pub struct LossTerms {
     pub completeness: f64,
 }
 
+impl LossTerms {
+    pub const ZERO: Self =
+        Self { total: 0.0, group: 0.0, max_rank: 0.0, min_pair_rank: 0.0, confidence: 0.0, completeness: 0.0 };
+
+    /// Term by term sum (for means over steps).
+    #[must_use]
+    pub fn plus(&self, other: &Self) -> Self {
+        Self {
+            total: self.total + other.total,
+            group: self.group + other.group,
+            max_rank: self.max_rank + other.max_rank,
+            min_pair_rank: self.min_pair_rank + other.min_pair_rank,
+            confidence: self.confidence + other.confidence,
+            completeness: self.completeness + other.completeness,
+        }
+    }
+
+    /// Every term times `factor`.
+    #[must_use]
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self {
+            total: self.total * factor,
+            group: self.group * factor,
+            max_rank: self.max_rank * factor,
+            min_pair_rank: self.min_pair_rank * factor,
+            confidence: self.confidence * factor,
+            completeness: self.completeness * factor,
+        }
+    }
+}
+
 /// What one forward pass of the whole model gives.
 pub struct Forward {
     pub loss: Tensor,
@@ -102,10 +133,23 @@ pub fn forward(
     config: &CosegConfig,
     train: bool,
 ) -> Result<Forward, coseg_prior::PriorError> {
-    let (b, k, n) = (plans.batch, config.k as i64, plans.points);
     let p = classifier.forward_t(plans, train)?.softmax(1, Kind::Float);
+    Ok(refine_and_score(prior, &p, repeated, shapes, config))
+}
+
+/// The rest of [`forward`] from the classifier's probabilities `p` (`[B, K, N]`) on: each map
+/// through the frozen prior, recomposed, and the loss. Fixed labels, scored as one-hot `p`,
+/// get the loss the optimisation would give them ([`crate::labeling_loss`]).
+pub fn refine_and_score(
+    prior: &FrozenPrior<'_>,
+    p: &Tensor,
+    repeated: &PlanBatch,
+    shapes: &[usize],
+    config: &CosegConfig,
+) -> Forward {
+    let (b, k, n) = (p.size()[0], config.k as i64, p.size()[2]);
     let proposals = match config.loss.sharpen {
-        Some(s) => sharpen(&p, s.threshold, s.power),
+        Some(s) => sharpen(p, s.threshold, s.power),
         None => p.shallow_clone(),
     };
     // Every proposal map through the frozen prior, in one batch of B·K.
@@ -164,7 +208,7 @@ pub fn forward(
         confidence: value(&confidence),
         completeness: value(&completeness),
     };
-    Ok(Forward { loss, terms, parts })
+    Forward { loss, terms, parts }
 }
 
 /// For each label, whether it wins at least [`USED_LABEL_SHARE`] of some shape's points in

@@ -9,7 +9,7 @@ use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_catego
 use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
 use serde::Serialize;
 
-use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward};
+use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
 use crate::{CosegConfig, CosegError};
 
 #[derive(Debug, Clone, Default)]
@@ -46,6 +46,13 @@ pub struct LabelStat {
     pub shapes: usize,
 }
 
+/// One restart of a co-segmentation and how its labels scored.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct RestartScore {
+    pub seed: u64,
+    pub loss: LossTerms,
+}
+
 /// Labels for every shape of the set, and how they were found.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct CosegResult {
@@ -69,6 +76,10 @@ pub struct CosegResult {
     pub stopped: Option<String>,
     /// The result whose classifier started this one (`CosegOptions::init`).
     pub init: Option<String>,
+    /// Each restart's seed and the co-segmentation loss of its labels (empty with one
+    /// restart); `seed` is the one kept, the lowest.
+    #[serde(default)]
+    pub restarts: Vec<RestartScore>,
     /// The trained classifier (empty for the baselines, which have none).
     #[serde(skip)]
     pub classifier: Vec<u8>,
@@ -274,9 +285,165 @@ pub fn cosegment(
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
     let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
+
+    let restarts = config.schedule.restarts.max(1);
+    let steps = minibatches(&(0..shapes.len()).collect::<Vec<_>>(), config.schedule.minibatch.min(shapes.len())).len();
+    on_event(&CosegEvent::Start { shapes: shapes.len(), steps: restarts * epochs * steps });
+    let mut attempts = Vec::with_capacity(restarts);
+    for restart in 0..restarts {
+        let mut attempt_config = config.clone();
+        attempt_config.schedule.seed = restart_seed(config.schedule.seed, restart);
+        let attempt =
+            optimise(prior, &frozen, &shapes, &plans, &shape_features, &attempt_config, options, epochs, on_event)?;
+        // One attempt needs no score: nothing is chosen.
+        let loss =
+            if restarts > 1 { Some(score_labels(&frozen, &shapes, &plans, &attempt.labels, &config)?) } else { None };
+        if let Some(loss) = loss {
+            tracing::info!(restart, seed = attempt_config.schedule.seed, loss = loss.total, "co-segmentation restart");
+        }
+        attempts.push((attempt_config.schedule.seed, loss, attempt));
+    }
+    let chosen = attempts
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            let total = |x: &Option<LossTerms>| {
+                x.map_or(f64::INFINITY, |t| if t.total.is_nan() { f64::INFINITY } else { t.total })
+            };
+            total(&a.1.1).total_cmp(&total(&b.1.1))
+        })
+        .map_or(0, |(i, _)| i);
+    let restart_scores: Vec<RestartScore> =
+        attempts.iter().filter_map(|(seed, loss, _)| loss.map(|loss| RestartScore { seed: *seed, loss })).collect();
+    let (seed, _, attempt) = attempts.swap_remove(chosen);
+    let Attempt { labels, epoch_losses, stopped, classifier } = attempt;
+    let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, config.k, seed, started);
+    result.epoch_losses = epoch_losses;
+    result.stopped = stopped;
+    result.restarts = restart_scores;
+    result.init = options.init.as_ref().map(|l| l.url().to_string());
+    result.classifier = classifier;
+    Ok(result)
+}
+
+/// The co-segmentation loss ([`score_labels`]) of fixed labels of shapes of `dataset`: one
+/// label in 0..K per sampled point, K the preset's (or `k`). How the truth, a run's labels
+/// and other labellings of one set compare under a prior.
+pub fn labeling_loss(
+    prior: &TrainedPrior,
+    dataset: &Dataset,
+    config: &CosegConfig,
+    category: &str,
+    labelled: &[(String, Vec<i32>)],
+) -> Result<LossTerms, CosegError> {
+    let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
+    let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
+    let mut labels = Vec::with_capacity(shapes.len());
+    for shape in &shapes {
+        let Some((_, row)) = labelled.iter().find(|(id, _)| *id == shape.shape_id) else {
+            continue;
+        };
+        let bad = |message: String| CosegError::BadLabels { shape: shape.shape_id.clone(), message };
+        if row.len() != shape.points.len() {
+            return Err(bad(format!("{} labels for {} points", row.len(), shape.points.len())));
+        }
+        if let Some(l) = row.iter().find(|&&l| l < 0 || l as usize >= config.k) {
+            return Err(bad(format!("label {l} is outside 0..{}", config.k)));
+        }
+        labels.push(row.clone());
+    }
+    let plans = plans(&shapes, prior, dataset)?;
+    let shape_features = prior_shape_features(prior, &shapes, &plans)?;
+    let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
+    score_labels(&frozen, &shapes, &plans, &labels, config)
+}
+
+/// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.
+fn restart_seed(seed: u64, restart: usize) -> u64 {
+    if restart == 0 { seed } else { derive_seed(seed, &format!("restart-{restart}")) }
+}
+
+/// What one optimisation from one seed gives.
+struct Attempt {
+    labels: Vec<Vec<i32>>,
+    epoch_losses: Vec<LossTerms>,
+    stopped: Option<String>,
+    /// The trained classifier (libtorch's tensor archive).
+    classifier: Vec<u8>,
+}
+
+/// The set's minibatches in `order`: a lone last shape says nothing about consistency, so it
+/// joins the one before.
+fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
+    let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch.max(1)).map(<[usize]>::to_vec).collect();
+    if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {
+        let last = chunks.pop().unwrap_or_default();
+        if let Some(prev) = chunks.last_mut() {
+            prev.extend(last);
+        }
+    }
+    chunks
+}
+
+/// Orders of the set whose minibatches score a labelling: the group loss of a minibatch
+/// depends on which shapes it holds, so a score averages several.
+const SCORING_ORDERS: usize = 4;
+
+/// The co-segmentation loss of fixed labels (0..K per point): each shape's labels as one-hot
+/// proposals through the frozen prior, recomposed and scored as the optimisation scores its
+/// classifier's maps, averaged over the minibatches of [`SCORING_ORDERS`] fixed orders of the
+/// set (the same for every labelling of it, so two labellings' scores compare). No ground
+/// truth is involved: it is what restarts are chosen by, and what tells whether a wrong
+/// labelling is the search's fault (the truth scores lower) or the objective's.
+pub(crate) fn score_labels(
+    prior: &FrozenPrior<'_>,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+    labels: &[Vec<i32>],
+    config: &CosegConfig,
+) -> Result<LossTerms, CosegError> {
+    let device = prior.shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device);
+    let k = config.k as i64;
+    let minibatch = config.schedule.minibatch.min(shapes.len()).max(2);
+    let mut sum: Option<LossTerms> = None;
+    let mut count = 0usize;
+    for pass in 0..SCORING_ORDERS {
+        let order = epoch_order(config.schedule.seed, "scoring", pass, shapes.len());
+        for chunk in minibatches(&order, minibatch) {
+            let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, config.k)).collect();
+            let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+            let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
+            let n = labels[chunk[0]].len() as i64;
+            let one_hot = Tensor::from_slice(&flat)
+                .view([chunk.len() as i64, n])
+                .to_device(device)
+                .one_hot(k)
+                .permute([0, 2, 1])
+                .to_kind(Kind::Float);
+            let terms = coseg_nn::tch::no_grad(|| refine_and_score(prior, &one_hot, &repeated, &chunk, config).terms);
+            sum = Some(sum.map_or(terms, |s| s.plus(&terms)));
+            count += 1;
+        }
+    }
+    Ok(sum.map_or(LossTerms::ZERO, |s| s.scaled(1.0 / count.max(1) as f64)))
+}
+
+/// One optimisation of a fresh (or `options.init`'s) classifier with `config`'s seed, and its
+/// final labels in 0..K.
+#[allow(clippy::too_many_arguments)]
+fn optimise(
+    prior: &TrainedPrior,
+    frozen: &FrozenPrior<'_>,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+    shape_features: &[Tensor],
+    config: &CosegConfig,
+    options: &CosegOptions,
+    epochs: usize,
+    on_event: &mut dyn FnMut(&CosegEvent),
+) -> Result<Attempt, CosegError> {
     let device = prior.vs.device();
     let seed = config.schedule.seed;
-
     let vs = nn::VarStore::new(device);
     let classifier = PartClassifier::new(&vs.root(), &prior.config, &config);
     seeded_init(&vs, seed);
@@ -286,8 +453,6 @@ pub fn cosegment(
     let mut adam = Adam::new(&vs, options.learning_rate.unwrap_or(config.schedule.learning_rate));
     let k = config.k;
     let minibatch = config.schedule.minibatch.min(shapes.len());
-    let steps_per_epoch = shapes.len().div_ceil(minibatch);
-    on_event(&CosegEvent::Start { shapes: shapes.len(), steps: epochs * steps_per_epoch });
 
     let kmeans_start = options.init.is_none() && config.schedule.kmeans_init_epochs > 0;
     if kmeans_start {
@@ -298,14 +463,7 @@ pub fn cosegment(
     let mut stopped = None;
     'epochs: for epoch in 0..epochs {
         let order = epoch_order(seed, "coseg-epoch", epoch, shapes.len());
-        let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch).map(<[usize]>::to_vec).collect();
-        // A lone shape says nothing about consistency: it joins the previous minibatch.
-        if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {
-            let last = chunks.pop().unwrap_or_default();
-            if let Some(prev) = chunks.last_mut() {
-                prev.extend(last);
-            }
-        }
+        let chunks = minibatches(&order, minibatch);
         let mut sums: Option<LossTerms> = None;
         for (step, chunk) in chunks.iter().enumerate() {
             let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
@@ -328,36 +486,18 @@ pub fn cosegment(
             out.loss.backward();
             adam.step();
             on_event(&CosegEvent::Step { epoch, step, terms: out.terms });
-            let t = out.terms;
-            sums = Some(match sums {
-                None => t,
-                Some(s) => LossTerms {
-                    total: s.total + t.total,
-                    group: s.group + t.group,
-                    max_rank: s.max_rank + t.max_rank,
-                    min_pair_rank: s.min_pair_rank + t.min_pair_rank,
-                    confidence: s.confidence + t.confidence,
-                    completeness: s.completeness + t.completeness,
-                },
-            });
+            sums = Some(sums.map_or(out.terms, |s| s.plus(&out.terms)));
         }
         if let Some(s) = sums {
-            let n = chunks.len() as f64;
+            let mean = s.scaled(1.0 / chunks.len() as f64);
             tracing::info!(
                 epoch,
-                loss = s.total / n,
-                max_rank = s.max_rank / n,
-                min_pair_rank = s.min_pair_rank / n,
+                loss = mean.total,
+                max_rank = mean.max_rank,
+                min_pair_rank = mean.min_pair_rank,
                 "co-segmentation epoch"
             );
-            epoch_losses.push(LossTerms {
-                total: s.total / n,
-                group: s.group / n,
-                max_rank: s.max_rank / n,
-                min_pair_rank: s.min_pair_rank / n,
-                confidence: s.confidence / n,
-                completeness: s.completeness / n,
-            });
+            epoch_losses.push(mean);
         }
     }
 
@@ -380,14 +520,9 @@ pub fn cosegment(
         let n = batch.points as usize;
         labels.extend(flat.chunks(n).map(|row| row.iter().map(|&l| l as i32).collect::<Vec<i32>>()));
     }
-    let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, k, seed, started);
-    result.epoch_losses = epoch_losses;
-    result.stopped = stopped;
-    result.init = options.init.as_ref().map(|l| l.url().to_string());
     let mut weights = Vec::new();
     vs.save_to_stream(&mut weights)?;
-    result.classifier = weights;
-    Ok(result)
+    Ok(Attempt { labels, epoch_losses, stopped, classifier: weights })
 }
 
 /// Copies the classifier of the finished result at `init` into `vs`. Every variable must be
@@ -433,6 +568,7 @@ impl CosegResult {
             seconds: started.elapsed().as_secs_f64(),
             stopped: None,
             init: None,
+            restarts: Vec::new(),
             classifier: Vec::new(),
         }
     }

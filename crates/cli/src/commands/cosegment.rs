@@ -117,6 +117,15 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
         counts.last().unwrap_or(&0),
         out.url()
     );
+    if !result.restarts.is_empty() {
+        let losses: Vec<String> = result.restarts.iter().map(|r| format!("{:.4}", r.loss.total)).collect();
+        println!(
+            "cosegment: {} restarts, final losses {}; kept seed {} (the lowest)",
+            result.restarts.len(),
+            losses.join(", "),
+            result.seed
+        );
+    }
     if let Some(why) = &result.stopped {
         anyhow::bail!("co-segmentation stopped early: {why}; the last good labels were written to {}", out.url());
     }

@@ -1,0 +1,72 @@
+//! Restarts: a set optimised from several seeds keeps the labelling whose co-segmentation
+//! loss is lowest, and that labelling is the one a single run from its seed gives.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, labeling_loss};
+use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
+use coseg_store::{Dataset, Location};
+
+fn repo() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Synthetic chairs of one generator seed at the tiny prior's 256 points: the shapes, or
+/// their inconsistent components (what a prior trains on).
+fn chairs(seed: u64, at: &str, components: bool) -> Dataset {
+    let dir = tempfile::tempdir().unwrap();
+    let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: 6, seed };
+    let report = coseg_synth::generate(dir.path(), &options).unwrap();
+    let at = Location::parse(at).unwrap();
+    let ingest = coseg_ingest::IngestOptions { points: 256, ..Default::default() };
+    let (format, input) = if components {
+        (coseg_ingest::Format::Components, report.components_dir.join("chair"))
+    } else {
+        (coseg_ingest::Format::Coseg, report.coseg_dir)
+    };
+    coseg_ingest::ingest(format, &input, &at, &ingest, &mut |_| {}).unwrap();
+    Dataset::open(&at).unwrap()
+}
+
+#[test]
+fn restarts_keep_the_labelling_of_lowest_loss() {
+    // The prior learns from other chairs (another generator seed) than those co-segmented.
+    let prior_data = chairs(1, "memory://restarts-test/prior-data", true);
+    let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
+    let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
+    let prior_at = Location::parse("memory://restarts-test/prior").unwrap();
+    let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1) };
+    train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
+    let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
+    let data = chairs(0, "memory://restarts-test/data", false);
+
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    config.schedule.restarts = 3;
+    let options = CosegOptions { category: "chair".into(), epochs: Some(2), ..Default::default() };
+    let result = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
+
+    let seeds: Vec<u64> = result.restarts.iter().map(|r| r.seed).collect();
+    assert_eq!(seeds.len(), 3);
+    assert_eq!(seeds[0], config.schedule.seed, "the first restart is the preset's seed");
+    assert!(seeds[1] != seeds[0] && seeds[2] != seeds[1] && seeds[2] != seeds[0], "{seeds:?}");
+    let lowest = result.restarts.iter().min_by(|a, b| a.loss.total.total_cmp(&b.loss.total)).unwrap();
+    assert_eq!(result.seed, lowest.seed, "kept: the lowest loss of {:?}", result.restarts);
+
+    // The kept labels are those one run from that seed gives, and they score what was kept.
+    let mut single = config.clone();
+    single.schedule.restarts = 1;
+    single.schedule.seed = lowest.seed;
+    let alone = cosegment(&prior, &data, &single, &options, &mut |_| {}).unwrap();
+    assert_eq!(alone.labels, result.labels);
+    assert!(alone.restarts.is_empty(), "one run scores nothing");
+    let labelled: Vec<(String, Vec<i32>)> =
+        result.shape_ids.iter().cloned().zip(result.labels.iter().cloned()).collect();
+    let loss = labeling_loss(&prior, &data, &config, "chair", &labelled).unwrap();
+    assert!((loss.total - lowest.loss.total).abs() < 1e-4, "{} against {}", loss.total, lowest.loss.total);
+
+    // Labels outside 0..K are refused by shape.
+    let mut wrong = labelled.clone();
+    wrong[0].1[0] = 7;
+    let err = labeling_loss(&prior, &data, &config, "chair", &wrong).unwrap_err().to_string();
+    assert!(err.contains(&wrong[0].0) && err.contains("label 7"), "{err}");
+}
