@@ -171,3 +171,19 @@ impl CategoryModel {
         Ok(out)
     }
 }
+
+/// Shapes a summary names as the model's least confident.
+pub const LEAST_CONFIDENT_LISTED: usize = 5;
+
+/// The [`LEAST_CONFIDENT_LISTED`] least confident of `(shape, confidence)`, lowest first
+/// (ties by shape id, so the list does not depend on the order labelling finished in).
+pub fn least_confident(mut confidences: Vec<(String, f64)>) -> Vec<(String, f64)> {
+    confidences.sort_by(|a, b| a.1.total_cmp(&b.1).then_with(|| a.0.cmp(&b.0)));
+    confidences.truncate(LEAST_CONFIDENT_LISTED);
+    confidences
+}
+
+/// `shape (0.123), shape (0.456)` for a run's or a command's output.
+pub fn describe_confidences(list: &[(String, f64)]) -> String {
+    list.iter().map(|(id, c)| format!("{id} ({c:.3})")).collect::<Vec<_>>().join(", ")
+}

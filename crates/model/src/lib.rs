@@ -36,7 +36,9 @@ mod label;
 
 pub use distil::{DistilOptions, ModelPresets, distil};
 pub use file::{MODEL_FILE, ModelFile, ModelTraining};
-pub use label::{CategoryModel, MODEL_SEGMENTATION, ShapeLabels};
+pub use label::{
+    CategoryModel, LEAST_CONFIDENT_LISTED, MODEL_SEGMENTATION, ShapeLabels, describe_confidences, least_confident,
+};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {

@@ -70,8 +70,6 @@ pub fn run(args: LabelArgs, progress: &crate::progress::Progress) -> anyhow::Res
         confidences.len() as f64 / seconds.max(1e-9),
         out.url()
     );
-    confidences.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let least: Vec<String> = confidences.iter().take(5).map(|(id, c)| format!("{id} ({c:.3})")).collect();
-    println!("least confident: {}", least.join(", "));
+    println!("least confident: {}", coseg_model::describe_confidences(&coseg_model::least_confident(confidences)));
     Ok(())
 }

@@ -87,7 +87,7 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     }
     for c in &summary.categories {
         if let Some(m) = &c.model {
-            let least: Vec<String> = m.least_confident.iter().map(|(id, c)| format!("{id} ({c:.3})")).collect();
+            let least = coseg_model::describe_confidences(&m.least_confident);
             let mean = m.mean_confidence.map_or("–".to_string(), |c| format!("{c:.3}"));
             println!(
                 "model {}: learnt the stitched labels of {} shapes (agreement {:.3}); labelled {} other shapes, mean confidence {mean}{}{}",
@@ -100,7 +100,7 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
                 } else {
                     String::new()
                 },
-                if least.is_empty() { String::new() } else { format!("; least confident: {}", least.join(", ")) }
+                if least.is_empty() { String::new() } else { format!("; least confident: {least}") }
             );
         }
     }

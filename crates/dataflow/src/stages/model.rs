@@ -7,9 +7,6 @@ use super::*;
 use crate::ModelStage;
 use crate::files::ModelLabelsFile;
 
-/// Shapes named in a category's summary as the model's least confident.
-const LEAST_CONFIDENT_LISTED: usize = 5;
-
 /// What the category model did for a category, in its summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelSummary {
@@ -182,18 +179,15 @@ impl Stages {
     /// The category's summary over the stitched and the model's labels.
     pub(super) fn model_summary(&mut self, category: &str, labelled: &[ShapeLabels]) -> Result<ModelSummary, JobError> {
         let model = self.category_model(category)?;
-        let mut by_confidence: Vec<(String, f64)> =
-            labelled.iter().map(|s| (s.shape_id.clone(), s.confidence)).collect();
-        by_confidence.sort_by(|a, b| a.1.total_cmp(&b.1).then_with(|| a.0.cmp(&b.0)));
+        let least = coseg_model::least_confident(labelled.iter().map(|s| (s.shape_id.clone(), s.confidence)).collect());
         let mean =
             (!labelled.is_empty()).then(|| labelled.iter().map(|s| s.confidence).sum::<f64>() / labelled.len() as f64);
-        by_confidence.truncate(LEAST_CONFIDENT_LISTED);
         Ok(ModelSummary {
             trained_on: model.file.training.shapes,
             agreement: model.file.training.agreement,
             labelled: labelled.len(),
             mean_confidence: mean,
-            least_confident: by_confidence,
+            least_confident: least,
             refined: 0,
         })
     }
