@@ -285,9 +285,8 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One labelling per shape of a category, from `NAME=DATASET[#SEGMENTATION]`, its labels
-/// renumbered 0.. over the category (sorted values).
-fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, Vec<(String, Vec<i32>)>)> {
+/// One labelling per shape of a category, from `NAME=DATASET[#SEGMENTATION]`.
+fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, coseg_store::Labelling)> {
     let (name, rest) =
         spec.split_once('=').with_context(|| format!("--labels {spec}: expected NAME=DATASET[#SEGMENTATION]"))?;
     let (url, segmentation) = match rest.split_once('#') {
@@ -295,29 +294,7 @@ fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, Vec<(St
         None => (rest, None),
     };
     let dataset = coseg_store::Dataset::open(&Location::parse(url)?)?;
-    let records = dataset.read_segmentations(category)?;
-    let mut rows: Vec<(String, Vec<i32>)> = Vec::new();
-    for record in records {
-        if segmentation.is_some_and(|id| id != record.segmentation_id) {
-            continue;
-        }
-        if rows.iter().any(|(id, _)| *id == record.shape_id) {
-            bail!("{url}: shape '{}' has several segmentations: name one (#ID)", record.shape_id);
-        }
-        rows.push((record.shape_id, record.point_labels));
-    }
-    if rows.is_empty() {
-        bail!("{url}: no segmentation {} of category '{category}'", segmentation.unwrap_or(""));
-    }
-    let mut values: Vec<i32> = rows.iter().flat_map(|(_, l)| l.iter().copied()).collect();
-    values.sort_unstable();
-    values.dedup();
-    for (_, row) in &mut rows {
-        for l in row.iter_mut() {
-            *l = values.binary_search(l).unwrap_or(0) as i32;
-        }
-    }
-    Ok((name.to_string(), rows))
+    Ok((name.to_string(), dataset.read_labelling(category, segmentation)?))
 }
 
 fn group_loss(

@@ -12,8 +12,22 @@ pub struct CosegConfig {
     pub classifier: ClassifierConfig,
     pub loss: LossConfig,
     pub schedule: Schedule,
+    /// Which maps the final labels are the argmax of.
+    #[serde(default)]
+    pub labels: LabelSource,
     #[serde(default)]
     pub ablation: Ablation,
+}
+
+/// The maps whose argmax over K labels each point once the optimisation is done.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LabelSource {
+    /// The recomposed maps, each proposal refined by the frozen prior (what the loss sees).
+    #[default]
+    Refined,
+    /// The classifier's own proposals.
+    Proposals,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

@@ -23,8 +23,8 @@ mod model;
 mod run;
 
 pub use config::{
-    Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LossConfig, Rank, Recompose, Schedule, Sharpen,
-    USED_LABEL_SHARE,
+    Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LabelSource, LossConfig, Rank, Recompose,
+    Schedule, Sharpen, USED_LABEL_SHARE,
 };
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};

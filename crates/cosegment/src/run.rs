@@ -6,11 +6,13 @@ use coseg_geometry::{SeededRng, derive_seed};
 use coseg_nn::tch::{Kind, Reduction, Tensor, nn};
 use coseg_nn::{Adam, WeightMismatch, seeded_init};
 use coseg_prior::{GroupingPlan, PlanBatch, PriorError, TrainedPrior, same_category};
-use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+use coseg_store::{
+    Dataset, DatasetWriter, Labelling, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord,
+};
 use serde::Serialize;
 
 use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
-use crate::{CosegConfig, CosegError};
+use crate::{CosegConfig, CosegError, LabelSource};
 
 #[derive(Debug, Clone, Default)]
 pub struct CosegOptions {
@@ -27,6 +29,10 @@ pub struct CosegOptions {
     /// this one instead of a random one: the new shapes start in its label space. Its K and
     /// its prior's preset must be this run's.
     pub init: Option<Location>,
+    /// Labels (shape id → one label in 0..K per point) that a fresh classifier is fitted to
+    /// before the co-segmentation loss takes over, instead of the preset's K-means start: a
+    /// labelling to improve on (a category model's, another run's). Ignored with `init`.
+    pub start_labels: Labelling,
 }
 
 /// The trained classifier's weights beside a result (libtorch's tensor archive).
@@ -230,21 +236,52 @@ pub fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<u
     order
 }
 
-/// Fits the classifier to one K-means clustering of the set's points in the prior's feature
-/// space (cross-entropy, the schedule's minibatches), for `kmeans_init_epochs` epochs.
-fn fit_to_set_kmeans(
+/// Given labels of the set's shapes, in its order: every shape needs a row of its point
+/// count, in 0..K.
+fn labels_in_set_order(
+    shapes: &[ShapeRecord],
+    given: &[(String, Vec<i32>)],
+    k: usize,
+) -> Result<Vec<Vec<i32>>, CosegError> {
+    shapes
+        .iter()
+        .map(|shape| {
+            let bad = |message: String| CosegError::BadLabels { shape: shape.shape_id.clone(), message };
+            let (_, row) = given
+                .iter()
+                .find(|(id, _)| *id == shape.shape_id)
+                .ok_or_else(|| bad("no labels given for it".into()))?;
+            if row.len() != shape.points.len() {
+                return Err(bad(format!("{} labels for {} points", row.len(), shape.points.len())));
+            }
+            if let Some(l) = row.iter().find(|&&l| l < 0 || l as usize >= k) {
+                return Err(bad(format!("label {l} is outside 0..{k}")));
+            }
+            Ok(row.clone())
+        })
+        .collect()
+}
+
+/// Optimisation steps of fitting a fresh classifier to given start labels, whatever the
+/// set's size: 15 epochs of a set of 6 (15 steps) left the classifier at the commonest
+/// label's share of agreement (0.415 against 0.410, the tiny prior's chairs), and on the
+/// demo's 16 chairs (45 steps) at 1 − RI 0.3073 against the labels it was fitted to.
+const START_FIT_STEPS: usize = 150;
+
+/// Fits the classifier to fixed per-point targets (one K-means clustering of the set, or
+/// given start labels) with cross-entropy over the schedule's minibatches.
+fn fit_to_labels(
     classifier: &PartClassifier,
     adam: &mut Adam,
-    shapes: &[ShapeRecord],
-    plans: &[GroupingPlan],
-    shape_features: &[Tensor],
+    set: &SetInputs<'_>,
+    targets: &[Vec<i32>],
+    epochs: usize,
     config: &CosegConfig,
 ) -> Result<(), CosegError> {
+    let (shapes, plans, device) = (set.shapes, set.plans, set.device());
     let seed = config.schedule.seed;
-    let targets = crate::kmeans::set_kmeans(shape_features, config.k, seed)?;
-    let device = shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device);
     let minibatch = config.schedule.minibatch.min(shapes.len()).max(1);
-    for epoch in 0..config.schedule.kmeans_init_epochs {
+    for epoch in 0..epochs {
         let order = epoch_order(seed, "kmeans-init-epoch", epoch, shapes.len());
         let mut total = 0.0;
         for chunk in order.chunks(minibatch) {
@@ -258,7 +295,7 @@ fn fit_to_set_kmeans(
             loss.backward();
             adam.step();
         }
-        tracing::info!(epoch, loss = total / order.len().div_ceil(minibatch) as f64, "k-means initialisation epoch");
+        tracing::info!(epoch, loss = total / order.len().div_ceil(minibatch) as f64, "start-label fit epoch");
     }
     Ok(())
 }
@@ -284,7 +321,11 @@ pub fn cosegment(
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-    let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
+    let set = SetInputs {
+        shapes: &shapes,
+        plans: &plans,
+        frozen: FrozenPrior { network: &prior.network, shape_features: &shape_features },
+    };
 
     let restarts = config.schedule.restarts.max(1);
     let steps = minibatches(&(0..shapes.len()).collect::<Vec<_>>(), config.schedule.minibatch.min(shapes.len())).len();
@@ -293,11 +334,9 @@ pub fn cosegment(
     for restart in 0..restarts {
         let mut attempt_config = config.clone();
         attempt_config.schedule.seed = restart_seed(config.schedule.seed, restart);
-        let attempt =
-            optimise(prior, &frozen, &shapes, &plans, &shape_features, &attempt_config, options, epochs, on_event)?;
+        let attempt = optimise(prior, &set, &attempt_config, options, epochs, on_event)?;
         // One attempt needs no score: nothing is chosen.
-        let loss =
-            if restarts > 1 { Some(score_labels(&frozen, &shapes, &plans, &attempt.labels, &config)?) } else { None };
+        let loss = if restarts > 1 { Some(score_labels(&set, &attempt.labels, &config)?) } else { None };
         if let Some(loss) = loss {
             tracing::info!(restart, seed = attempt_config.schedule.seed, loss = loss.total, "co-segmentation restart");
         }
@@ -338,29 +377,31 @@ pub fn labeling_loss(
 ) -> Result<LossTerms, CosegError> {
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
-    let mut labels = Vec::with_capacity(shapes.len());
-    for shape in &shapes {
-        let Some((_, row)) = labelled.iter().find(|(id, _)| *id == shape.shape_id) else {
-            continue;
-        };
-        let bad = |message: String| CosegError::BadLabels { shape: shape.shape_id.clone(), message };
-        if row.len() != shape.points.len() {
-            return Err(bad(format!("{} labels for {} points", row.len(), shape.points.len())));
-        }
-        if let Some(l) = row.iter().find(|&&l| l < 0 || l as usize >= config.k) {
-            return Err(bad(format!("label {l} is outside 0..{}", config.k)));
-        }
-        labels.push(row.clone());
-    }
+    let labels = labels_in_set_order(&shapes, labelled, config.k)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
     let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
-    score_labels(&frozen, &shapes, &plans, &labels, config)
+    let set = SetInputs { shapes: &shapes, plans: &plans, frozen };
+    score_labels(&set, &labels, config)
 }
 
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.
 fn restart_seed(seed: u64, restart: usize) -> u64 {
     if restart == 0 { seed } else { derive_seed(seed, &format!("restart-{restart}")) }
+}
+
+/// A set being co-segmented: its shapes, their grouping plans, and the frozen prior with the
+/// shapes' whole-shape features.
+struct SetInputs<'a> {
+    shapes: &'a [ShapeRecord],
+    plans: &'a [GroupingPlan],
+    frozen: FrozenPrior<'a>,
+}
+
+impl SetInputs<'_> {
+    fn device(&self) -> coseg_nn::tch::Device {
+        self.frozen.shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device)
+    }
 }
 
 /// What one optimisation from one seed gives.
@@ -395,14 +436,8 @@ const SCORING_ORDERS: usize = 4;
 /// set (the same for every labelling of it, so two labellings' scores compare). No ground
 /// truth is involved: it is what restarts are chosen by, and what tells whether a wrong
 /// labelling is the search's fault (the truth scores lower) or the objective's.
-pub(crate) fn score_labels(
-    prior: &FrozenPrior<'_>,
-    shapes: &[ShapeRecord],
-    plans: &[GroupingPlan],
-    labels: &[Vec<i32>],
-    config: &CosegConfig,
-) -> Result<LossTerms, CosegError> {
-    let device = prior.shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device);
+fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<LossTerms, CosegError> {
+    let (shapes, plans, prior, device) = (set.shapes, set.plans, &set.frozen, set.device());
     let k = config.k as i64;
     let minibatch = config.schedule.minibatch.min(shapes.len()).max(2);
     let mut sum: Option<LossTerms> = None;
@@ -430,22 +465,19 @@ pub(crate) fn score_labels(
 
 /// One optimisation of a fresh (or `options.init`'s) classifier with `config`'s seed, and its
 /// final labels in 0..K.
-#[allow(clippy::too_many_arguments)]
 fn optimise(
     prior: &TrainedPrior,
-    frozen: &FrozenPrior<'_>,
-    shapes: &[ShapeRecord],
-    plans: &[GroupingPlan],
-    shape_features: &[Tensor],
+    set: &SetInputs<'_>,
     config: &CosegConfig,
     options: &CosegOptions,
     epochs: usize,
     on_event: &mut dyn FnMut(&CosegEvent),
 ) -> Result<Attempt, CosegError> {
+    let (shapes, plans, frozen, shape_features) = (set.shapes, set.plans, &set.frozen, set.frozen.shape_features);
     let device = prior.vs.device();
     let seed = config.schedule.seed;
     let vs = nn::VarStore::new(device);
-    let classifier = PartClassifier::new(&vs.root(), &prior.config, &config);
+    let classifier = PartClassifier::new(&vs.root(), &prior.config, config);
     seeded_init(&vs, seed);
     if let Some(init) = &options.init {
         load_classifier(&vs, init)?;
@@ -454,9 +486,20 @@ fn optimise(
     let k = config.k;
     let minibatch = config.schedule.minibatch.min(shapes.len());
 
-    let kmeans_start = options.init.is_none() && config.schedule.kmeans_init_epochs > 0;
-    if kmeans_start {
-        fit_to_set_kmeans(&classifier, &mut adam, &shapes, &plans, &shape_features, &config)?;
+    let start = if options.init.is_some() {
+        None
+    } else if !options.start_labels.is_empty() {
+        let steps_per_epoch = shapes.len().div_ceil(minibatch.max(1));
+        let fit_epochs = config.schedule.kmeans_init_epochs.max(START_FIT_STEPS.div_ceil(steps_per_epoch));
+        Some((labels_in_set_order(shapes, &options.start_labels, config.k)?, fit_epochs))
+    } else if config.schedule.kmeans_init_epochs > 0 {
+        Some((crate::kmeans::set_kmeans(shape_features, config.k, seed)?, config.schedule.kmeans_init_epochs))
+    } else {
+        None
+    };
+    let fitted = start.is_some();
+    if let Some((targets, fit_epochs)) = &start {
+        fit_to_labels(&classifier, &mut adam, set, targets, *fit_epochs, config)?;
     }
     let mut epoch_losses = Vec::with_capacity(epochs);
     let mut last_good = snapshot(&vs);
@@ -466,10 +509,10 @@ fn optimise(
         let chunks = minibatches(&order, minibatch);
         let mut sums: Option<LossTerms> = None;
         for (step, chunk) in chunks.iter().enumerate() {
-            let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
+            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
             let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-            let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
-            let out = forward(&classifier, &frozen, &batch, &repeated, chunk, &config, true)?;
+            let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+            let out = forward(&classifier, frozen, &batch, &repeated, chunk, config, true)?;
             if !out.terms.total.is_finite() {
                 restore(&vs, &last_good);
                 stopped = Some(format!(
@@ -503,18 +546,21 @@ fn optimise(
 
     // Only weights that moved here have stale statistics: a classifier taken as it is from
     // another set (`init`, no epochs) keeps that set's, and so labels as it did there.
-    if kmeans_start || !epoch_losses.is_empty() {
-        recalibrate_batch_norm(&classifier, &shapes, &plans, minibatch.max(2), device)?;
+    if fitted || !epoch_losses.is_empty() {
+        recalibrate_batch_norm(&classifier, shapes, plans, minibatch.max(2), device)?;
     }
-    // Final labels: the argmax of the recomposed part maps, in eval mode.
+    // Final labels: the argmax of the recomposed part maps (or of the proposals), in eval mode.
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
     let all: Vec<usize> = (0..shapes.len()).collect();
     for chunk in all.chunks(minibatch.max(2)) {
-        let batch = PlanBatch::for_shapes(&shapes, &plans, chunk, device);
+        let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
         let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-        let repeated = PlanBatch::for_shapes(&shapes, &plans, &rows, device);
-        let parts = coseg_nn::tch::no_grad(|| {
-            forward(&classifier, &frozen, &batch, &repeated, chunk, &config, false).map(|f| f.parts.argmax(1, false))
+        let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+        let parts = coseg_nn::tch::no_grad(|| match config.labels {
+            LabelSource::Refined => {
+                forward(&classifier, frozen, &batch, &repeated, chunk, config, false).map(|f| f.parts.argmax(1, false))
+            }
+            LabelSource::Proposals => classifier.forward_t(&batch, false).map(|p| p.argmax(1, false)),
         })?;
         let flat: Vec<i64> = Vec::<i64>::try_from(parts.to_kind(Kind::Int64).flatten(0, -1))?;
         let n = batch.points as usize;

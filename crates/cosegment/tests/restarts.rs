@@ -70,3 +70,51 @@ fn restarts_keep_the_labelling_of_lowest_loss() {
     let err = labeling_loss(&prior, &data, &config, "chair", &wrong).unwrap_err().to_string();
     assert!(err.contains(&wrong[0].0) && err.contains("label 7"), "{err}");
 }
+
+#[test]
+fn a_run_started_from_given_labels_is_fitted_to_them() {
+    let prior_data = chairs(1, "memory://start-labels-test/prior-data", true);
+    let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
+    let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
+    let prior_at = Location::parse("memory://start-labels-test/prior").unwrap();
+    let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1) };
+    train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
+    let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
+    let data = chairs(0, "memory://start-labels-test/data", false);
+    let truth = data.read_labelling("chair", Some("gt")).unwrap();
+    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
+
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    // No epochs of the loss, and labels from the classifier's own maps (a prior trained for
+    // one epoch would blur them): what the labels show is the fit.
+    config.labels = coseg_cosegment::LabelSource::Proposals;
+    let options = CosegOptions {
+        category: "chair".into(),
+        k: Some(k),
+        epochs: Some(0),
+        start_labels: truth.clone(),
+        ..Default::default()
+    };
+    let result = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
+    // Labels are renumbered by first use, so agreement is counted through the best map.
+    let (mut agree, mut total, mut commonest) = (0usize, 0usize, vec![0usize; k]);
+    for (id, got) in result.shape_ids.iter().zip(&result.labels) {
+        let want = &truth.iter().find(|(t, _)| t == id).unwrap().1;
+        let mut votes = vec![vec![0usize; k]; k];
+        for (&g, &w) in got.iter().zip(want) {
+            votes[g as usize][w as usize] += 1;
+            commonest[w as usize] += 1;
+        }
+        agree += votes.iter().map(|row| row.iter().max().copied().unwrap_or(0)).sum::<usize>();
+        total += want.len();
+    }
+    let accuracy = agree as f64 / total as f64;
+    let floor = *commonest.iter().max().unwrap() as f64 / total as f64;
+    assert!(accuracy > floor + 0.5 * (1.0 - floor), "fitted: {accuracy:.3}, commonest label {floor:.3}");
+
+    // A shape without start labels is named.
+    let options = CosegOptions { start_labels: truth[1..].to_vec(), ..options };
+    let err = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap_err().to_string();
+    assert!(err.contains(&truth[0].0) && err.contains("no labels"), "{err}");
+}

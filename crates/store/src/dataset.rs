@@ -25,6 +25,9 @@ use crate::{
     CategoryKey, Location, SegmentationRecord, ShapeRecord, StoreError, segmentations_to_batch, shapes_to_batch,
 };
 
+/// One label per sampled point of each of some shapes: `(shape id, labels)`.
+pub type Labelling = Vec<(String, Vec<i32>)>;
+
 /// Name of the manifest object at a dataset's root.
 pub const MANIFEST: &str = "_manifest.json";
 /// Where writers before the manifest-commit layout staged their parts; removed on commit.
@@ -432,6 +435,43 @@ impl Dataset {
             Ok(())
         })?;
         Ok(all)
+    }
+
+    /// One labelling of a category: per shape, the point labels of its segmentation
+    /// `segmentation`, or of its only one when `None` (a shape with several is then an error
+    /// that asks for the id). Renumbered 0.. over the category, in the order of the values.
+    pub fn read_labelling(&self, category: &str, segmentation: Option<&str>) -> Result<Labelling, StoreError> {
+        let url = self.location().url().to_string();
+        let mut rows: Vec<(String, Vec<i32>)> = Vec::new();
+        for record in self.read_segmentations(category)? {
+            if segmentation.is_some_and(|id| id != record.segmentation_id) {
+                continue;
+            }
+            if rows.iter().any(|(id, _)| *id == record.shape_id) {
+                return Err(StoreError::Labelling {
+                    url,
+                    reason: format!("shape '{}' has several segmentations: name the one to use", record.shape_id),
+                });
+            }
+            rows.push((record.shape_id, record.point_labels));
+        }
+        if rows.is_empty() {
+            let which = segmentation.map_or(String::new(), |id| format!("'{id}' "));
+            return Err(StoreError::Labelling {
+                url,
+                reason: format!("no segmentation {which}of category '{category}'"),
+            });
+        }
+        let mut values: Vec<i32> = rows.iter().flat_map(|(_, l)| l.iter().copied()).collect();
+        values.sort_unstable();
+        values.dedup();
+        for (_, row) in &mut rows {
+            for l in row.iter_mut() {
+                // Every value is in `values`: the search cannot miss.
+                *l = values.binary_search(l).map_or(0, |i| i as i32);
+            }
+        }
+        Ok(rows)
     }
 }
 

@@ -37,6 +37,8 @@ pub enum StoreError {
         #[source]
         source: serde_json::Error,
     },
+    #[error("{url}: {reason}")]
+    Labelling { url: String, reason: String },
     #[error("{url}: no coseg dataset here (no {file})")]
     NotADataset { url: String, file: String },
     #[error("category '{category}' is not in {url} (it has: {available})")]

@@ -35,7 +35,7 @@ mod location;
 mod tables;
 
 pub use category::CategoryKey;
-pub use dataset::{Dataset, DatasetWriter, MANIFEST, Manifest, ManifestCategory, SkippedInput};
+pub use dataset::{Dataset, DatasetWriter, Labelling, MANIFEST, Manifest, ManifestCategory, SkippedInput};
 pub use error::StoreError;
 pub use faults::Faults;
 pub use layout::RunLayout;

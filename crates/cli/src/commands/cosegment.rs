@@ -39,6 +39,12 @@ pub struct CosegmentArgs {
     /// random one, so that these shapes start in its label space (same K and prior preset).
     #[arg(long)]
     init: Option<String>,
+    /// Start from these labels (`DATASET[#SEGMENTATION]`: a dataset holding a segmentation of
+    /// every shape, e.g. a category model's or another run's; the id may be left out when there
+    /// is one per shape): a fresh classifier is fitted to them before the co-segmentation loss
+    /// takes over.
+    #[arg(long, conflicts_with = "init")]
+    start_labels: Option<String>,
     /// Run a baseline instead of co-segmentation.
     #[arg(long, value_enum)]
     baseline: Option<Baseline>,
@@ -61,6 +67,16 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
         epochs: args.epochs,
         learning_rate: args.learning_rate,
         init: args.init.as_deref().map(Location::parse).transpose()?,
+        start_labels: match &args.start_labels {
+            Some(spec) => {
+                let (url, segmentation) = match spec.split_once('#') {
+                    Some((url, id)) => (url, Some(id)),
+                    None => (spec.as_str(), None),
+                };
+                Dataset::open(&Location::parse(url)?)?.read_labelling(&args.category, segmentation)?
+            }
+            None => Vec::new(),
+        },
     };
     let result = match args.baseline {
         Some(kind) => {

@@ -70,6 +70,7 @@ impl Stages {
             epochs,
             learning_rate,
             init,
+            ..CosegOptions::default()
         };
         let result = cosegment(&prior.prior, &dataset, &self.presets.coseg, &options, &mut |_| {})?;
         if let Some(why) = &result.stopped {
