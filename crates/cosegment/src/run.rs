@@ -365,9 +365,11 @@ pub fn cosegment(
     Ok(result)
 }
 
-/// The co-segmentation loss ([`score_labels`]) of fixed labels of shapes of `dataset`: one
-/// label in 0..K per sampled point, K the preset's (or `k`). How the truth, a run's labels
-/// and other labellings of one set compare under a prior.
+/// The co-segmentation loss of fixed labels of shapes of `dataset` (one label in 0..K per
+/// sampled point, K the preset's): each shape's labels as one-hot proposals through the frozen
+/// prior, recomposed and scored as the optimisation scores its classifier's maps, averaged
+/// over the minibatches of fixed orders of the set. How the truth, a run's labels and other
+/// labellings of one set compare under a prior; restarts are chosen by the same score.
 pub fn labeling_loss(
     prior: &TrainedPrior,
     dataset: &Dataset,

@@ -549,6 +549,27 @@ mod tests {
     }
 
     #[test]
+    fn a_labelling_is_one_segmentation_per_shape_renumbered() {
+        let root = Location::parse("memory://labelling-test/out").unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        for id in ["a", "b"] {
+            w.add_shape(ShapeRecord::example("chair", id)).unwrap();
+            w.add_segmentation(SegmentationRecord { point_labels: vec![3, 7], ..seg("chair", id) }).unwrap();
+        }
+        let human =
+            SegmentationRecord { segmentation_id: "human-0".into(), point_labels: vec![0, 0], ..seg("chair", "a") };
+        w.add_segmentation(human).unwrap();
+        w.commit(Manifest::default()).unwrap();
+        let ds = Dataset::open(&root).unwrap();
+        let gt = ds.read_labelling("chair", Some("gt")).unwrap();
+        assert_eq!(gt, vec![("a".to_string(), vec![0, 1]), ("b".to_string(), vec![0, 1])]);
+        let err = ds.read_labelling("chair", None).unwrap_err().to_string();
+        assert!(err.contains("shape 'a' has several segmentations"), "{err}");
+        let err = ds.read_labelling("chair", Some("model")).unwrap_err().to_string();
+        assert!(err.contains("no segmentation 'model' of category 'chair'"), "{err}");
+    }
+
+    #[test]
     fn other_categories_survive_a_second_ingest() {
         let root = Location::parse("memory://merge-test/out").unwrap();
         let skip =
