@@ -27,17 +27,22 @@ fn chairs(seed: u64, at: &str, components: bool) -> Dataset {
     Dataset::open(&at).unwrap()
 }
 
-#[test]
-fn restarts_keep_the_labelling_of_lowest_loss() {
-    // The prior learns from other chairs (another generator seed) than those co-segmented.
-    let prior_data = chairs(1, "memory://restarts-test/prior-data", true);
+/// The tiny prior trained for one epoch on the components of other chairs (another generator
+/// seed) than the chairs it is given with.
+fn prior_and_chairs(test: &str) -> (TrainedPrior, Dataset) {
+    let prior_data = chairs(1, &format!("memory://{test}/prior-data"), true);
     let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
     let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
-    let prior_at = Location::parse("memory://restarts-test/prior").unwrap();
+    let prior_at = Location::parse(&format!("memory://{test}/prior")).unwrap();
     let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1) };
     train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
     let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
-    let data = chairs(0, "memory://restarts-test/data", false);
+    (prior, chairs(0, &format!("memory://{test}/data"), false))
+}
+
+#[test]
+fn restarts_keep_the_labelling_of_lowest_loss() {
+    let (prior, data) = prior_and_chairs("restarts-test");
 
     let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
     let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
@@ -73,14 +78,7 @@ fn restarts_keep_the_labelling_of_lowest_loss() {
 
 #[test]
 fn a_run_started_from_given_labels_is_fitted_to_them() {
-    let prior_data = chairs(1, "memory://start-labels-test/prior-data", true);
-    let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
-    let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
-    let prior_at = Location::parse("memory://start-labels-test/prior").unwrap();
-    let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1) };
-    train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
-    let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
-    let data = chairs(0, "memory://start-labels-test/data", false);
+    let (prior, data) = prior_and_chairs("start-labels-test");
     let truth = data.read_labelling("chair", Some("gt")).unwrap();
     let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
 
