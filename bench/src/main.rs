@@ -336,14 +336,15 @@ fn group_loss(
         .filter(|id| labellings.iter().all(|(_, rows)| rows.iter().any(|(other, _)| other == id)))
         .collect();
     println!("group-loss: {category}, {} shapes, K = {}, preset {}", common.len(), config.k, config.name);
-    println!("| labelling | total | group | max rank | min pair rank | completeness |");
-    println!("|---|---|---|---|---|---|");
+    println!("| labelling | total | group | max rank | min pair rank | completeness | labels the prior gives back |");
+    println!("|---|---|---|---|---|---|---|");
     for (name, rows) in &labellings {
         let rows: Vec<(String, Vec<i32>)> = rows.iter().filter(|(id, _)| common.contains(id)).cloned().collect();
-        let t = coseg_cosegment::labeling_loss(&prior, &dataset, &config, category, &rows)?;
+        let score = coseg_cosegment::labeling_loss(&prior, &dataset, &config, category, &rows)?;
+        let t = score.loss;
         println!(
-            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} |",
-            t.total, t.group, t.max_rank, t.min_pair_rank, t.completeness
+            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} |",
+            t.total, t.group, t.max_rank, t.min_pair_rank, t.completeness, score.kept
         );
     }
     Ok(())

@@ -52,6 +52,17 @@ pub struct LabelStat {
     pub shapes: usize,
 }
 
+/// How a fixed labelling of a set scores under a prior and a preset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct LabellingScore {
+    /// The co-segmentation loss of the labels.
+    pub loss: LossTerms,
+    /// Share of the points whose label survives the prior: the labels as one-hot proposals,
+    /// refined, recomposed and labelled as final labels are. A prior that does not give a
+    /// labelling back cannot make it the optimisation's answer.
+    pub kept: f64,
+}
+
 /// One restart of a co-segmentation and how its labels scored.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct RestartScore {
@@ -336,7 +347,7 @@ pub fn cosegment(
         attempt_config.schedule.seed = restart_seed(config.schedule.seed, restart);
         let attempt = optimise(prior, &set, &attempt_config, options, epochs, on_event)?;
         // One attempt needs no score: nothing is chosen.
-        let loss = if restarts > 1 { Some(score_labels(&set, &attempt.labels, &config)?) } else { None };
+        let loss = if restarts > 1 { Some(score_labels(&set, &attempt.labels, &config)?.loss) } else { None };
         if let Some(loss) = loss {
             tracing::info!(restart, seed = attempt_config.schedule.seed, loss = loss.total, "co-segmentation restart");
         }
@@ -376,7 +387,7 @@ pub fn labeling_loss(
     config: &CosegConfig,
     category: &str,
     labelled: &[(String, Vec<i32>)],
-) -> Result<LossTerms, CosegError> {
+) -> Result<LabellingScore, CosegError> {
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
@@ -438,7 +449,7 @@ const SCORING_ORDERS: usize = 4;
 /// set (the same for every labelling of it, so two labellings' scores compare). No ground
 /// truth is involved: it is what restarts are chosen by, and what tells whether a wrong
 /// labelling is the search's fault (the truth scores lower) or the objective's.
-fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<LossTerms, CosegError> {
+fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<LabellingScore, CosegError> {
     let (shapes, plans, prior, device) = (set.shapes, set.plans, &set.frozen, set.device());
     let k = config.k as i64;
     let minibatch = config.schedule.minibatch.min(shapes.len()).max(2);
@@ -462,7 +473,26 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
             count += 1;
         }
     }
-    Ok(sum.map_or(LossTerms::ZERO, |s| s.scaled(1.0 / count.max(1) as f64)))
+    // What the prior gives back of the labels: each shape once, its one-hot labels refined,
+    // recomposed and labelled as the final labels are.
+    let (mut kept, mut points) = (0usize, 0usize);
+    let all: Vec<usize> = (0..shapes.len()).collect();
+    for chunk in all.chunks(minibatch) {
+        let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, config.k)).collect();
+        let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+        let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
+        let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(device);
+        let one_hot = given.one_hot(k).permute([0, 2, 1]).to_kind(Kind::Float);
+        let back = coseg_nn::tch::no_grad(|| {
+            refine_and_score(prior, &one_hot, &repeated, chunk, config).parts.argmax(1, false)
+        });
+        kept += back.eq_tensor(&given).sum(Kind::Int64).int64_value(&[]) as usize;
+        points += flat.len();
+    }
+    Ok(LabellingScore {
+        loss: sum.map_or(LossTerms::ZERO, |s| s.scaled(1.0 / count.max(1) as f64)),
+        kept: kept as f64 / points.max(1) as f64,
+    })
 }
 
 /// One optimisation of a fresh (or `options.init`'s) classifier with `config`'s seed, and its

@@ -66,8 +66,11 @@ fn restarts_keep_the_labelling_of_lowest_loss() {
     assert!(alone.restarts.is_empty(), "one run scores nothing");
     let labelled: Vec<(String, Vec<i32>)> =
         result.shape_ids.iter().cloned().zip(result.labels.iter().cloned()).collect();
-    let loss = labeling_loss(&prior, &data, &config, "chair", &labelled).unwrap();
+    let score = labeling_loss(&prior, &data, &config, "chair", &labelled).unwrap();
+    let loss = score.loss;
     assert!((loss.total - lowest.loss.total).abs() < 1e-4, "{} against {}", loss.total, lowest.loss.total);
+    // Labels of the refined maps come back from the prior as they are.
+    assert!(score.kept > 0.9, "the run's labels come back: {}", score.kept);
 
     // Labels outside 0..K are refused by shape.
     let mut wrong = labelled.clone();
