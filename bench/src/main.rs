@@ -289,12 +289,7 @@ fn main() -> anyhow::Result<()> {
 fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, coseg_store::Labelling)> {
     let (name, rest) =
         spec.split_once('=').with_context(|| format!("--labels {spec}: expected NAME=DATASET[#SEGMENTATION]"))?;
-    let (url, segmentation) = match rest.split_once('#') {
-        Some((url, id)) => (url, Some(id)),
-        None => (rest, None),
-    };
-    let dataset = coseg_store::Dataset::open(&Location::parse(url)?)?;
-    Ok((name.to_string(), dataset.read_labelling(category, segmentation)?))
+    Ok((name.to_string(), coseg_store::Dataset::read_labelling_at(rest, category)?))
 }
 
 fn group_loss(

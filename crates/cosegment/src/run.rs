@@ -289,14 +289,14 @@ fn fit_to_labels(
     epochs: usize,
     config: &CosegConfig,
 ) -> Result<(), CosegError> {
-    let (shapes, plans, device) = (set.shapes, set.plans, set.device());
+    let (shapes, device) = (set.shapes, set.device());
     let seed = config.schedule.seed;
     let minibatch = config.schedule.minibatch.min(shapes.len()).max(1);
     for epoch in 0..epochs {
         let order = epoch_order(seed, "kmeans-init-epoch", epoch, shapes.len());
         let mut total = 0.0;
         for chunk in order.chunks(minibatch) {
-            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
+            let batch = set.batch(chunk);
             let flat: Vec<i64> = chunk.iter().flat_map(|&s| targets[s].iter().map(|&l| i64::from(l))).collect();
             let target = Tensor::from_slice(&flat).view([batch.batch, batch.points]).to_device(device);
             let logits = classifier.forward_t(&batch, true)?;
@@ -415,6 +415,18 @@ impl SetInputs<'_> {
     fn device(&self) -> coseg_nn::tch::Device {
         self.frozen.shape_features.first().map_or(coseg_nn::tch::Device::Cpu, Tensor::device)
     }
+
+    /// The plans of the shapes `chunk` (indices into the set).
+    fn batch(&self, chunk: &[usize]) -> PlanBatch {
+        PlanBatch::for_shapes(self.shapes, self.plans, chunk, self.device())
+    }
+
+    /// The plans of the shapes `chunk` with every shape repeated `k` times (rows `b·K + k`):
+    /// what the frozen prior refines the K maps of a minibatch in.
+    fn repeated(&self, chunk: &[usize], k: usize) -> PlanBatch {
+        let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
+        self.batch(&rows)
+    }
 }
 
 /// What one optimisation from one seed gives.
@@ -450,49 +462,30 @@ const SCORING_ORDERS: usize = 4;
 /// truth is involved: it is what restarts are chosen by, and what tells whether a wrong
 /// labelling is the search's fault (the truth scores lower) or the objective's.
 fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<LabellingScore, CosegError> {
-    let (shapes, plans, prior, device) = (set.shapes, set.plans, &set.frozen, set.device());
-    let k = config.k as i64;
-    let minibatch = config.schedule.minibatch.min(shapes.len()).max(2);
-    let mut sum: Option<LossTerms> = None;
-    let mut count = 0usize;
+    let minibatch = config.schedule.minibatch.min(set.shapes.len()).max(2);
+    let (mut sum, mut count) = (LossTerms::ZERO, 0usize);
+    let (mut kept, mut points) = (0usize, 0usize);
     for pass in 0..SCORING_ORDERS {
-        let order = epoch_order(config.schedule.seed, "scoring", pass, shapes.len());
+        let order = epoch_order(config.schedule.seed, "scoring", pass, set.shapes.len());
         for chunk in minibatches(&order, minibatch) {
-            let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, config.k)).collect();
-            let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
             let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
-            let n = labels[chunk[0]].len() as i64;
-            let one_hot = Tensor::from_slice(&flat)
-                .view([chunk.len() as i64, n])
-                .to_device(device)
-                .one_hot(k)
-                .permute([0, 2, 1])
-                .to_kind(Kind::Float);
-            let terms = coseg_nn::tch::no_grad(|| refine_and_score(prior, &one_hot, &repeated, &chunk, config).terms);
-            sum = Some(sum.map_or(terms, |s| s.plus(&terms)));
+            let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(set.device());
+            let one_hot = given.one_hot(config.k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
+            let out = coseg_nn::tch::no_grad(|| {
+                refine_and_score(&set.frozen, &one_hot, &set.repeated(&chunk, config.k), &chunk, config)
+            });
+            sum = sum.plus(&out.terms);
             count += 1;
+            // What the prior gives back of the labels, labelled as final labels are: each
+            // shape is in exactly one minibatch of a pass, and the frozen prior labels every
+            // shape alone, so the first pass counts each once.
+            if pass == 0 {
+                kept += out.parts.argmax(1, false).eq_tensor(&given).sum(Kind::Int64).int64_value(&[]) as usize;
+                points += flat.len();
+            }
         }
     }
-    // What the prior gives back of the labels: each shape once, its one-hot labels refined,
-    // recomposed and labelled as the final labels are.
-    let (mut kept, mut points) = (0usize, 0usize);
-    let all: Vec<usize> = (0..shapes.len()).collect();
-    for chunk in all.chunks(minibatch) {
-        let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, config.k)).collect();
-        let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
-        let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
-        let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(device);
-        let one_hot = given.one_hot(k).permute([0, 2, 1]).to_kind(Kind::Float);
-        let back = coseg_nn::tch::no_grad(|| {
-            refine_and_score(prior, &one_hot, &repeated, chunk, config).parts.argmax(1, false)
-        });
-        kept += back.eq_tensor(&given).sum(Kind::Int64).int64_value(&[]) as usize;
-        points += flat.len();
-    }
-    Ok(LabellingScore {
-        loss: sum.map_or(LossTerms::ZERO, |s| s.scaled(1.0 / count.max(1) as f64)),
-        kept: kept as f64 / points.max(1) as f64,
-    })
+    Ok(LabellingScore { loss: sum.scaled(1.0 / count.max(1) as f64), kept: kept as f64 / points.max(1) as f64 })
 }
 
 /// One optimisation of a fresh (or `options.init`'s) classifier with `config`'s seed, and its
@@ -541,9 +534,8 @@ fn optimise(
         let chunks = minibatches(&order, minibatch);
         let mut sums: Option<LossTerms> = None;
         for (step, chunk) in chunks.iter().enumerate() {
-            let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
-            let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-            let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+            let batch = set.batch(chunk);
+            let repeated = set.repeated(chunk, k);
             let out = forward(&classifier, frozen, &batch, &repeated, chunk, config, true)?;
             if !out.terms.total.is_finite() {
                 restore(&vs, &last_good);
@@ -585,9 +577,8 @@ fn optimise(
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
     let all: Vec<usize> = (0..shapes.len()).collect();
     for chunk in all.chunks(minibatch.max(2)) {
-        let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
-        let rows: Vec<usize> = chunk.iter().flat_map(|&s| std::iter::repeat_n(s, k)).collect();
-        let repeated = PlanBatch::for_shapes(shapes, plans, &rows, device);
+        let batch = set.batch(chunk);
+        let repeated = set.repeated(chunk, k);
         let parts = coseg_nn::tch::no_grad(|| match config.labels {
             LabelSource::Refined => {
                 forward(&classifier, frozen, &batch, &repeated, chunk, config, false).map(|f| f.parts.argmax(1, false))

@@ -437,6 +437,17 @@ impl Dataset {
         Ok(all)
     }
 
+    /// The labelling `DATASET[#SEGMENTATION]` names (a dataset's URL, and the id of the
+    /// segmentation to take, which may be left out where each shape has one): how commands
+    /// and benchmarks are given a labelling.
+    pub fn read_labelling_at(spec: &str, category: &str) -> Result<Labelling, StoreError> {
+        let (url, segmentation) = match spec.split_once('#') {
+            Some((url, id)) => (url, Some(id)),
+            None => (spec, None),
+        };
+        Self::open(&Location::parse(url)?)?.read_labelling(category, segmentation)
+    }
+
     /// One labelling of a category: per shape, the point labels of its segmentation
     /// `segmentation`, or of its only one when `None` (a shape with several is then an error
     /// that asks for the id). Renumbered 0.. over the category, in the order of the values.
@@ -563,6 +574,7 @@ mod tests {
         let ds = Dataset::open(&root).unwrap();
         let gt = ds.read_labelling("chair", Some("gt")).unwrap();
         assert_eq!(gt, vec![("a".to_string(), vec![0, 1]), ("b".to_string(), vec![0, 1])]);
+        assert_eq!(Dataset::read_labelling_at("memory://labelling-test/out#gt", "chair").unwrap(), gt);
         let err = ds.read_labelling("chair", None).unwrap_err().to_string();
         assert!(err.contains("shape 'a' has several segmentations"), "{err}");
         let err = ds.read_labelling("chair", Some("model")).unwrap_err().to_string();

@@ -68,13 +68,7 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
         learning_rate: args.learning_rate,
         init: args.init.as_deref().map(Location::parse).transpose()?,
         start_labels: match &args.start_labels {
-            Some(spec) => {
-                let (url, segmentation) = match spec.split_once('#') {
-                    Some((url, id)) => (url, Some(id)),
-                    None => (spec.as_str(), None),
-                };
-                Dataset::open(&Location::parse(url)?)?.read_labelling(&args.category, segmentation)?
-            }
+            Some(spec) => Dataset::read_labelling_at(spec, &args.category)?,
             None => Vec::new(),
         },
     };
