@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn benchmark_job(dir: &Path, published: &str) -> PathBuf {
-    let evaluate = format!("[evaluate]\non = \"faces\"\npublished = [{published}]");
+    let evaluate = format!("[evaluate]\non = \"faces\"\nalso = [\"points\"]\npublished = [{published}]");
     let text = common::tiny_job_text(&dir.join("unused"), 8, &evaluate)
         .replace("name = \"tiny\"", "name = \"tiny-benchmark\"");
     let file = dir.join(format!("bench-{}.toml", published.len()));
@@ -77,14 +77,20 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     let layout = coseg_store::RunLayout::parse(run.to_str().unwrap()).unwrap();
     let final_chair = PathBuf::from(layout.final_labels(&coseg_store::CategoryKey::of("chair")).url());
     let truth = PathBuf::from(layout.dataset().url());
-    let eval_json = |extra: &[&str]| -> serde_json::Value {
+    let eval_json = |on: &str, extra: &[&str]| -> serde_json::Value {
         let pred = ["eval", "--pred", final_chair.to_str().unwrap(), "--truth", truth.to_str().unwrap()];
-        serde_json::from_str(&ok(&[&pred[..], &["--on", "faces", "--json"], extra].concat())).unwrap()
+        serde_json::from_str(&ok(&[&pred[..], &["--on", on, "--json"], extra].concat())).unwrap()
     };
-    let eval = eval_json(&[]);
+    let eval = eval_json("faces", &[]);
     assert_eq!(eval["categories"]["chair"]["ri_error"].as_f64(), Some(ri_error));
     assert_eq!(eval["categories"]["chair"]["elements"], "faces");
-    let area = eval_json(&["--area-weighted"]);
+    // `[evaluate] also`: the same labels on the sampled points, as `coseg eval` scores them.
+    assert!(md.contains("Also scored on sampled points:\n\n| category | 1 − RI |"), "{md}");
+    let on_points = eval_json("points", &[]);
+    assert_eq!(json["also"][0]["elements"], "points");
+    assert_eq!(json["also"][0]["categories"]["chair"]["ri_error"], on_points["categories"]["chair"]["ri_error"]);
+    assert_eq!(json["also"][0]["categories"]["chair"]["miou"], on_points["categories"]["chair"]["miou"]);
+    let area = eval_json("faces", &["--area-weighted"]);
     assert_eq!(area["categories"]["chair"]["area_weighted"], true);
     // Edges need MeshCNN's labels per edge; these synthetic meshes have none, and say so.
     let pred = ["eval", "--pred", final_chair.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--on", "edges"];

@@ -39,6 +39,23 @@ pub struct BenchmarkCategory {
     pub published: BTreeMap<String, f64>,
 }
 
+/// A category's score on other elements than the benchmark's main ones (`[evaluate] also`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlsoScore {
+    pub ri_error: f64,
+    pub accuracy: Option<f64>,
+    pub miou: Option<f64>,
+    pub parts_per_shape: f64,
+}
+
+/// Every category scored on one more kind of element.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AlsoScored {
+    pub elements: Elements,
+    pub area_weighted: bool,
+    pub categories: BTreeMap<String, AlsoScore>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkReport {
     pub name: String,
@@ -47,6 +64,8 @@ pub struct BenchmarkReport {
     pub area_weighted: bool,
     pub job_seconds: f64,
     pub categories: BTreeMap<String, BenchmarkCategory>,
+    /// The same labels scored on `[evaluate] also`'s elements, in its order.
+    pub also: Vec<AlsoScored>,
     /// The published tables the job names (`published` in `benchmark.json`).
     #[serde(rename = "published")]
     pub tables: Vec<PublishedTable>,
@@ -79,8 +98,28 @@ pub fn run_benchmark(
         transfer: job.evaluate.transfer,
     };
     let mut categories = BTreeMap::new();
+    let mut also: Vec<AlsoScored> = job
+        .evaluate
+        .also
+        .iter()
+        .map(|&elements| AlsoScored {
+            elements,
+            area_weighted: eval.area_weighted && elements == Elements::Faces,
+            categories: BTreeMap::new(),
+        })
+        .collect();
     for c in &summary.categories {
         let pred = Dataset::open(&layout.final_labels(&CategoryKey::of(&c.category)))?;
+        for scored in &mut also {
+            let report =
+                coseg_eval::evaluate(&pred, &truth, &EvalOptions { elements: scored.elements, ..eval.clone() })?;
+            for (name, score) in report.categories {
+                let (ri_error, accuracy, miou) = (score.ri_error, score.accuracy, score.miou);
+                scored
+                    .categories
+                    .insert(name, AlsoScore { ri_error, accuracy, miou, parts_per_shape: score.parts_per_shape });
+            }
+        }
         let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
         let Some((name, score)) = report.categories.into_iter().next() else { continue };
         let key = published_key(&name);
@@ -118,6 +157,7 @@ pub fn run_benchmark(
         area_weighted: eval.area_weighted && eval.elements == Elements::Faces,
         job_seconds,
         categories,
+        also,
         tables,
     })
 }
@@ -158,6 +198,16 @@ impl BenchmarkReport {
             }
             for warning in &c.warnings {
                 let _ = writeln!(md, "\n**WARNING {name}: {warning}**\n");
+            }
+        }
+        for scored in &self.also {
+            let on = scored.elements.describe(scored.area_weighted);
+            let _ = writeln!(md, "\nAlso scored on {on}:\n");
+            let _ = writeln!(md, "| category | 1 − RI | accuracy | mIoU | parts per shape |");
+            let _ = writeln!(md, "|---|---|---|---|---|");
+            for (name, c) in &scored.categories {
+                let (accuracy, miou) = (f(c.accuracy), f(c.miou));
+                let _ = writeln!(md, "| {name} | {:.4} | {accuracy} | {miou} | {:.2} |", c.ri_error, c.parts_per_shape);
             }
         }
         for table in &self.tables {

@@ -60,6 +60,11 @@ pub struct EvaluateStage {
     /// `points`, `faces` (the source meshes' faces, the COSEG and PSB protocol) or `edges` (MeshCNN).
     #[serde(default)]
     pub on: coseg_eval::Elements,
+    /// Also scored on these (a table each in `benchmark.md`, `also` in `benchmark.json`): a
+    /// benchmark's own protocol beside the one its published figures use, e.g. the COSEG
+    /// chairs on faces beside AdaCoSeg's points.
+    #[serde(default)]
+    pub also: Vec<coseg_eval::Elements>,
     /// How faces without a sampled point get their label (`surface` or `nearest`).
     #[serde(default)]
     pub transfer: coseg_eval::FaceTransfer,
