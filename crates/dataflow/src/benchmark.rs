@@ -97,27 +97,28 @@ pub fn run_benchmark(
         area_weighted: job.evaluate.area_weighted,
         transfer: job.evaluate.transfer,
     };
+    // Area weights are for faces only, whatever the job file says.
+    let weighted = |elements: Elements| eval.area_weighted && elements == Elements::Faces;
     let mut categories = BTreeMap::new();
     let mut also: Vec<AlsoScored> = job
         .evaluate
         .also
         .iter()
-        .map(|&elements| AlsoScored {
-            elements,
-            area_weighted: eval.area_weighted && elements == Elements::Faces,
-            categories: BTreeMap::new(),
-        })
+        .map(|&elements| AlsoScored { elements, area_weighted: weighted(elements), categories: BTreeMap::new() })
         .collect();
     for c in &summary.categories {
         let pred = Dataset::open(&layout.final_labels(&CategoryKey::of(&c.category)))?;
         for scored in &mut also {
             let report =
                 coseg_eval::evaluate(&pred, &truth, &EvalOptions { elements: scored.elements, ..eval.clone() })?;
-            for (name, score) in report.categories {
-                let (ri_error, accuracy, miou) = (score.ri_error, score.accuracy, score.miou);
-                scored
-                    .categories
-                    .insert(name, AlsoScore { ri_error, accuracy, miou, parts_per_shape: score.parts_per_shape });
+            for (name, s) in report.categories {
+                let score = AlsoScore {
+                    ri_error: s.ri_error,
+                    accuracy: s.accuracy,
+                    miou: s.miou,
+                    parts_per_shape: s.parts_per_shape,
+                };
+                scored.categories.insert(name, score);
             }
         }
         let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
@@ -154,7 +155,7 @@ pub fn run_benchmark(
     Ok(BenchmarkReport {
         name: job.name.clone(),
         elements: eval.elements,
-        area_weighted: eval.area_weighted && eval.elements == Elements::Faces,
+        area_weighted: weighted(eval.elements),
         job_seconds,
         categories,
         also,
