@@ -118,10 +118,9 @@ pub fn coseg_run(
     let config = coseg_cosegment::CosegConfig::from_file(coseg_preset)?;
     coseg_nn::Runtime::cpu_or_all_cores(None);
     let (dataset, _) = sphere_dataset("bench-coseg", shapes, 2, &prior_config)?;
-    let mut vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
+    let vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
     let network = coseg_prior::PartPrior::new(&vs.root(), &prior_config);
     coseg_nn::seeded_init(&vs, 0);
-    vs.freeze();
     let metadata = coseg_prior::TrainingMetadata {
         category: "sphere".into(),
         data: "memory://bench-coseg/data".into(),
@@ -135,7 +134,7 @@ pub fn coseg_run(
         adam_steps: 0,
         coseg_version: String::new(),
     };
-    let prior = coseg_prior::TrainedPrior { config: prior_config, metadata, vs, network };
+    let prior = coseg_prior::TrainedPrior::frozen(prior_config, metadata, vs, network);
     let options =
         coseg_cosegment::CosegOptions { category: "sphere".into(), epochs: Some(epochs), ..Default::default() };
     let mut last = std::time::Instant::now();

@@ -209,17 +209,16 @@ fn restore(vs: &nn::VarStore, saved: &[(String, Tensor)]) {
     });
 }
 
-/// Batch-norm updates of the running statistics that leave 0.2% (0.9^60) of the
-/// statistics from before (libtorch's momentum is 0.1).
-const RECALIBRATION_UPDATES: usize = 60;
-
 /// Recomputes the classifier's batch-norm running statistics on the set with its final
-/// weights (forward passes in training mode, no gradients). The statistics the optimisation
-/// leaves trail its weights: over a few dozen steps at the preset's learning rate the weights
-/// move faster than a momentum of 0.1 follows, and labelling in eval mode with those stale
-/// statistics collapsed shapes that training mode split (the demo's 8 first chairs, after a
-/// K-means start: 1 − RI 0.6497, one part per shape, against 0.3134 recalibrated).
+/// weights: the mean of the statistics of the set's minibatches in training mode, one
+/// forward each (`coseg_nn::recompute_batch_norm_statistics`). The statistics the
+/// optimisation leaves trail its weights: over a few dozen steps at the preset's learning
+/// rate the weights move faster than a momentum of 0.1 follows, and labelling in eval mode
+/// with those stale statistics collapsed shapes that training mode split (the demo's 8 first
+/// chairs, after a K-means start: 1 − RI 0.6497, one part per shape, against 0.3134
+/// recalibrated).
 pub fn recalibrate_batch_norm(
+    vs: &nn::VarStore,
     classifier: &PartClassifier,
     shapes: &[ShapeRecord],
     plans: &[GroupingPlan],
@@ -227,16 +226,13 @@ pub fn recalibrate_batch_norm(
     device: coseg_nn::tch::Device,
 ) -> Result<(), CosegError> {
     let all: Vec<usize> = (0..shapes.len()).collect();
-    let chunks: Vec<&[usize]> = all.chunks(minibatch).collect();
-    let passes = RECALIBRATION_UPDATES.div_ceil(chunks.len().max(1));
-    let batches: Vec<PlanBatch> = chunks.iter().map(|c| PlanBatch::for_shapes(shapes, plans, c, device)).collect();
-    for _ in 0..passes {
-        for batch in &batches {
-            // Only the running statistics this pass updates are wanted, not its output.
-            let _features = coseg_nn::tch::no_grad(|| classifier.forward_t(batch, true))?;
-        }
-    }
-    Ok(())
+    let chunks: Vec<&[usize]> = all.chunks(minibatch.max(1)).collect();
+    coseg_nn::recompute_batch_norm_statistics(vs, chunks.len(), |i| {
+        let batch = PlanBatch::for_shapes(shapes, plans, chunks[i], device);
+        // Only the running statistics this pass updates are wanted, not its output.
+        let _features = coseg_nn::tch::no_grad(|| classifier.forward_t(&batch, true))?;
+        Ok(chunks[i].len() as f64)
+    })
 }
 
 /// The set's shapes in epoch `epoch`'s order, shuffled by a seed of its own for each phase.
@@ -571,7 +567,7 @@ fn optimise(
     // Only weights that moved here have stale statistics: a classifier taken as it is from
     // another set (`init`, no epochs) keeps that set's, and so labels as it did there.
     if fitted || !epoch_losses.is_empty() {
-        recalibrate_batch_norm(&classifier, shapes, plans, minibatch.max(2), device)?;
+        recalibrate_batch_norm(&vs, &classifier, shapes, plans, minibatch.max(2), device)?;
     }
     // Final labels: the argmax of the recomposed part maps (or of the proposals), in eval mode.
     let mut labels: Vec<Vec<i32>> = Vec::with_capacity(shapes.len());
@@ -746,7 +742,7 @@ mod tests {
             (train - eval).abs().max().double_value(&[])
         };
         let stale = gap(&classifier);
-        recalibrate_batch_norm(&classifier, &shapes, &plans, shapes.len(), coseg_nn::tch::Device::Cpu).unwrap();
+        recalibrate_batch_norm(&vs, &classifier, &shapes, &plans, shapes.len(), coseg_nn::tch::Device::Cpu).unwrap();
         let fresh = gap(&classifier);
         assert!(stale > 0.1, "stale statistics change the output: {stale}");
         assert!(fresh < stale / 100.0, "recalibrated: {fresh} against {stale}");

@@ -141,7 +141,7 @@ pub fn distil(
     // Labelling runs in eval mode: its batch-norm statistics must be those of the final
     // weights (the co-segmentation's finding, `recalibrate_batch_norm`).
     if options.epochs > 0 {
-        recalibrate_batch_norm(&classifier, shapes, &plans, minibatch.max(2), device)?;
+        recalibrate_batch_norm(&vs, &classifier, shapes, &plans, minibatch.max(2), device)?;
     }
     let file = ModelFile {
         layout_version: RunLayout::VERSION,

@@ -10,9 +10,11 @@
 
 pub mod pointnet;
 
+mod batch_norm;
 mod init;
 mod optim;
 mod weights;
+pub use batch_norm::{BATCH_NORM_MOMENTUM, batch_norm_config, recompute_batch_norm_statistics};
 pub use init::{seeded_dropout, seeded_init};
 pub use optim::Adam;
 pub use weights::{WeightMismatch, load_archive_exact, load_exact};

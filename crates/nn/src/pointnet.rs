@@ -18,8 +18,17 @@ pub fn gather_groups(features: &Tensor, idx: &Tensor, centroids: i64, samples: i
 /// 1×1 convolutions with batch norm and ReLU, over `[B, C, M, S]`.
 #[derive(Debug)]
 pub struct SharedMlp {
-    layers: Vec<(nn::Conv2D, nn::BatchNorm)>,
+    layers: Vec<MlpLayer>,
     pub out: i64,
+}
+
+#[derive(Debug)]
+struct MlpLayer {
+    conv: nn::Conv2D,
+    bn: nn::BatchNorm,
+    /// The convolution's weight and bias with the batch norm's eval-mode affine map folded in
+    /// (`fold_batch_norm`), used by eval-mode forwards of a frozen network.
+    folded: Option<(Tensor, Tensor)>,
 }
 
 impl SharedMlp {
@@ -29,15 +38,39 @@ impl SharedMlp {
         for (i, &w) in widths.iter().enumerate() {
             let w = w as i64;
             let conv = nn::conv2d(vs / format!("conv{i}"), c, w, 1, Default::default());
-            let bn = nn::batch_norm2d(vs / format!("bn{i}"), w, Default::default());
-            layers.push((conv, bn));
+            let bn = nn::batch_norm2d(vs / format!("bn{i}"), w, crate::batch_norm_config());
+            layers.push(MlpLayer { conv, bn, folded: None });
             c = w;
         }
         Self { layers, out: c }
     }
 
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
-        self.layers.iter().fold(x.shallow_clone(), |x, (conv, bn)| x.apply(conv).apply_t(bn, train).relu_())
+        self.layers.iter().fold(x.shallow_clone(), |x, layer| match (&layer.folded, train) {
+            (Some((weight, bias)), false) => x.conv2d(weight, Some(bias), [1, 1], [0, 0], [1, 1], 1).relu_(),
+            _ => x.apply(&layer.conv).apply_t(&layer.bn, train).relu_(),
+        })
+    }
+
+    /// Folds each batch norm's eval-mode map (`(x − mean) / √(var + ε) · γ + β`, per channel)
+    /// into its convolution, for a network whose weights no longer change: an eval-mode
+    /// forward is then a convolution and a ReLU per layer, one pass less over every
+    /// activation forward and backward (the frozen prior of a co-segmentation is bound by
+    /// those passes). Training-mode forwards still use the batch norms, and the network's
+    /// variables are untouched; weights changed after folding would be ignored in eval mode,
+    /// so call it only once they are final.
+    pub fn fold_batch_norm(&mut self) {
+        let eps = crate::batch_norm_config().eps;
+        tch::no_grad(|| {
+            for layer in &mut self.layers {
+                let (Some(gamma), Some(beta)) = (&layer.bn.ws, &layer.bn.bs) else { continue };
+                let scale = gamma / (&layer.bn.running_var + eps).sqrt();
+                let weight = &layer.conv.ws * scale.view([-1, 1, 1, 1]);
+                let conv_bias = layer.conv.bs.as_ref().map_or_else(|| scale.zeros_like(), Tensor::shallow_clone);
+                let bias = (conv_bias - &layer.bn.running_mean) * &scale + beta;
+                layer.folded = Some((weight.detach(), bias.detach()));
+            }
+        });
     }
 }
 
@@ -98,6 +131,11 @@ impl SetAbstraction {
             .collect();
         Tensor::cat(&pooled, 1)
     }
+
+    /// `SharedMlp::fold_batch_norm` for every scale.
+    pub fn fold_batch_norm(&mut self) {
+        self.scales.iter_mut().for_each(|s| s.mlp.fold_batch_norm());
+    }
 }
 
 /// Set abstraction over all points at once: `[B, 3 + C, N]` → `[B, out, 1]`.
@@ -120,6 +158,11 @@ impl GroupAll {
             None => xyz.shallow_clone(),
         };
         self.mlp.forward_t(&x.unsqueeze(-1), train).amax([2], true).squeeze_dim(-1)
+    }
+
+    /// `SharedMlp::fold_batch_norm`.
+    pub fn fold_batch_norm(&mut self) {
+        self.mlp.fold_batch_norm();
     }
 }
 
@@ -169,6 +212,11 @@ impl FeaturePropagation {
             None => interpolated,
         };
         self.mlp.forward_t(&x.unsqueeze(-1), train).squeeze_dim(-1)
+    }
+
+    /// `SharedMlp::fold_batch_norm`.
+    pub fn fold_batch_norm(&mut self) {
+        self.mlp.fold_batch_norm();
     }
 }
 

@@ -180,10 +180,22 @@ impl TrainedPrior {
         if checkpoint.metadata.epochs_completed == 0 {
             return Err(corrupt(&file, "no training epoch was completed"));
         }
-        let mut vs = nn::VarStore::new(device);
+        let vs = nn::VarStore::new(device);
         let network = PartPrior::new(&vs.root(), &checkpoint.config);
         checkpoint.load_weights(&vs, &file)?;
+        Ok(Self::frozen(checkpoint.config, checkpoint.metadata, vs, network))
+    }
+
+    /// A prior whose weights are final: its variables frozen and its batch norms folded into
+    /// its convolutions (`PartPrior::fold_batch_norm`).
+    pub fn frozen(
+        config: PriorConfig,
+        metadata: TrainingMetadata,
+        mut vs: nn::VarStore,
+        mut network: PartPrior,
+    ) -> Self {
         vs.freeze();
-        Ok(Self { config: checkpoint.config, metadata: checkpoint.metadata, vs, network })
+        network.fold_batch_norm();
+        Self { config, metadata, vs, network }
     }
 }

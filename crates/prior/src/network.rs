@@ -254,6 +254,25 @@ impl ShapeEncoderNet {
         }
         Ok(self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1))
     }
+
+    /// Folds every batch norm into its convolution for eval-mode forwards
+    /// (`SharedMlp::fold_batch_norm`).
+    pub fn fold_batch_norm(&mut self) {
+        for level in &mut self.levels {
+            match level {
+                LevelBlock::Sa { recursive, raw } => {
+                    recursive.fold_batch_norm();
+                    raw.iter_mut().for_each(SetAbstraction::fold_batch_norm);
+                }
+                LevelBlock::All { recursive, raw } => {
+                    recursive.fold_batch_norm();
+                    raw.iter_mut().for_each(GroupAll::fold_batch_norm);
+                }
+            }
+        }
+        self.fps.iter_mut().for_each(FeaturePropagation::fold_batch_norm);
+        self.shape_out.fold_batch_norm();
+    }
 }
 
 impl PartPrior {
@@ -276,6 +295,16 @@ impl PartPrior {
             classifier,
             point_features: config.head.point_features,
         }
+    }
+
+    /// Folds every batch norm into its convolution, for a prior whose weights are final: its
+    /// eval-mode forwards (co-segmentation, scoring) then skip a pass over every activation,
+    /// forward and backward (`SharedMlp::fold_batch_norm`). Training forwards are unchanged.
+    pub fn fold_batch_norm(&mut self) {
+        self.msg.fold_batch_norm();
+        self.msg_fp.fold_batch_norm();
+        self.shape.fold_batch_norm();
+        self.head.fold_batch_norm();
     }
 
     /// The whole-shape features `[B, C, N]`: they depend on the shape alone, so a frozen
@@ -435,6 +464,43 @@ mod tests {
         let grads: f64 =
             vs.trainable_variables().iter().map(|v| v.grad().abs().sum(Kind::Double).double_value(&[])).sum();
         assert!(grads.is_finite() && grads > 0.0);
+    }
+
+    #[test]
+    fn folded_batch_norms_give_the_eval_forward_they_replace() {
+        let config = preset("prior-paper-fast");
+        let vs = nn::VarStore::new(Device::Cpu);
+        let mut prior = PartPrior::new(&vs.root(), &config);
+        coseg_nn::seeded_init(&vs, 4);
+        let shapes: Vec<(Vec<[f32; 3]>, Vec<bool>)> = (0..2).map(|s| sphere(config.points, 30 + s)).collect();
+        let plans: Vec<GroupingPlan> = shapes.iter().map(|(p, _)| GroupingPlan::compute(p, &config).unwrap()).collect();
+        let batch = PlanBatch::new(
+            &shapes.iter().map(|(p, _)| &p[..]).collect::<Vec<_>>(),
+            &plans.iter().collect::<Vec<_>>(),
+            Device::Cpu,
+        );
+        let indicator = Tensor::rand([2, config.points as i64], (Kind::Float, Device::Cpu));
+        // Running statistics and affine maps away from their initial 0, 1, 1, 0.
+        coseg_nn::tch::no_grad(|| {
+            for _ in 0..3 {
+                let _ = prior.forward_t(&batch, &indicator, true).unwrap();
+            }
+            for (name, t) in vs.variables() {
+                if name.contains(".bn") {
+                    let _ = t.shallow_clone().g_add_(&(Tensor::rand_like(&t) * 0.5));
+                }
+            }
+        });
+        let before = coseg_nn::tch::no_grad(|| prior.forward_t(&batch, &indicator, false).unwrap());
+        prior.fold_batch_norm();
+        let after = coseg_nn::tch::no_grad(|| prior.forward_t(&batch, &indicator, false).unwrap());
+        let gap = |a: &Tensor, b: &Tensor| (a - b).abs().max().double_value(&[]);
+        let scale = before.msg_features.abs().max().double_value(&[]);
+        assert!(gap(&before.log_probs, &after.log_probs) < 1e-4, "{}", gap(&before.log_probs, &after.log_probs));
+        assert!(gap(&before.msg_features, &after.msg_features) < 1e-5 * scale.max(1.0));
+        // Training forwards still normalise by the batch.
+        let train = coseg_nn::tch::no_grad(|| prior.forward_t(&batch, &indicator, true).unwrap());
+        assert!(gap(&train.msg_features, &after.msg_features) > 1e-3);
     }
 
     /// A tiny preset so that a real training run fits in a unit test.
