@@ -130,6 +130,22 @@ pub struct Schedule {
     /// involved). 1: one optimisation, as before restarts existed.
     #[serde(default = "one_restart")]
     pub restarts: usize,
+    /// What the restarts' labellings become: the one of lowest loss, or a vote of all of them.
+    #[serde(default)]
+    pub restart_choice: RestartChoice,
+}
+
+/// How several restarts of one set give its labels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartChoice {
+    /// The labelling whose co-segmentation loss is lowest.
+    #[default]
+    LowestLoss,
+    /// Every restart's labels matched into the lowest-loss one's label space (Hungarian over
+    /// the set's points, as the stitch matches overlapping batches) and voted per point; ties
+    /// go to the lowest-loss labelling, whose classifier is the one kept.
+    Vote,
 }
 
 fn one_restart() -> usize {

@@ -24,7 +24,7 @@ mod run;
 
 pub use config::{
     Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LabelSource, LossConfig, Rank, Recompose,
-    Schedule, Sharpen, USED_LABEL_SHARE,
+    RestartChoice, Schedule, Sharpen, USED_LABEL_SHARE,
 };
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
@@ -61,4 +61,6 @@ pub enum CosegError {
     Store(#[from] coseg_store::StoreError),
     #[error("libtorch: {0}")]
     Torch(#[from] coseg_nn::tch::TchError),
+    #[error("voting the restarts: {0}")]
+    Vote(#[from] coseg_stitch::StitchError),
 }

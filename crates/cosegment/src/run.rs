@@ -12,7 +12,7 @@ use coseg_store::{
 use serde::Serialize;
 
 use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
-use crate::{CosegConfig, CosegError, LabelSource};
+use crate::{CosegConfig, CosegError, LabelSource, RestartChoice};
 
 #[derive(Debug, Clone, Default)]
 pub struct CosegOptions {
@@ -97,6 +97,9 @@ pub struct CosegResult {
     /// restart); `seed` is the one kept, the lowest.
     #[serde(default)]
     pub restarts: Vec<RestartScore>,
+    /// The labels are the restarts' vote (`RestartChoice::Vote`), in `seed`'s label space.
+    #[serde(default)]
+    pub restarts_voted: bool,
     /// The trained classifier (empty for the baselines, which have none).
     #[serde(skip)]
     pub classifier: Vec<u8>,
@@ -361,12 +364,23 @@ pub fn cosegment(
         .map_or(0, |(i, _)| i);
     let restart_scores: Vec<RestartScore> =
         attempts.iter().filter_map(|(seed, loss, _)| loss.map(|loss| RestartScore { seed: *seed, loss })).collect();
+    let voted = match config.schedule.restart_choice {
+        RestartChoice::Vote if attempts.len() > 1 => {
+            let chosen_first = std::iter::once(chosen).chain((0..attempts.len()).filter(|&i| i != chosen));
+            let labellings: Vec<&[Vec<i32>]> = chosen_first.map(|i| attempts[i].2.labels.as_slice()).collect();
+            Some(vote(&labellings, config.k)?)
+        }
+        _ => None,
+    };
     let (seed, _, attempt) = attempts.swap_remove(chosen);
     let Attempt { labels, epoch_losses, stopped, classifier } = attempt;
+    let voted_any = voted.is_some();
+    let labels = voted.unwrap_or(labels);
     let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, config.k, seed, started);
     result.epoch_losses = epoch_losses;
     result.stopped = stopped;
     result.restarts = restart_scores;
+    result.restarts_voted = voted_any;
     result.init = options.init.as_ref().map(|l| l.url().to_string());
     result.classifier = classifier;
     Ok(result)
@@ -392,6 +406,55 @@ pub fn labeling_loss(
     let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
     let set = SetInputs { shapes: &shapes, plans: &plans, frozen };
     score_labels(&set, &labels, config)
+}
+
+/// Several labellings of one set (per labelling, per shape, a label in 0..k per point) as
+/// one: each matched into the first one's label space by the Hungarian matching of most
+/// agreeing points (the stitch's matching), then voted per point, ties to the first. Each is
+/// matched to the first alone, not to the others as the stitch's batches are, so that one
+/// collapsed restart cannot pull the others' matchings onto its one label.
+fn vote(labellings: &[&[Vec<i32>]], k: usize) -> Result<Vec<Vec<i32>>, CosegError> {
+    let Some((first, others)) = labellings.split_first() else { return Ok(Vec::new()) };
+    let label = |l: i32| -> Result<usize, CosegError> {
+        usize::try_from(l)
+            .ok()
+            .filter(|&l| l < k)
+            .ok_or_else(|| CosegError::Vote(coseg_stitch::StitchError::Internal(format!("label {l} outside 0..{k}"))))
+    };
+    let mut votes: Vec<Vec<Vec<u32>>> = first.iter().map(|shape| vec![vec![0u32; k]; shape.len()]).collect();
+    for (other, is_first) in std::iter::once((*first, true)).chain(others.iter().map(|o| (*o, false))) {
+        if other.len() != first.len() || other.iter().zip(first.iter()).any(|(a, b)| a.len() != b.len()) {
+            return Err(CosegError::Vote(coseg_stitch::StitchError::Internal(
+                "restarts labelled different points".into(),
+            )));
+        }
+        let map: Vec<usize> = if is_first {
+            (0..k).collect()
+        } else {
+            let mut agree = vec![0i64; k * k];
+            for (a, b) in other.iter().flatten().zip(first.iter().flatten()) {
+                agree[label(*a)? * k + label(*b)?] += 1;
+            }
+            coseg_stitch::best_assignment(&agree, k)?
+        };
+        for (shape_votes, shape) in votes.iter_mut().zip(other.iter()) {
+            for (point_votes, &l) in shape_votes.iter_mut().zip(shape) {
+                // The first labelling's vote counts 3, the others' 2: ties go to the first.
+                point_votes[map[label(l)?]] += if is_first { 3 } else { 2 };
+            }
+        }
+    }
+    Ok(votes
+        .iter()
+        .map(|shape| {
+            shape
+                .iter()
+                .map(|v| {
+                    v.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(l, _)| l as i32)
+                })
+                .collect()
+        })
+        .collect())
 }
 
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.
@@ -634,6 +697,7 @@ impl CosegResult {
             stopped: None,
             init: None,
             restarts: Vec::new(),
+            restarts_voted: false,
             classifier: Vec::new(),
         }
     }
@@ -770,5 +834,22 @@ mod tests {
             vec![LabelStat { label: 0, points: 2, shapes: 1 }, LabelStat { label: 1, points: 6, shapes: 2 }]
         );
         assert_eq!(parts, vec![2, 1]);
+    }
+
+    #[test]
+    fn the_vote_of_permuted_labellings_is_the_first_and_two_outvote_one() {
+        let first = vec![vec![0, 0, 1, 1, 2, 2], vec![2, 1, 0, 0, 1, 2]];
+        let permuted = |p: [i32; 3]| -> Vec<Vec<i32>> {
+            first.iter().map(|s| s.iter().map(|&l| p[l as usize]).collect()).collect()
+        };
+        let (a, b) = (permuted([2, 0, 1]), permuted([1, 2, 0]));
+        assert_eq!(vote(&[&first, &a, &b], 3).unwrap(), first);
+        // Two labellings that move one point outvote the first there.
+        let (mut a, mut b) = (a, b);
+        a[0][0] = 0; // first's label 1 under [2, 0, 1]
+        b[0][0] = 2; // first's label 1 under [1, 2, 0]
+        let mut want = first.clone();
+        want[0][0] = 1;
+        assert_eq!(vote(&[&first, &a, &b], 3).unwrap(), want);
     }
 }

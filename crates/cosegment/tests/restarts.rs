@@ -119,3 +119,95 @@ fn a_run_started_from_given_labels_is_fitted_to_them() {
     let err = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains(&truth[0].0) && err.contains("no labels"), "{err}");
 }
+
+/// Every permutation of 0..k.
+fn permutations(k: usize) -> Vec<Vec<usize>> {
+    if k == 0 {
+        return vec![Vec::new()];
+    }
+    let mut all = Vec::new();
+    for rest in permutations(k - 1) {
+        for at in 0..=rest.len() {
+            let mut p = rest.clone();
+            p.insert(at, k - 1);
+            all.push(p);
+        }
+    }
+    all
+}
+
+#[test]
+fn voted_restarts_give_each_point_the_label_most_restarts_agree_on() {
+    let (prior, data) = prior_and_chairs("vote-test");
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    config.schedule.restarts = 3;
+    config.schedule.restart_choice = coseg_cosegment::RestartChoice::Vote;
+    let options = CosegOptions { category: "chair".into(), epochs: Some(2), ..Default::default() };
+    let voted = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
+    assert!(voted.restarts_voted);
+    let lowest = voted.restarts.iter().min_by(|a, b| a.loss.total.total_cmp(&b.loss.total)).unwrap().seed;
+    assert_eq!(voted.seed, lowest, "the label space is the lowest-loss restart's");
+
+    // The same three restarts one by one, the lowest-loss one first.
+    let mut seeds: Vec<u64> = voted.restarts.iter().map(|r| r.seed).collect();
+    seeds.sort_by_key(|&s| s != lowest);
+    let runs: Vec<Vec<Vec<i32>>> = seeds
+        .iter()
+        .map(|&seed| {
+            let mut single = config.clone();
+            single.schedule.restarts = 1;
+            single.schedule.seed = seed;
+            cosegment(&prior, &data, &single, &options, &mut |_| {}).unwrap().labels
+        })
+        .collect();
+    // Each other run mapped by the permutation that agrees most with the first (brute force),
+    // then a majority per point, ties to the first run.
+    let k = config.k;
+    let maps: Vec<Vec<usize>> = runs
+        .iter()
+        .map(|run| {
+            permutations(k)
+                .into_iter()
+                .max_by_key(|p| {
+                    let agree = |(a, b): (&i32, &i32)| usize::from(p[*a as usize] as i32 == *b);
+                    run.iter().zip(&runs[0]).map(|(x, y)| x.iter().zip(y).map(agree).sum::<usize>()).sum::<usize>()
+                })
+                .unwrap()
+        })
+        .collect();
+    let mut expected = runs[0].clone();
+    let mut outvoted = 0;
+    for (s, shape) in expected.iter_mut().enumerate() {
+        for (p, label) in shape.iter_mut().enumerate() {
+            let mut votes = vec![0usize; k];
+            for (run, map) in runs.iter().zip(&maps) {
+                votes[map[run[s][p] as usize]] += 1;
+            }
+            let best = *votes.iter().max().unwrap();
+            if votes[*label as usize] < best {
+                *label = votes.iter().position(|&v| v == best).unwrap() as i32;
+                outvoted += 1;
+            }
+        }
+    }
+    // Labels are renumbered by first use after the vote, so they agree up to a bijection.
+    let mut pairs = std::collections::BTreeSet::new();
+    for (got, want) in voted.labels.iter().flatten().zip(expected.iter().flatten()) {
+        pairs.insert((*got, *want));
+    }
+    let (gots, wants): (std::collections::BTreeSet<i32>, std::collections::BTreeSet<i32>) =
+        (pairs.iter().map(|p| p.0).collect(), pairs.iter().map(|p| p.1).collect());
+    assert!(
+        pairs.len() == gots.len() && pairs.len() == wants.len(),
+        "voted and expected differ beyond a renumbering ({outvoted} points outvoted): {pairs:?}; runs' labels {:?}, maps {maps:?}",
+        runs.iter()
+            .map(|r| {
+                let mut h = vec![0; k];
+                r.iter().flatten().for_each(|&l| h[l as usize] += 1);
+                h
+            })
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(voted.labels.iter().map(Vec::len).sum::<usize>(), expected.iter().map(Vec::len).sum::<usize>());
+}

@@ -129,8 +129,9 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
     );
     if !result.restarts.is_empty() {
         let losses: Vec<String> = result.restarts.iter().map(|r| format!("{:.4}", r.loss.total)).collect();
+        let kept = if result.restarts_voted { "voted in the label space of seed" } else { "kept seed" };
         println!(
-            "cosegment: {} restarts, final losses {}; kept seed {} (the lowest)",
+            "cosegment: {} restarts, final losses {}; {kept} {} (the lowest)",
             result.restarts.len(),
             losses.join(", "),
             result.seed
