@@ -252,6 +252,42 @@ fn copy_tree(from: &Path, to: &Path) {
     }
 }
 
+/// A category without inconsistent segmentations of its own is co-segmented with another
+/// category's prior (`[prior] category`, as the COSEG tele-aliens and MeshCNN vases jobs do),
+/// trained by the job or given.
+#[test]
+fn a_cross_category_prior_co_segments_the_other_category() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let text = common::tiny_job_text(&out, 6, "")
+        .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
+        .replace("points = 256\n", "points = 256\ncategories = [\"table\"]\n")
+        .replace("{out}/raw/components/{category}\"", "{out}/raw/components/chair\"\ncategory = \"chair\"");
+    let file = dir.path().join("cross.toml");
+    std::fs::write(&file, &text).unwrap();
+    let summary = ok(&["run", file.to_str().unwrap()]);
+    assert!(summary.contains("| table | 6 | 2 (0) |"), "{summary}");
+
+    // The same prior given: checked against the category it was trained on.
+    let given = text
+        .replace("format = \"components\"\n", "")
+        .replace(
+            "path = \"{out}/raw/components/chair\"",
+            &format!("given = \"{}\"", out.join("priors/table").display()),
+        )
+        .replace(&format!("out = \"{}\"", out.display()), &format!("out = \"{}\"", dir.path().join("given").display()))
+        .replace("path = \"{out}/raw/coseg\"", &format!("path = \"{}\"", out.join("raw/coseg").display()));
+    let file = dir.path().join("given.toml");
+    std::fs::write(&file, &given).unwrap();
+    let summary = ok(&["run", file.to_str().unwrap()]);
+    assert!(summary.contains("| table | 6 | 2 (0) |"), "{summary}");
+    let wrong = given.replace("category = \"chair\"", "category = \"table\"");
+    std::fs::write(&file, wrong).unwrap();
+    let err = common::coseg(&["run", file.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&err.stderr);
+    assert!(!err.status.success() && stderr.contains("a prior of 'chair', not of 'table'"), "{stderr}");
+}
+
 #[test]
 fn a_category_named_with_spaces_capitals_and_accents_is_filed_under_one_key() {
     let dir = tempfile::tempdir().unwrap();

@@ -118,6 +118,9 @@ impl Presets {
 struct CategoryPrior {
     prior: TrainedPrior,
     key: String,
+    /// The category its training data had (`prior.metadata.category` is the category it
+    /// serves, which differs for a cross-category prior).
+    trained_on: String,
 }
 
 pub(crate) struct Stages {

@@ -11,13 +11,13 @@ impl Stages {
             PriorSource::Given { .. } => {
                 let prior = self.category_prior(category)?;
                 let expected = self.job.prior.category.as_deref().unwrap_or(category);
-                if !coseg_prior::same_category(&prior.prior.metadata.category, expected) {
+                if !coseg_prior::same_category(&prior.trained_on, expected) {
                     return Err(stage_error(
                         "prior",
                         format!(
                             "{}: a prior of '{}', not of '{expected}'",
                             self.prior_at(category)?.url(),
-                            prior.prior.metadata.category
+                            prior.trained_on
                         ),
                     ));
                 }
@@ -89,7 +89,15 @@ impl Stages {
         // The prior's identity for batch keys: its preset and everything training recorded.
         let metadata = serde_json::to_string(&prior.metadata).map_err(|e| stage_error("prior", e.to_string()))?;
         let key = format!("{}:{metadata}", prior.config.name);
-        let prior = Rc::new(CategoryPrior { prior, key });
+        let mut prior = prior;
+        let trained_on = prior.metadata.category.clone();
+        // A cross-category prior (`[prior] category`) is this category's by the job's word:
+        // co-segmentation refuses a prior of another category, which is what the job asks
+        // for here. The key above keeps the category it was trained on.
+        if self.job.prior.category.as_deref().is_some_and(|c| coseg_prior::same_category(&trained_on, c)) {
+            prior.metadata.category = category.to_string();
+        }
+        let prior = Rc::new(CategoryPrior { prior, key, trained_on });
         self.priors.insert(category.to_string(), prior.clone());
         Ok(prior)
     }
