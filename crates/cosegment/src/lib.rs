@@ -61,6 +61,7 @@ pub enum CosegError {
     Store(#[from] coseg_store::StoreError),
     #[error("libtorch: {0}")]
     Torch(#[from] coseg_nn::tch::TchError),
-    #[error("voting the restarts: {0}")]
-    Vote(#[from] coseg_stitch::StitchError),
+    /// A state the code should never reach: a bug in coseg, not in the input.
+    #[error("internal error (a bug in coseg, please report it): {0}")]
+    Internal(String),
 }

@@ -414,47 +414,31 @@ pub fn labeling_loss(
 /// matched to the first alone, not to the others as the stitch's batches are, so that one
 /// collapsed restart cannot pull the others' matchings onto its one label.
 fn vote(labellings: &[&[Vec<i32>]], k: usize) -> Result<Vec<Vec<i32>>, CosegError> {
-    let Some((first, others)) = labellings.split_first() else { return Ok(Vec::new()) };
-    let label = |l: i32| -> Result<usize, CosegError> {
-        usize::try_from(l)
-            .ok()
-            .filter(|&l| l < k)
-            .ok_or_else(|| CosegError::Vote(coseg_stitch::StitchError::Internal(format!("label {l} outside 0..{k}"))))
-    };
-    let mut votes: Vec<Vec<Vec<u32>>> = first.iter().map(|shape| vec![vec![0u32; k]; shape.len()]).collect();
-    for (other, is_first) in std::iter::once((*first, true)).chain(others.iter().map(|o| (*o, false))) {
+    let internal = |e: coseg_stitch::StitchError| CosegError::Internal(format!("voting the restarts: {e}"));
+    let Some(first) = labellings.first() else { return Ok(Vec::new()) };
+    let mut votes = coseg_stitch::PointVotes::new(k, first.len());
+    for (r, other) in labellings.iter().enumerate() {
         if other.len() != first.len() || other.iter().zip(first.iter()).any(|(a, b)| a.len() != b.len()) {
-            return Err(CosegError::Vote(coseg_stitch::StitchError::Internal(
-                "restarts labelled different points".into(),
-            )));
+            return Err(CosegError::Internal(format!("restart {r} labelled other points than restart 0")));
         }
-        let map: Vec<usize> = if is_first {
+        let map: Vec<usize> = if r == 0 {
             (0..k).collect()
         } else {
             let mut agree = vec![0i64; k * k];
-            for (a, b) in other.iter().flatten().zip(first.iter().flatten()) {
-                agree[label(*a)? * k + label(*b)?] += 1;
+            for (&a, &b) in other.iter().flatten().zip(first.iter().flatten()) {
+                let (a, b) = (usize::try_from(a).ok().filter(|&a| a < k), usize::try_from(b).ok().filter(|&b| b < k));
+                let (Some(a), Some(b)) = (a, b) else {
+                    return Err(CosegError::Internal(format!("restart {r} has a label outside 0..{k}")));
+                };
+                agree[a * k + b] += 1;
             }
-            coseg_stitch::best_assignment(&agree, k)?
+            coseg_stitch::best_assignment(&agree, k).map_err(internal)?
         };
-        for (shape_votes, shape) in votes.iter_mut().zip(other.iter()) {
-            for (point_votes, &l) in shape_votes.iter_mut().zip(shape) {
-                // The first labelling's vote counts 3, the others' 2: ties go to the first.
-                point_votes[map[label(l)?]] += if is_first { 3 } else { 2 };
-            }
+        for (shape, labels) in other.iter().enumerate() {
+            votes.add(shape, labels, &map).map_err(internal)?;
         }
     }
-    Ok(votes
-        .iter()
-        .map(|shape| {
-            shape
-                .iter()
-                .map(|v| {
-                    v.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(l, _)| l as i32)
-                })
-                .collect()
-        })
-        .collect())
+    Ok(votes.winners())
 }
 
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.

@@ -23,7 +23,7 @@ mod stitching;
 
 pub use plan::{OverlapPlan, Strategy, similarity_order};
 pub use propagation::MapPropagation;
-pub use stitching::{BatchLabels, Overlap, Stitched, best_assignment, stitch, stitch_with_fixed};
+pub use stitching::{BatchLabels, Overlap, PointVotes, Stitched, best_assignment, stitch, stitch_with_fixed};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StitchError {

@@ -83,6 +83,66 @@ pub fn best_assignment(weights: &[i64], k: usize) -> Result<Vec<usize>, StitchEr
     Ok(kuhn_munkres(&m).1)
 }
 
+/// Per point of every shape, votes for the labels in 0..k that several labellings of the same
+/// points give it, each labelling mapped into one label space first. The first labelling of a
+/// shape counts 3, every later one 2: a tie goes to the first. Used to merge the batches that
+/// share a shape ([`stitch`]) and the restarts of one set (co-segmentation).
+#[derive(Debug, Clone)]
+pub struct PointVotes {
+    k: usize,
+    /// Per shape, per point, the votes for each label (empty until a labelling of it is added).
+    votes: Vec<Vec<Vec<u32>>>,
+}
+
+impl PointVotes {
+    pub fn new(k: usize, shapes: usize) -> Self {
+        Self { k, votes: vec![Vec::new(); shapes] }
+    }
+
+    /// Adds one labelling of `shape`'s points, label `l` voting for `map[l]`. The first
+    /// labelling added fixes the shape's point count; points past it are not counted.
+    /// A label outside `map` or a map outside 0..k is a caller's bug
+    /// ([`StitchError::Internal`]).
+    pub fn add(&mut self, shape: usize, labels: &[i32], map: &[usize]) -> Result<(), StitchError> {
+        let (k, shapes) = (self.k, self.votes.len());
+        let votes = self
+            .votes
+            .get_mut(shape)
+            .ok_or_else(|| StitchError::Internal(format!("shape {shape} is outside a vote over {shapes} shapes")))?;
+        let first = votes.is_empty();
+        if first {
+            *votes = vec![vec![0u32; k]; labels.len()];
+        }
+        for (slot, &l) in votes.iter_mut().zip(labels) {
+            let to = usize::try_from(l)
+                .ok()
+                .and_then(|l| map.get(l))
+                .copied()
+                .filter(|&to| to < k)
+                .ok_or_else(|| StitchError::Internal(format!("label {l} has no place in a vote over 0..{k}")))?;
+            slot[to] += if first { 3 } else { 2 };
+        }
+        Ok(())
+    }
+
+    /// Per shape, per point, the label with the most votes (the lowest label on an exact tie,
+    /// which the first labelling's extra vote makes rare).
+    pub fn winners(&self) -> Vec<Vec<i32>> {
+        self.votes
+            .iter()
+            .map(|shape| {
+                shape
+                    .iter()
+                    .map(|counts| {
+                        counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(l, _)| l)
+                            as i32
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
 /// Stitches the batches of `plan` (labels in 0..k) into one label space, batch 0's.
 pub fn stitch(plan: &OverlapPlan, batches: &[BatchLabels], k: usize) -> Result<Stitched, StitchError> {
     stitch_with_fixed(plan, batches, k, &[])
@@ -185,35 +245,15 @@ pub fn stitch_with_fixed(
         }
     }
 
-    // Per point, the category label most of the point's batches give it.
-    // Votes count twice; the first batch to see a point adds one, which breaks ties its way.
-    let mut labels: Vec<Vec<i32>> = vec![Vec::new(); plan.shape_ids.len()];
-    let mut votes: Vec<Vec<Vec<u32>>> = vec![Vec::new(); plan.shape_ids.len()];
+    // Per point, the category label most of the point's batches give it; ties go to the
+    // first batch to see the point.
+    let mut votes = PointVotes::new(k, plan.shape_ids.len());
     for (bi, batch) in plan.batches.iter().enumerate() {
         for (local, &shape) in batch.iter().enumerate() {
-            let row = &batches[bi].shapes[local];
-            let v = &mut votes[shape];
-            let first = v.is_empty();
-            if first {
-                *v = vec![vec![0u32; k]; row.len()];
-            }
-            for (p, &l) in row.iter().enumerate() {
-                if let Some(slot) = v.get_mut(p) {
-                    slot[maps[bi][l as usize]] += if first { 3 } else { 2 };
-                }
-            }
+            votes.add(shape, &batches[bi].shapes[local], &maps[bi])?;
         }
     }
-    for (shape, v) in votes.iter().enumerate() {
-        labels[shape] = v
-            .iter()
-            .map(|counts| {
-                let best =
-                    counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map_or(0, |(l, _)| l);
-                best as i32
-            })
-            .collect();
-    }
+    let labels = votes.winners();
     let overlaps: Vec<Overlap> = edges
         .iter()
         .map(|(a, b, counts, shapes, points)| {
@@ -252,6 +292,24 @@ mod tests {
         let err = best_assignment(&[1, 5, 7], 2).unwrap_err();
         assert!(matches!(err, StitchError::Internal(_)), "{err}");
         assert!(err.to_string().starts_with("internal error (a bug in coseg"), "{err}");
+    }
+
+    #[test]
+    fn point_votes_take_the_majority_under_each_map_and_ties_go_to_the_first() {
+        let mut votes = PointVotes::new(3, 3);
+        // Shape 0: two later labellings, mapped 0 → 2, 1 → 0, 2 → 1, outvote the first.
+        votes.add(0, &[0, 1, 2], &[0, 1, 2]).unwrap();
+        votes.add(0, &[2, 2, 0], &[2, 0, 1]).unwrap();
+        votes.add(0, &[2, 2, 0], &[2, 0, 1]).unwrap();
+        // Shape 1: one against one, the first wins.
+        votes.add(1, &[0, 2], &[0, 1, 2]).unwrap();
+        votes.add(1, &[1, 1], &[0, 1, 2]).unwrap();
+        assert_eq!(votes.winners(), vec![vec![1, 1, 2], vec![0, 2], vec![]]);
+
+        let err = votes.add(0, &[3, 0, 0], &[0, 1, 2]).unwrap_err();
+        assert!(matches!(err, StitchError::Internal(_)), "{err}");
+        let err = votes.add(3, &[0], &[0, 1, 2]).unwrap_err();
+        assert!(matches!(err, StitchError::Internal(_)), "{err}");
     }
 
     fn ids(n: usize) -> Vec<String> {
