@@ -243,6 +243,40 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
     assert!(text.contains("| chair | 8 | 2 (0) |"), "{text}");
 }
 
+#[test]
+fn seeds_set_by_the_job_retrain_the_prior_and_recompute_the_batches_under_their_own_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let write = |name: &str, seeded: bool| {
+        let mut text = common::tiny_job_text(&out, 6, "");
+        if seeded {
+            text = text
+                .replace("epochs = 1\n[cosegment]", "epochs = 1\nseed = 5\n[cosegment]")
+                .replace("epochs = 2\n[batches]", "epochs = 2\nseed = 5\n[batches]");
+        }
+        let file = dir.path().join(name);
+        std::fs::write(&file, text).unwrap();
+        file.to_str().unwrap().to_string()
+    };
+    let (plain, seeded) = (write("plain.toml", false), write("seeded.toml", true));
+    ok_with_log(&["run", &plain]);
+    let text = ok_with_log(&["run", &seeded]);
+    assert!(text.contains("prior chair: done (its inputs changed: preset"), "{text}");
+    assert!(text.contains("| chair | 6 | 2 (0) |"), "{text}");
+    let again = ok_with_log(&["run", &seeded]);
+    assert!(again.contains("prior chair: reused") && again.contains("| chair | 6 | 2 (2) |"), "{again}");
+
+    let given = common::tiny_job_text(&out, 6, "").replace(
+        "format = \"components\"\npath = \"{out}/raw/components/{category}\"",
+        "given = \"{out}/priors/{category}\"\nseed = 5",
+    );
+    let file = dir.path().join("given.toml");
+    std::fs::write(&file, given).unwrap();
+    let refused = coseg(&["run", file.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && stderr.contains("given.toml") && stderr.contains("[prior] seed"), "{stderr}");
+}
+
 fn copy_tree(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
     for entry in std::fs::read_dir(from).unwrap() {

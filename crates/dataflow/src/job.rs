@@ -113,6 +113,9 @@ pub struct PriorStage {
     pub category: Option<String>,
     pub config: PathBuf,
     pub epochs: Option<usize>,
+    /// The prior's training seed instead of its preset's (`[training] seed`): a figure over
+    /// several priors, without a copy of the preset per seed.
+    pub seed: Option<u64>,
 }
 
 /// Where a category's prior comes from.
@@ -134,6 +137,7 @@ struct PriorStageFile {
     category: Option<String>,
     config: PathBuf,
     epochs: Option<usize>,
+    seed: Option<u64>,
 }
 
 impl TryFrom<PriorStageFile> for PriorStage {
@@ -141,12 +145,17 @@ impl TryFrom<PriorStageFile> for PriorStage {
 
     fn try_from(file: PriorStageFile) -> Result<Self, String> {
         let source = match (file.given, file.format, file.path) {
+            (Some(_), None, None) if file.seed.is_some() => {
+                return Err(
+                    "[prior] seed is the seed of a prior the job trains; a `given` prior is trained already".into()
+                );
+            }
             (Some(path), None, None) => PriorSource::Given { path },
             (None, Some(format), Some(path)) => PriorSource::Train { format, path },
             (Some(_), _, _) => return Err("[prior] takes `given` or `format` and `path`, not both".into()),
             _ => return Err("[prior] needs `given`, or `format` and `path` to train on".into()),
         };
-        Ok(Self { source, category: file.category, config: file.config, epochs: file.epochs })
+        Ok(Self { source, category: file.category, config: file.config, epochs: file.epochs, seed: file.seed })
     }
 }
 
@@ -156,6 +165,8 @@ pub struct CosegStage {
     pub config: PathBuf,
     pub k: Option<usize>,
     pub epochs: Option<usize>,
+    /// The co-segmentation's seed instead of its preset's (`[schedule] seed`).
+    pub seed: Option<u64>,
     /// Co-segment each category's batch 0 first and start every other batch from its
     /// trained classifier, so that all batches start in one label space (the stitch then
     /// confirms the labels instead of reconciling independent ones).
@@ -295,6 +306,14 @@ mod tests {
 
         let both = parse(&job_text("given = \"g\"\nformat = \"psb\"\npath = \"d\"", "coseg")).unwrap_err();
         assert!(both.to_string().contains("job.toml") && both.to_string().contains("not both"), "{both}");
+        let seeded = parse(
+            &job_text("format = \"psb\"\npath = \"d\"\nseed = 3", "coseg")
+                .replace("[cosegment]\n", "[cosegment]\nseed = 4\n"),
+        )
+        .unwrap();
+        assert_eq!((seeded.prior.seed, seeded.cosegment.seed, given.prior.seed), (Some(3), Some(4), None));
+        let seeded_given = parse(&job_text("given = \"g\"\nseed = 3", "coseg")).unwrap_err().to_string();
+        assert!(seeded_given.contains("job.toml") && seeded_given.contains("[prior] seed"), "{seeded_given}");
         let neither = parse(&job_text("format = \"psb\"", "coseg")).unwrap_err();
         assert!(neither.to_string().contains("needs `given`"), "{neither}");
         let sampled = job_text("given = \"g\"", "coseg").replace("overlap = 1\n", "overlap = 1\nsample = 10\n");

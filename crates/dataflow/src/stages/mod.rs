@@ -82,6 +82,24 @@ pub(crate) fn to_json<T: Serialize>(stage: &str, value: &T) -> Result<Vec<u8>, J
     serde_json::to_vec_pretty(value).map_err(|e| stage_error(stage, e.to_string()))
 }
 
+/// A preset's text with `[table] seed` set to the job's `seed` (the text as it is without
+/// one). The text is what the stage keys hold and what a prior's checkpoint records, so the
+/// seed a stage ran with is in both, and a resumed prior finds its own preset again.
+fn with_seed(text: String, table: &str, seed: Option<u64>, file: &Path) -> Result<String, JobError> {
+    let Some(seed) = seed else { return Ok(text) };
+    let bad = |message: String| JobError::Job { file: file.display().to_string(), message };
+    let mut preset: toml::Table = text.parse().map_err(|e: toml::de::Error| bad(e.to_string()))?;
+    let seed_value = i64::try_from(seed).map_err(|_| bad(format!("seed {seed} is too large")))?;
+    match preset.entry(table).or_insert_with(|| toml::Value::Table(toml::Table::new())) {
+        toml::Value::Table(t) => {
+            t.insert("seed".into(), toml::Value::Integer(seed_value));
+        }
+        _ => return Err(bad(format!("`{table}` is not a table"))),
+    }
+    let body = toml::to_string(&preset).map_err(|e| bad(e.to_string()))?;
+    Ok(format!("# {} with [{table}] seed = {seed}, set by the job\n{body}", file.display()))
+}
+
 /// The presets a job runs with, read once before any worker starts.
 #[derive(Debug, Clone)]
 pub(crate) struct Presets {
@@ -96,9 +114,10 @@ pub(crate) struct Presets {
 
 impl Presets {
     pub fn read(job: &Job) -> Result<Self, JobError> {
-        let prior_text = read_text(&job.prior.config)?;
+        let prior_text = with_seed(read_text(&job.prior.config)?, "training", job.prior.seed, &job.prior.config)?;
         let prior = PriorConfig::from_toml_str(&prior_text, &job.prior.config.display().to_string())?;
-        let coseg_text = read_text(&job.cosegment.config)?;
+        let coseg_text =
+            with_seed(read_text(&job.cosegment.config)?, "schedule", job.cosegment.seed, &job.cosegment.config)?;
         let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
         let k = job.cosegment.k.unwrap_or(coseg.k);
         let model = match &job.model {
@@ -179,5 +198,37 @@ impl Stages {
             self.dataset = Some(Rc::new(Dataset::open(&self.dataset_at())?));
         }
         self.dataset.clone().ok_or_else(|| stage_error("ingest", "no dataset"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_seed_is_written_into_the_preset_text_that_keys_and_checkpoints_hold() {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        for (file, table) in [("configs/coseg-fast.toml", "schedule"), ("configs/prior-paper-fast.toml", "training")] {
+            let path = repo.join(file);
+            let text = read_text(&path).unwrap();
+            assert_eq!(with_seed(text.clone(), table, None, &path).unwrap(), text);
+            let seeded = with_seed(text.clone(), table, Some(7), &path).unwrap();
+            assert_ne!(seeded, text);
+            if table == "schedule" {
+                let plain = CosegConfig::from_toml_str(&text, file).unwrap();
+                let mut back = CosegConfig::from_toml_str(&seeded, file).unwrap();
+                assert_eq!(back.schedule.seed, 7);
+                back.schedule.seed = plain.schedule.seed;
+                assert_eq!(back, plain);
+            } else {
+                let plain = PriorConfig::from_toml_str(&text, file).unwrap();
+                let mut back = PriorConfig::from_toml_str(&seeded, file).unwrap();
+                assert_eq!(back.training.seed, 7);
+                back.training.seed = plain.training.seed;
+                assert_eq!(back, plain);
+            }
+        }
+        let bad = with_seed("schedule = 3\n".into(), "schedule", Some(1), Path::new("c.toml")).unwrap_err();
+        assert!(bad.to_string().contains("c.toml") && bad.to_string().contains("not a table"), "{bad}");
     }
 }
