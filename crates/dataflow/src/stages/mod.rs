@@ -97,7 +97,8 @@ fn with_seed(text: String, table: &str, seed: Option<u64>, file: &Path) -> Resul
         _ => return Err(bad(format!("`{table}` is not a table"))),
     }
     let body = toml::to_string(&preset).map_err(|e| bad(e.to_string()))?;
-    Ok(format!("# {} with [{table}] seed = {seed}, set by the job\n{body}", file.display()))
+    // Not the preset's path: a key holds what a stage computes with, not where it was read.
+    Ok(format!("# [{table}] seed = {seed}, set by the job\n{body}"))
 }
 
 /// The presets a job runs with, read once before any worker starts.
