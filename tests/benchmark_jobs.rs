@@ -64,7 +64,7 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
             let n = shapes.iter().filter(|s| &s.category == category).count();
             assert!(n >= 5, "{}: {n} shapes of '{category}' in {}", file.display(), input.display());
         }
-        let coseg_dataflow::PriorSource::Train { format, path } = &job.prior.source else {
+        let coseg_dataflow::PriorSource::Train { format, path, .. } = &job.prior.source else {
             panic!("{}: a benchmark trains its prior", file.display())
         };
         let prior_shapes = discover(*format, &root.join(path)).unwrap();

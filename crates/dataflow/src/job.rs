@@ -122,7 +122,14 @@ pub struct PriorStage {
 #[derive(Debug, Clone, PartialEq)]
 pub enum PriorSource {
     /// Trained by the job on a collection of inconsistent segmentations.
-    Train { format: coseg_ingest::Format, path: String },
+    Train {
+        format: coseg_ingest::Format,
+        path: String,
+        /// Label-free over-segmentations of the collection's meshes added to its
+        /// segmentations, one per region count (`coseg ingest --geometric-parts`): a prior
+        /// for a category that has meshes but no person's segmentations.
+        geometric_parts: Vec<usize>,
+    },
     /// A trained prior (a `coseg prior train --out` folder), only checked.
     Given { path: String },
 }
@@ -138,6 +145,8 @@ struct PriorStageFile {
     config: PathBuf,
     epochs: Option<usize>,
     seed: Option<u64>,
+    #[serde(default)]
+    geometric_parts: Vec<usize>,
 }
 
 impl TryFrom<PriorStageFile> for PriorStage {
@@ -150,8 +159,18 @@ impl TryFrom<PriorStageFile> for PriorStage {
                     "[prior] seed is the seed of a prior the job trains; a `given` prior is trained already".into()
                 );
             }
+            (Some(_), None, None) if !file.geometric_parts.is_empty() => {
+                return Err("[prior] geometric_parts is training data of a prior the job trains; a `given` prior is \
+                            trained already"
+                    .into());
+            }
             (Some(path), None, None) => PriorSource::Given { path },
-            (None, Some(format), Some(path)) => PriorSource::Train { format, path },
+            (None, Some(format), Some(path)) => {
+                if let Some(&n) = file.geometric_parts.iter().find(|&&n| n < 2) {
+                    return Err(format!("[prior] geometric_parts: {n} region(s) is no segmentation; use 2 or more"));
+                }
+                PriorSource::Train { format, path, geometric_parts: file.geometric_parts }
+            }
             (Some(_), _, _) => return Err("[prior] takes `given` or `format` and `path`, not both".into()),
             _ => return Err("[prior] needs `given`, or `format` and `path` to train on".into()),
         };
@@ -298,7 +317,11 @@ mod tests {
         assert_eq!(trained.input.format, coseg_ingest::Format::LabeledPsb);
         assert_eq!(
             trained.prior.source,
-            PriorSource::Train { format: coseg_ingest::Format::ComplementMe, path: "d".into() }
+            PriorSource::Train {
+                format: coseg_ingest::Format::ComplementMe,
+                path: "d".into(),
+                geometric_parts: Vec::new()
+            }
         );
         let given = parse(&job_text("given = \"priors/{category}\"", "coseg")).unwrap();
         assert_eq!(given.prior.source, PriorSource::Given { path: "priors/{category}".into() });
@@ -314,6 +337,17 @@ mod tests {
         assert_eq!((seeded.prior.seed, seeded.cosegment.seed, given.prior.seed), (Some(3), Some(4), None));
         let seeded_given = parse(&job_text("given = \"g\"\nseed = 3", "coseg")).unwrap_err().to_string();
         assert!(seeded_given.contains("job.toml") && seeded_given.contains("[prior] seed"), "{seeded_given}");
+        let geometric =
+            parse(&job_text("format = \"meshes\"\npath = \"d\"\ngeometric_parts = [4, 8]", "coseg")).unwrap();
+        assert!(
+            matches!(&geometric.prior.source, PriorSource::Train { geometric_parts, .. } if geometric_parts == &[4, 8])
+        );
+        let one_region = parse(&job_text("format = \"meshes\"\npath = \"d\"\ngeometric_parts = [1]", "coseg"))
+            .unwrap_err()
+            .to_string();
+        assert!(one_region.contains("job.toml") && one_region.contains("geometric_parts: 1 region"), "{one_region}");
+        let given_cuts = parse(&job_text("given = \"g\"\ngeometric_parts = [4]", "coseg")).unwrap_err().to_string();
+        assert!(given_cuts.contains("[prior] geometric_parts"), "{given_cuts}");
         let neither = parse(&job_text("format = \"psb\"", "coseg")).unwrap_err();
         assert!(neither.to_string().contains("needs `given`"), "{neither}");
         let sampled = job_text("given = \"g\"", "coseg").replace("overlap = 1\n", "overlap = 1\nsample = 10\n");

@@ -29,6 +29,7 @@ mod fps;
 mod mesh;
 mod neighbors;
 mod normalize;
+mod oversegment;
 mod rng;
 mod sample;
 
@@ -39,6 +40,7 @@ pub use fps::farthest_point_sampling;
 pub use mesh::{PointCloud, Shape, SourceElement, TriangleMesh};
 pub use neighbors::{SpatialGrid, ball_query, interpolation_weights, knn};
 pub use normalize::Normalization;
+pub use oversegment::oversegment;
 pub use rng::{SeededRng, derive_seed};
 pub use sample::{SampledShape, SurfacePoints, oversampling_count, sample_shape, sample_surface};
 

@@ -35,7 +35,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use coseg_geometry::{derive_seed, sample_shape};
-use coseg_store::{DatasetWriter, Location, Manifest, SegmentationRecord, ShapeRecord, SkippedInput};
+use coseg_store::{DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord, SkippedInput};
 use rayon::prelude::*;
 
 pub use collections::{ElementSegmentation, Format, LoadedShape, SourceShape, discover, psb_category};
@@ -64,11 +64,22 @@ pub struct IngestOptions {
     pub categories: Vec<String>,
     /// Only shapes of this benchmark split (ShapeNet part's `train_test_split`).
     pub split: Option<String>,
+    /// Region counts of the label-free over-segmentations added to every mesh
+    /// (`coseg_geometry::oversegment`, one segmentation `geometric-<n>` per count): part
+    /// prior training data for a category that has meshes but no person's segmentations.
+    pub geometric_parts: Vec<usize>,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        Self { points: 2048, seed: 0, on_error: OnError::Fail, categories: Vec::new(), split: None }
+        Self {
+            points: 2048,
+            seed: 0,
+            on_error: OnError::Fail,
+            categories: Vec::new(),
+            split: None,
+            geometric_parts: Vec::new(),
+        }
     }
 }
 
@@ -186,6 +197,7 @@ pub fn ingest(
             "points": options.points,
             "seed": options.seed,
             "split": options.split,
+            "geometric_parts": options.geometric_parts,
         }),
         ..Default::default()
     };
@@ -228,7 +240,19 @@ pub fn sample_source(
     source: &SourceShape,
     options: &IngestOptions,
 ) -> Result<(ShapeRecord, Vec<SegmentationRecord>), IngestError> {
-    let loaded = source.load(options.points)?;
+    let mut loaded = source.load(options.points)?;
+    if let (coseg_geometry::Shape::Mesh(mesh), false) = (&loaded.shape, options.geometric_parts.is_empty()) {
+        let adjacency = coseg_geometry::FaceAdjacency::of(mesh);
+        let cuts = coseg_geometry::oversegment(mesh, &adjacency, &options.geometric_parts);
+        for (&parts, labels) in options.geometric_parts.iter().zip(cuts) {
+            loaded.segmentations.push(ElementSegmentation {
+                id: format!("geometric-{parts}"),
+                kind: SegmentationKind::Geometric,
+                labels: labels.into_iter().map(|l| l as i32).collect(),
+                names: None,
+            });
+        }
+    }
     let seed = derive_seed(options.seed, &format!("{}/{}", source.category, source.shape_id));
     let sampled = sample_shape(&loaded.shape, options.points, seed)
         .map_err(|e| IngestError::geometry(Path::new(&source.uri), e))?;
@@ -261,4 +285,63 @@ pub fn sample_source(
         })
         .collect();
     Ok((shape, segmentations))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coseg_store::Dataset;
+
+    /// An L-shaped bracket: a floor slab and a wall rising from its far end, one closed
+    /// mesh, so the only valley runs where the wall meets the floor.
+    fn bracket() -> (Vec<[f32; 3]>, Vec<Vec<u32>>) {
+        // The L profile in (x, z), extruded along y from 0 to 1.
+        let profile: [[f32; 2]; 6] = [[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [2.0, 3.0], [2.0, 1.0], [0.0, 1.0]];
+        let mut vertices = Vec::new();
+        for y in [0.0, 1.0] {
+            vertices.extend(profile.iter().map(|p| [p[0], y, p[1]]));
+        }
+        // Outward normals: side i joins profile edge i at y = 0 and y = 1.
+        let mut faces: Vec<Vec<u32>> = (0..6u32).map(|i| vec![i, i + 6, (i + 1) % 6 + 6, (i + 1) % 6]).collect();
+        // Each cap in two quads (the profile is not convex): the floor's half, the wall's.
+        faces.push(vec![0, 1, 4, 5]);
+        faces.push(vec![1, 2, 3, 4]);
+        faces.push(vec![6, 11, 10, 7]);
+        faces.push(vec![7, 10, 9, 8]);
+        (vertices, faces)
+    }
+
+    #[test]
+    fn geometric_parts_cut_each_mesh_at_its_valleys_into_segmentations_a_prior_trains_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let set = dir.path().join("brackets");
+        let (vertices, faces) = bracket();
+        formats::off::write_off(&set.join("a.off"), &vertices, &faces).unwrap();
+        let out = Location::parse("memory://ingest-geometric/out").unwrap();
+        let options = IngestOptions { points: 512, geometric_parts: vec![2, 1], ..IngestOptions::default() };
+        let summary = ingest(Format::Meshes, &set, &out, &options, &mut |_| {}).unwrap();
+        assert_eq!(summary.segmentations, 2);
+        let segmentations = Dataset::open(&out).unwrap().read_segmentations("brackets").unwrap();
+        let ids: Vec<(&str, SegmentationKind)> =
+            segmentations.iter().map(|s| (s.segmentation_id.as_str(), s.kind)).collect();
+        assert_eq!(
+            ids,
+            vec![("geometric-2", SegmentationKind::Geometric), ("geometric-1", SegmentationKind::Geometric)]
+        );
+        let faces_of = |s: &SegmentationRecord| s.element_labels.clone().unwrap();
+        // Two regions, the floor's (its bottom, end and top) and the wall's (its top and
+        // inner side): the valley between the floor's top and the wall's inner side is cut.
+        let two = faces_of(&segmentations[0]);
+        assert_eq!(two.len(), faces.len());
+        let (floor, wall) = (two[4], two[3]);
+        assert_ne!(floor, wall);
+        assert_eq!([two[0], two[5]], [floor; 2], "the floor's bottom and end");
+        assert_eq!(two[2], wall, "the wall's top");
+        assert!(faces_of(&segmentations[1]).iter().all(|&l| l == 0));
+        // Points carry their face's region.
+        let shape = &Dataset::open(&out).unwrap().read_shapes("brackets").unwrap()[0];
+        for (p, &face) in shape.source_index.iter().enumerate() {
+            assert_eq!(segmentations[0].point_labels[p], two[face as usize]);
+        }
+    }
 }

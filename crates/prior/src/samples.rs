@@ -40,7 +40,8 @@ impl TrainingSet {
             shapes.iter().enumerate().map(|(i, s)| (s.shape_id.clone(), i)).collect();
         let mut samples = Vec::new();
         for seg in dataset.read_segmentations(category)? {
-            if !matches!(seg.kind, SegmentationKind::Human | SegmentationKind::Component) {
+            if !matches!(seg.kind, SegmentationKind::Human | SegmentationKind::Component | SegmentationKind::Geometric)
+            {
                 continue;
             }
             let Some(&shape) = index.get(&seg.shape_id) else { continue };
@@ -94,15 +95,18 @@ mod tests {
         w.add_segmentation(seg("a", "human-0", SegmentationKind::Human, vec![0, 0, 1, 1, 1, 2])).unwrap();
         w.add_segmentation(seg("a", "gt", SegmentationKind::GroundTruth, vec![5, 5, 5, 6, 6, 6])).unwrap();
         w.add_segmentation(seg("b", "components", SegmentationKind::Component, vec![3, 3, 3, 3, 3, 3])).unwrap();
+        w.add_segmentation(seg("b", "geometric-2", SegmentationKind::Geometric, vec![0, 0, 0, 0, 1, 1])).unwrap();
         w.commit(Manifest::default()).unwrap();
         let ds = Dataset::open(&root).unwrap();
         let set = TrainingSet::from_dataset(&ds, "Chair", 2, &|_| true).unwrap();
         // human-0 gives parts 0 and 1 (part 2 is below min_points); gt is never used; b's
-        // single component covers the whole shape.
+        // single component covers the whole shape; its label-free cut gives two parts.
         let labels: Vec<(&str, i32)> = set.samples.iter().map(|s| (s.segmentation_id.as_str(), s.label)).collect();
-        assert_eq!(labels, vec![("human-0", 0), ("human-0", 1)]);
+        assert_eq!(labels, vec![("human-0", 0), ("human-0", 1), ("geometric-2", 0), ("geometric-2", 1)]);
         assert_eq!(set.samples[1].indicator, vec![false, false, true, true, true, false]);
-        let held_out = TrainingSet::from_dataset(&ds, "chair", 2, &|id| id != "a").unwrap_err();
+        let held_out = TrainingSet::from_dataset(&ds, "chair", 2, &|id| id != "a").unwrap();
+        assert!(held_out.samples.iter().all(|s| s.segmentation_id == "geometric-2"));
+        let held_out = TrainingSet::from_dataset(&ds, "chair", 2, &|_| false).unwrap_err();
         assert!(held_out.to_string().contains("no human or component segmentations"), "{held_out}");
     }
 }

@@ -65,6 +65,9 @@ pub enum SegmentationKind {
     Component,
     /// coseg's own output.
     Predicted,
+    /// Regions cut where a mesh's surface folds inwards (`coseg ingest --geometric-parts`):
+    /// no person and no labels made them, so any shape's may train a prior.
+    Geometric,
 }
 
 impl SegmentationKind {
@@ -74,11 +77,14 @@ impl SegmentationKind {
             Self::Human => "human",
             Self::Component => "component",
             Self::Predicted => "predicted",
+            Self::Geometric => "geometric",
         }
     }
 
     pub fn parse(text: &str) -> Option<Self> {
-        [Self::GroundTruth, Self::Human, Self::Component, Self::Predicted].into_iter().find(|k| k.as_str() == text)
+        [Self::GroundTruth, Self::Human, Self::Component, Self::Predicted, Self::Geometric]
+            .into_iter()
+            .find(|k| k.as_str() == text)
     }
 
     /// Whether labels agree across shapes (only then can they be co-segmentation truth).

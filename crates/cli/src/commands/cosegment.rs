@@ -16,6 +16,10 @@ pub struct CosegmentArgs {
     data: String,
     #[arg(long)]
     category: String,
+    /// Accept a prior trained on another category (as a job's `[prior] category` does): for
+    /// a category with no inconsistent segmentations of its own.
+    #[arg(long)]
+    cross_category: bool,
     /// Only these shapes (comma-separated ids); default: every shape of the category.
     #[arg(long, value_delimiter = ',')]
     shapes: Vec<String>,
@@ -57,7 +61,11 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
     let config = CosegConfig::from_toml_str(&config_text, &args.config.display().to_string())?;
-    let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
+    let mut prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
+    if args.cross_category {
+        tracing::info!("a prior of '{}' co-segments '{}'", prior.metadata.category, args.category);
+        prior.metadata.category.clone_from(&args.category);
+    }
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
     let out = Location::parse(&args.out)?;
     let options = CosegOptions {

@@ -28,6 +28,11 @@ pub struct IngestArgs {
     /// Only shapes of this split (`train`, `val`, `test`; ShapeNet part's train_test_split/).
     #[arg(long)]
     split: Option<String>,
+    /// Add label-free over-segmentations of every mesh with these region counts
+    /// (comma-separated, e.g. `4,6,8`): regions cut where the surface folds inwards, kept as
+    /// `geometric-<n>` segmentations a part prior can train on.
+    #[arg(long, value_delimiter = ',')]
+    geometric_parts: Vec<usize>,
 }
 
 /// Readers work on files; an input on an object store is mirrored to a temporary folder
@@ -71,6 +76,7 @@ pub fn run(args: IngestArgs, progress: &crate::progress::Progress) -> anyhow::Re
         on_error: args.on_error,
         categories: args.categories,
         split: args.split,
+        geometric_parts: args.geometric_parts,
     };
     let bar = progress.bar(0, "ingest");
     let summary = coseg_ingest::ingest(args.format, Path::new(&input), &out, &options, &mut |event| match event {

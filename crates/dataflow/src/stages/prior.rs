@@ -23,19 +23,25 @@ impl Stages {
                 }
                 StageOutcome::Reused
             }
-            PriorSource::Train { format, path } => {
+            PriorSource::Train { format, path, geometric_parts } => {
                 let format = *format;
                 let prior_data_at = self.layout.prior_data(&key_name);
                 let input = self.job.expand(path, &self.out_dir, key_name.as_str());
                 let points = self.presets.prior.points;
-                let data_inputs = Inputs::from([
+                let mut data_inputs = Inputs::from([
                     ("format".into(), format.name().to_string()),
                     ("path".into(), input.clone()),
                     ("files".into(), files_fingerprint(&input)?),
                     ("points".into(), points.to_string()),
                 ]);
+                // Only when asked for: the keys of jobs without them stay what they were.
+                if !geometric_parts.is_empty() {
+                    let counts: Vec<String> = geometric_parts.iter().map(usize::to_string).collect();
+                    data_inputs.insert("geometric parts".into(), counts.join(","));
+                }
                 remake_unless_current(&prior_data_at, "prior data", &data_inputs, || {
-                    let options = IngestOptions { points, ..IngestOptions::default() };
+                    let options =
+                        IngestOptions { points, geometric_parts: geometric_parts.clone(), ..IngestOptions::default() };
                     ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                     Ok(())
                 })?;

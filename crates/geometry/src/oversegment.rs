@@ -1,0 +1,252 @@
+//! Label-free over-segmentations of a mesh: regions bounded by its valleys, the way people
+//! cut shapes into parts where the surface folds inwards (the minima rule), at several
+//! granularities. They stand in for ComplementMe's components or PSB's human segmentations
+//! as a part prior's training data where a category has meshes but no person's cuts.
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+
+use crate::{FaceAdjacency, TriangleMesh};
+
+/// The separation of two regions that meet over flat surface, so that among flat
+/// boundaries the smaller region still merges first.
+const FLAT_SEPARATION: f64 = 0.01;
+
+/// The mesh's faces merged into regions, greedily, cheapest merge first, and the labelling
+/// at each of `region_counts` regions (one per count, in the order given; labels are
+/// `0..n`, numbered by each region's first face). A merge's cost is the mean valley along the
+/// two regions' shared boundary (`1 − cos` of the dihedral angle where the faces fold
+/// inwards, 0 at ridges) times the square root of the smaller region's share of the surface:
+/// slivers merge first whatever separates them, large regions only across shallow valleys.
+///
+/// Ridges weighted a fifth of a valley gave cuts further from people's parts on the MeshCNN
+/// COSEG chairs and vases (1 − RI against their labels, 4 regions: 0.231 against 0.179,
+/// 0.273 against 0.210) and about the same on the aliens (0.288 against 0.297).
+/// A mesh of more connected components than a count keeps one region per component.
+pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts: &[usize]) -> Vec<Vec<u32>> {
+    let faces = mesh.face_count();
+    let mut area = vec![0.0f64; faces];
+    for (&face, a) in mesh.triangle_face().iter().zip(mesh.triangle_areas()) {
+        area[face as usize] += a;
+    }
+    let total_area: f64 = area.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+    // Per region: its neighbours' shared boundary length and fold-weighted length.
+    let mut boundary: Vec<HashMap<u32, (f64, f64)>> = vec![HashMap::new(); faces];
+    for (f, neighbors) in adjacency.neighbors.iter().enumerate() {
+        for n in neighbors {
+            if n.face as usize == f {
+                continue;
+            }
+            // Only valleys separate: a ridge runs along a part's own edges (a seat's rim, a
+            // leg's corners) as often as between parts.
+            let weight = if n.concave { 1.0 - f64::from(n.dihedral).cos() } else { 0.0 };
+            let length = f64::from(n.edge_length).max(1e-12);
+            let entry = boundary[f].entry(n.face).or_insert((0.0, 0.0));
+            entry.0 += length;
+            entry.1 += length * weight;
+        }
+    }
+    let cost = |a_area: f64, b_area: f64, (length, folded): (f64, f64)| -> f64 {
+        (folded / length + FLAT_SEPARATION) * (a_area.min(b_area) / total_area).sqrt()
+    };
+    let mut parent: Vec<u32> = (0..faces as u32).collect();
+    let mut version = vec![0u32; faces];
+    let mut heap: BinaryHeap<Reverse<Candidate>> = BinaryHeap::new();
+    for (a, neighbors) in boundary.iter().enumerate() {
+        for (&b, &shared) in neighbors {
+            if (a as u32) < b {
+                let c = cost(area[a], area[b as usize], shared);
+                heap.push(Reverse(Candidate { cost: c, a: a as u32, b, versions: [0, 0] }));
+            }
+        }
+    }
+    let mut wanted: Vec<(usize, usize)> = region_counts.iter().copied().enumerate().map(|(i, n)| (n, i)).collect();
+    wanted.sort_unstable_by(|x, y| y.cmp(x));
+    let mut out: Vec<Vec<u32>> = vec![Vec::new(); region_counts.len()];
+    let mut regions = faces;
+    let mut next = 0;
+    let snapshot = |parent: &mut Vec<u32>, regions: usize, next: &mut usize, out: &mut Vec<Vec<u32>>| {
+        while *next < wanted.len() && wanted[*next].0 >= regions {
+            out[wanted[*next].1] = compact_labels(parent);
+            *next += 1;
+        }
+    };
+    snapshot(&mut parent, regions, &mut next, &mut out);
+    while next < wanted.len() {
+        let Some(Reverse(candidate)) = heap.pop() else { break };
+        let (a, b) = (candidate.a as usize, candidate.b as usize);
+        if parent[a] != a as u32
+            || parent[b] != b as u32
+            || version[a] != candidate.versions[0]
+            || version[b] != candidate.versions[1]
+        {
+            continue;
+        }
+        // Merge the region of fewer neighbours into the other: each merge then costs the
+        // smaller map.
+        let (keep, gone) = if boundary[a].len() >= boundary[b].len() { (a, b) } else { (b, a) };
+        parent[gone] = keep as u32;
+        area[keep] += area[gone];
+        version[keep] += 1;
+        let moved = std::mem::take(&mut boundary[gone]);
+        boundary[keep].remove(&(gone as u32));
+        for (n, (length, folded)) in moved {
+            if n as usize == keep {
+                continue;
+            }
+            let shared = boundary[n as usize].remove(&(gone as u32)).unwrap_or((length, folded));
+            let entry = boundary[keep].entry(n).or_insert((0.0, 0.0));
+            entry.0 += shared.0;
+            entry.1 += shared.1;
+            let merged = *entry;
+            boundary[n as usize].insert(keep as u32, merged);
+        }
+        for (&n, &shared) in &boundary[keep] {
+            let n = n as usize;
+            let c = cost(area[keep], area[n], shared);
+            let (x, y) = if keep < n { (keep, n) } else { (n, keep) };
+            heap.push(Reverse(Candidate { cost: c, a: x as u32, b: y as u32, versions: [version[x], version[y]] }));
+        }
+        regions -= 1;
+        snapshot(&mut parent, regions, &mut next, &mut out);
+    }
+    // Counts below the number of connected components: one region per component.
+    let finest = compact_labels(&mut parent);
+    for labels in &mut out {
+        if labels.is_empty() {
+            labels.clone_from(&finest);
+        }
+    }
+    out
+}
+
+/// A candidate merge of regions `a < b`, valid while both keep the versions it was made at.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    cost: f64,
+    a: u32,
+    b: u32,
+    versions: [u32; 2],
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Candidate {
+    /// Cheapest first; ties by the regions' indices, so the merge order is reproducible.
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.cost.total_cmp(&other.cost).then(self.a.cmp(&other.a)).then(self.b.cmp(&other.b))
+    }
+}
+
+/// Each face's region root, renumbered `0..n` in order of each region's first face.
+fn compact_labels(parent: &mut [u32]) -> Vec<u32> {
+    let mut number: HashMap<u32, u32> = HashMap::new();
+    (0..parent.len())
+        .map(|f| {
+            let root = find(parent, f as u32);
+            let next = number.len() as u32;
+            *number.entry(root).or_insert(next)
+        })
+        .collect()
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    let mut root = x;
+    while parent[root as usize] != root {
+        root = parent[root as usize];
+    }
+    while parent[x as usize] != root {
+        let up = parent[x as usize];
+        parent[x as usize] = root;
+        x = up;
+    }
+    root
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Point3;
+
+    /// An axis-aligned box as 12 triangles (2 per side), outward normals, from `lo` to `hi`.
+    fn cuboid(lo: Point3, hi: Point3) -> (Vec<Point3>, Vec<Vec<u32>>) {
+        let v: Vec<Point3> = (0..8)
+            .map(|i| {
+                [
+                    if i & 1 == 0 { lo[0] } else { hi[0] },
+                    if i & 2 == 0 { lo[1] } else { hi[1] },
+                    if i & 4 == 0 { lo[2] } else { hi[2] },
+                ]
+            })
+            .collect();
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let faces = quads.iter().flat_map(|q| [vec![q[0], q[1], q[2]], vec![q[0], q[2], q[3]]]).collect();
+        (v, faces)
+    }
+
+    /// A strip of four unit quads: a ridge (`D` folds down), two coplanar floor quads
+    /// (`A`, `B`) and a valley (`C` rises as a wall). Only the valley separates.
+    #[test]
+    fn valleys_separate_regions_before_ridges_and_flat_seams() {
+        let quads: [[Point3; 4]; 4] = [
+            [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+            [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 1.0, 0.0], [1.0, 1.0, 0.0]],
+            [[2.0, 1.0, 0.0], [2.0, 0.0, 0.0], [2.0, 0.0, 1.0], [2.0, 1.0, 1.0]],
+            [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 1.0, -1.0], [0.0, 0.0, -1.0]],
+        ];
+        let mut vertices: Vec<Point3> = Vec::new();
+        let faces: Vec<Vec<u32>> = quads
+            .iter()
+            .map(|q| {
+                q.iter()
+                    .map(|p| match vertices.iter().position(|v| v == p) {
+                        Some(i) => i as u32,
+                        None => {
+                            vertices.push(*p);
+                            vertices.len() as u32 - 1
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let mesh = TriangleMesh::from_polygons(vertices, &faces).unwrap();
+        let adjacency = FaceAdjacency::of(&mesh);
+        let [three, two] = <[Vec<u32>; 2]>::try_from(oversegment(&mesh, &adjacency, &[3, 2])).unwrap();
+        assert_eq!(three, vec![0, 0, 1, 2], "the flat seam goes first (a tie with the ridge, by index)");
+        assert_eq!(two, vec![0, 0, 1, 0], "then the ridge; the valley stays");
+    }
+
+    #[test]
+    fn regions_nest_coarser_counts_and_keep_components_apart() {
+        // Two separate boxes, a flat slab and a tall one beside it.
+        let (mut v, mut f) = cuboid([0.0; 3], [2.0, 2.0, 0.2]);
+        let (v2, f2) = cuboid([3.0, 0.0, 0.0], [3.5, 0.5, 3.0]);
+        let offset = v.len() as u32;
+        v.extend(v2);
+        f.extend(f2.into_iter().map(|face| face.into_iter().map(|i| i + offset).collect::<Vec<_>>()));
+        let mesh = TriangleMesh::from_polygons(v, &f).unwrap();
+        let adjacency = FaceAdjacency::of(&mesh);
+        let [six, two, one] = <[Vec<u32>; 3]>::try_from(oversegment(&mesh, &adjacency, &[6, 2, 1])).unwrap();
+        let count = |l: &[u32]| l.iter().max().map_or(0, |&m| m + 1);
+        assert_eq!((count(&six), count(&two), count(&one)), (6, 2, 2), "one region per box at most");
+        // At two regions, each box is one region.
+        assert!(two[..12].iter().all(|&l| l == two[0]) && two[12..].iter().all(|&l| l == two[12]));
+        assert_ne!(two[0], two[12]);
+        // Nested: faces together at six regions are together at two.
+        for a in 0..24 {
+            for b in 0..24 {
+                if six[a] == six[b] {
+                    assert_eq!(two[a], two[b]);
+                }
+            }
+        }
+    }
+}
