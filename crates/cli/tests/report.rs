@@ -17,6 +17,52 @@ fn benchmark_job(dir: &Path, published: &str) -> PathBuf {
     file
 }
 
+#[test]
+fn a_benchmark_over_seeds_keeps_each_run_and_reports_each_figure_over_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let bench = dir.path().join("bench");
+    let job = benchmark_job(dir.path(), "\"adacoseg-coseg\"");
+    let printed = ok(&["benchmark", job.to_str().unwrap(), "--out", bench.to_str().unwrap(), "--seeds", "3,5"]);
+    let md = std::fs::read_to_string(bench.join("benchmark.md")).unwrap();
+    assert_eq!(printed, md);
+    assert!(md.contains("# Benchmark tiny-benchmark over seeds 3, 5"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(bench.join("benchmark.json")).unwrap()).unwrap();
+    assert_eq!(json["seeds"], serde_json::json!([3, 5]));
+    let chair = &json["categories"]["chair"];
+    for (i, seed) in [3, 5].into_iter().enumerate() {
+        // Each seed's run and report stay in their own folder, as one `coseg benchmark` writes them.
+        let own: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(bench.join(format!("seed-{seed}/benchmark.json"))).unwrap()).unwrap();
+        assert_eq!(chair["ri_error"][i], own["categories"]["chair"]["ri_error"]);
+        assert_eq!(json["runs"][i], own);
+        // The seed reached the prior: its checkpoint's header holds the preset it trained with.
+        let run = bench.join(format!("seed-{seed}/run"));
+        let checkpoints: Vec<PathBuf> =
+            walk(&run).into_iter().filter(|p| p.file_name().is_some_and(|n| n == "prior.safetensors")).collect();
+        assert!(!checkpoints.is_empty(), "no prior in {}", run.display());
+        for checkpoint in checkpoints {
+            let bytes = std::fs::read(&checkpoint).unwrap();
+            let text = String::from_utf8_lossy(&bytes);
+            assert!(text.contains(&format!("seed = {seed}")), "{}: not trained with seed {seed}", checkpoint.display());
+        }
+        // And every batch's co-segmentation.
+        let batches: Vec<serde_json::Value> = walk(&run)
+            .into_iter()
+            .filter(|p| p.file_name().is_some_and(|n| n == "cosegment.json"))
+            .map(|p| serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap())
+            .collect();
+        assert_eq!(batches.len(), 2, "{}", run.display());
+        assert!(batches.iter().all(|b| b["result"]["seed"] == seed), "{batches:?}");
+    }
+    let spread = &chair["ri_error_spread"];
+    let (min, max) = (spread["min"].as_f64().unwrap(), spread["max"].as_f64().unwrap());
+    assert!(min <= spread["mean"].as_f64().unwrap() && spread["mean"].as_f64().unwrap() <= max, "{spread}");
+    // `[evaluate] also` is spread too, and the published table gets coseg's mean and range.
+    assert!(md.contains("Also scored on sampled points:"), "{md}");
+    assert!(md.contains("| **coseg (mean of 2 seeds, range; mesh faces)** |"), "{md}");
+}
+
 /// Chromium from Debian's package (scripts/test.sh installs it).
 fn chromium() -> PathBuf {
     for candidate in ["/usr/bin/chromium", "/usr/bin/chromium-browser"] {

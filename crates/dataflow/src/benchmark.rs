@@ -163,6 +163,193 @@ pub fn run_benchmark(
     })
 }
 
+/// The lowest, mean and highest value of one figure over a benchmark's seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    pub min: f64,
+    pub mean: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    /// `None` for no values.
+    pub fn of(values: &[f64]) -> Option<Spread> {
+        let first = *values.first()?;
+        let (min, max) = values.iter().fold((first, first), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        Some(Spread { min, mean: values.iter().sum::<f64>() / values.len() as f64, max })
+    }
+}
+
+/// One category's figures over a benchmark's seeds, each seed's value in `seeds`' order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CategorySpread {
+    pub ri_error: Vec<f64>,
+    pub ri_error_spread: Spread,
+    pub accuracy: Option<Spread>,
+    pub miou: Option<Spread>,
+    pub parts_per_shape: Spread,
+    /// 1 − RI on each of `[evaluate] also`'s elements, in its order.
+    pub also: Vec<(Elements, Vec<f64>, Spread)>,
+    /// How many seeds' runs warned (a collapse, single-part shapes).
+    pub runs_with_warnings: usize,
+}
+
+/// A benchmark run once per seed (`coseg benchmark --seeds`): a quality figure of one run
+/// is one draw; the spread over seeds is what a recipe can be judged by.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeededBenchmark {
+    pub name: String,
+    pub seeds: Vec<u64>,
+    /// Each seed's whole report, in `seeds`' order.
+    pub runs: Vec<BenchmarkReport>,
+    /// Per category scored by every run.
+    pub categories: BTreeMap<String, CategorySpread>,
+}
+
+impl SeededBenchmark {
+    /// The spreads of the categories every run scored.
+    pub fn of(name: String, seeds: Vec<u64>, runs: Vec<BenchmarkReport>) -> Self {
+        let mut categories = BTreeMap::new();
+        let Some(first) = runs.first() else { return Self { name, seeds, runs, categories } };
+        for category in first.categories.keys() {
+            let scores: Vec<&BenchmarkCategory> = runs.iter().filter_map(|r| r.categories.get(category)).collect();
+            if scores.len() < runs.len() {
+                continue;
+            }
+            let values = |f: &dyn Fn(&BenchmarkCategory) -> Option<f64>| -> Option<Spread> {
+                Spread::of(&scores.iter().map(|c| f(c)).collect::<Option<Vec<f64>>>()?)
+            };
+            let ri_error: Vec<f64> = scores.iter().map(|c| c.ri_error).collect();
+            let also = first
+                .also
+                .iter()
+                .enumerate()
+                .filter_map(|(i, scored)| {
+                    let v: Vec<f64> = runs
+                        .iter()
+                        .map(|r| r.also.get(i).and_then(|a| a.categories.get(category)).map(|c| c.ri_error))
+                        .collect::<Option<_>>()?;
+                    Some((scored.elements, v.clone(), Spread::of(&v)?))
+                })
+                .collect();
+            let (Some(ri_error_spread), Some(parts_per_shape)) =
+                (Spread::of(&ri_error), values(&|c| Some(c.parts_per_shape)))
+            else {
+                continue;
+            };
+            categories.insert(
+                category.clone(),
+                CategorySpread {
+                    ri_error_spread,
+                    ri_error,
+                    accuracy: values(&|c| c.accuracy),
+                    miou: values(&|c| c.miou),
+                    parts_per_shape,
+                    also,
+                    runs_with_warnings: scores.iter().filter(|c| !c.warnings.is_empty()).count(),
+                },
+            );
+        }
+        Self { name, seeds, runs, categories }
+    }
+
+    /// The spreads as Markdown, then the published tables with the mean and range of
+    /// coseg's runs; each run's own report is beside it (`seed-<s>/benchmark.md`).
+    pub fn markdown(&self) -> String {
+        let mut md = String::new();
+        let seeds: Vec<String> = self.seeds.iter().map(u64::to_string).collect();
+        let Some(first) = self.runs.first() else { return md };
+        let on = first.elements.describe(first.area_weighted);
+        let seconds: Vec<String> = self.runs.iter().map(|r| format!("{:.0}", r.job_seconds)).collect();
+        let _ = writeln!(
+            md,
+            "# Benchmark {} over seeds {}
+",
+            self.name,
+            seeds.join(", ")
+        );
+        let _ = writeln!(
+            md,
+            "Each seed is one whole run of the job, the seed its co-segmentation's and, where the job trains              its prior, the prior's training seed. Scored on {on}; the runs took {} s.
+",
+            seconds.join(" / ")
+        );
+        let range = |s: &Spread| format!("{:.4} – {:.4}", s.min, s.max);
+        let mean = |s: Option<Spread>| s.map_or("–".to_string(), |s| format!("{:.4}", s.mean));
+        let each = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" / ");
+        let _ = writeln!(
+            md,
+            "| category | 1 − RI, seeds {} | range | mean | accuracy (mean) | mIoU (mean) | parts per shape (mean) | runs with warnings |",
+            seeds.join(" / ")
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+        for (name, c) in &self.categories {
+            let _ = writeln!(
+                md,
+                "| {name} | {} | {} | **{:.4}** | {} | {} | {:.2} | {} of {} |",
+                each(&c.ri_error),
+                range(&c.ri_error_spread),
+                c.ri_error_spread.mean,
+                mean(c.accuracy),
+                mean(c.miou),
+                c.parts_per_shape.mean,
+                c.runs_with_warnings,
+                self.runs.len()
+            );
+        }
+        for (i, scored) in first.also.iter().enumerate() {
+            let on = scored.elements.describe(scored.area_weighted);
+            let _ = writeln!(
+                md,
+                "
+Also scored on {on}:
+"
+            );
+            let _ = writeln!(md, "| category | 1 − RI, seeds {} | range | mean |", seeds.join(" / "));
+            let _ = writeln!(md, "|---|---|---|---|");
+            for (name, c) in &self.categories {
+                if let Some((_, values, spread)) = c.also.get(i) {
+                    let _ = writeln!(md, "| {name} | {} | {} | **{:.4}** |", each(values), range(spread), spread.mean);
+                }
+            }
+        }
+        for table in &first.tables {
+            if table.metric != "ri_error" {
+                continue;
+            }
+            let mut columns: Vec<String> = table.rows.iter().flat_map(|r| r.values.keys().cloned()).collect();
+            columns.sort();
+            columns.dedup();
+            let _ = writeln!(
+                md,
+                "
+## {}
+",
+                table.title
+            );
+            let _ = writeln!(md, "| method | {} |", columns.join(" | "));
+            let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
+            for row in &table.rows {
+                let cells: Vec<String> =
+                    columns.iter().map(|c| row.values.get(c).map_or("–".into(), |v| format!("{v:.4}"))).collect();
+                let _ = writeln!(md, "| {} | {} |", row.method, cells.join(" | "));
+            }
+            let ours: Vec<String> = columns
+                .iter()
+                .map(|col| {
+                    self.categories.iter().find(|(n, _)| published_key(n) == *col).map_or("–".into(), |(_, c)| {
+                        let s = c.ri_error_spread;
+                        format!("{:.4} ({:.4} – {:.4})", s.mean, s.min, s.max)
+                    })
+                })
+                .collect();
+            let _ =
+                writeln!(md, "| **coseg (mean of {} seeds, range; {on})** | {} |", self.seeds.len(), ours.join(" | "));
+        }
+        md
+    }
+}
+
 impl BenchmarkReport {
     /// The report as Markdown: coseg's figures per category, then the published tables with
     /// coseg's row added where the metric matches.
@@ -233,5 +420,85 @@ impl BenchmarkReport {
             }
         }
         md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn category(ri_error: f64, faces: f64, warnings: Vec<String>) -> (BenchmarkCategory, AlsoScore) {
+        let scored = BenchmarkCategory {
+            ri_error,
+            ri: 1.0 - ri_error,
+            accuracy: Some(1.0 - 2.0 * ri_error),
+            miou: None,
+            majority_accuracy: None,
+            majority_miou: None,
+            labels_used: 3,
+            parts_per_shape: 3.0 - ri_error,
+            shapes: 22,
+            truth_shapes: 22,
+            missing: Vec::new(),
+            batches: 1,
+            consistency: 1.0,
+            low_overlaps: 0,
+            job_seconds: 10.0,
+            warnings,
+            published: BTreeMap::new(),
+        };
+        (scored, AlsoScore { ri_error: faces, accuracy: None, miou: None, parts_per_shape: 3.0 })
+    }
+
+    fn report(chairs: (BenchmarkCategory, AlsoScore), tables: Vec<PublishedTable>) -> BenchmarkReport {
+        BenchmarkReport {
+            name: "coseg-chairs".into(),
+            elements: Elements::Points,
+            area_weighted: false,
+            job_seconds: 10.0,
+            categories: BTreeMap::from([("chairs".to_string(), chairs.0)]),
+            also: vec![AlsoScored {
+                elements: Elements::Faces,
+                area_weighted: false,
+                categories: BTreeMap::from([("chairs".to_string(), chairs.1)]),
+            }],
+            tables,
+        }
+    }
+
+    #[test]
+    fn seeded_benchmarks_give_each_figure_its_range_and_mean_over_the_seeds() {
+        let table = PublishedTable {
+            id: "coseg".into(),
+            title: "COSEG".into(),
+            metric: "ri_error".into(),
+            rows: vec![coseg_eval::PublishedRow {
+                method: "AdaCoSeg".into(),
+                values: BTreeMap::from([("chair".to_string(), 0.055)]),
+            }],
+        };
+        let runs = vec![
+            report(category(0.12, 0.19, Vec::new()), vec![table.clone()]),
+            report(category(0.10, 0.21, vec!["collapsed".into()]), vec![table.clone()]),
+            report(category(0.14, 0.20, Vec::new()), vec![table]),
+        ];
+        let seeded = SeededBenchmark::of("coseg-chairs".into(), vec![0, 1, 2], runs);
+        let chairs = &seeded.categories["chairs"];
+        assert_eq!(chairs.ri_error, vec![0.12, 0.10, 0.14]);
+        let close = |s: Spread, (min, mean, max): (f64, f64, f64)| {
+            (s.min - min).abs() < 1e-12 && (s.mean - mean).abs() < 1e-12 && (s.max - max).abs() < 1e-12
+        };
+        assert!(close(chairs.ri_error_spread, (0.10, 0.12, 0.14)), "{:?}", chairs.ri_error_spread);
+        assert!(close(chairs.also[0].2, (0.19, 0.20, 0.21)), "{:?}", chairs.also[0]);
+        assert!(chairs.accuracy.is_some_and(|s| close(s, (0.72, 0.76, 0.80))));
+        assert_eq!((chairs.miou, chairs.runs_with_warnings), (None, 1));
+        let md = seeded.markdown();
+        assert!(md.contains("| chairs | 0.1200 / 0.1000 / 0.1400 | 0.1000 – 0.1400 | **0.1200** |"), "{md}");
+        assert!(md.contains("| chairs | 0.1900 / 0.2100 / 0.2000 | 0.1900 – 0.2100 | **0.2000** |"), "{md}");
+        assert!(
+            md.contains("| **coseg (mean of 3 seeds, range; sampled points)** | 0.1200 (0.1000 – 0.1400) |"),
+            "{md}"
+        );
+        assert!(md.contains("1 of 3"), "{md}");
     }
 }

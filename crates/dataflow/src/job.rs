@@ -30,6 +30,20 @@ pub struct Job {
     pub evaluate: EvaluateStage,
 }
 
+impl Job {
+    /// The job with every seed it draws set to `seed`: the co-segmentation's, and the
+    /// prior's training seed when the job trains its prior (a given prior is trained
+    /// already). One run per seed of `coseg benchmark --seeds` is this job.
+    pub fn with_seed(&self, seed: u64) -> Job {
+        let mut job = self.clone();
+        if matches!(job.prior.source, PriorSource::Train { .. }) {
+            job.prior.seed = Some(seed);
+        }
+        job.cosegment.seed = Some(seed);
+        job
+    }
+}
+
 /// What a task computes with, fixed by the job rather than by the cluster it runs on, so
 /// that labels do not depend on `-w`, `-n` or the host's cores.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -348,6 +362,11 @@ mod tests {
         assert!(one_region.contains("job.toml") && one_region.contains("geometric_parts: 1 region"), "{one_region}");
         let given_cuts = parse(&job_text("given = \"g\"\ngeometric_parts = [4]", "coseg")).unwrap_err().to_string();
         assert!(given_cuts.contains("[prior] geometric_parts"), "{given_cuts}");
+        // `Job::with_seed` seeds a trained prior and the co-segmentation, a given prior not.
+        let reseeded = seeded.with_seed(7);
+        assert_eq!((reseeded.prior.seed, reseeded.cosegment.seed), (Some(7), Some(7)));
+        let reseeded_given = given.with_seed(7);
+        assert_eq!((reseeded_given.prior.seed, reseeded_given.cosegment.seed), (None, Some(7)));
         let neither = parse(&job_text("format = \"psb\"", "coseg")).unwrap_err();
         assert!(neither.to_string().contains("needs `given`"), "{neither}");
         let sampled = job_text("given = \"g\"", "coseg").replace("overlap = 1\n", "overlap = 1\nsample = 10\n");

@@ -34,7 +34,9 @@ mod job;
 mod run;
 mod stages;
 
-pub use benchmark::{AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, run_benchmark};
+pub use benchmark::{
+    AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, CategorySpread, SeededBenchmark, Spread, run_benchmark,
+};
 pub use cluster::Cluster;
 pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;

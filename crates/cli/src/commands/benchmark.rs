@@ -1,7 +1,7 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use coseg_dataflow::{Job, RunOptions};
+use coseg_dataflow::{Job, RunOptions, SeededBenchmark};
 
 use super::run::{ClusterArgs, job_events};
 
@@ -17,6 +17,11 @@ pub struct BenchmarkArgs {
     /// Folder for `benchmark.md`, `benchmark.json` and the run itself (`run/`).
     #[arg(long)]
     out: PathBuf,
+    /// Run the job once per seed (comma-separated, e.g. `0,1,2`), each seed its
+    /// co-segmentation's and, where the job trains its prior, the prior's; each run's report
+    /// goes to `seed-<s>/`, each figure's range over the seeds to `benchmark.md`.
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
     #[command(flatten)]
     cluster: ClusterArgs,
 }
@@ -24,21 +29,43 @@ pub struct BenchmarkArgs {
 pub fn run(args: BenchmarkArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let job = Job::from_file(&args.job)?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
-    let run_dir = args.out.join("run");
-    let options =
-        RunOptions { out: Some(run_dir.display().to_string()), add: None, cluster: args.cluster.cluster(&job) };
-    let bar = progress.bar(0, "benchmark");
-    let report = coseg_dataflow::run_benchmark(&job, &options, job_events(&bar))?;
-    bar.finish_and_clear();
-    let markdown = report.markdown();
-    let json = serde_json::to_string_pretty(&report)?;
-    // Only process 0 of a cluster job writes the report (every process holds the same one).
-    if args.cluster.process_index() == 0 {
-        for (name, text) in [("benchmark.md", &markdown), ("benchmark.json", &json)] {
-            let file = args.out.join(name);
-            coseg_ingest::formats::write_atomically(&file, text.as_bytes())?;
+    let options = |dir: PathBuf| RunOptions {
+        out: Some(dir.join("run").display().to_string()),
+        add: None,
+        cluster: args.cluster.cluster(&job),
+    };
+    // Only process 0 of a cluster job writes reports (every process holds the same ones).
+    let write = |dir: &Path, markdown: &str, json: &str| -> anyhow::Result<()> {
+        if args.cluster.process_index() == 0 {
+            std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+            for (name, text) in [("benchmark.md", markdown), ("benchmark.json", json)] {
+                coseg_ingest::formats::write_atomically(&dir.join(name), text.as_bytes())?;
+            }
         }
-    }
+        Ok(())
+    };
+    let bar = progress.bar(0, "benchmark");
+    let markdown = if args.seeds.is_empty() {
+        let report = coseg_dataflow::run_benchmark(&job, &options(args.out.clone()), job_events(&bar))?;
+        let markdown = report.markdown();
+        write(&args.out, &markdown, &serde_json::to_string_pretty(&report)?)?;
+        markdown
+    } else {
+        // Each seed's report is written as its run ends: a failed later seed loses nothing
+        // (and a rerun reuses every finished run's stages).
+        let mut runs = Vec::with_capacity(args.seeds.len());
+        for &seed in &args.seeds {
+            let dir = args.out.join(format!("seed-{seed}"));
+            let report = coseg_dataflow::run_benchmark(&job.with_seed(seed), &options(dir.clone()), job_events(&bar))?;
+            write(&dir, &report.markdown(), &serde_json::to_string_pretty(&report)?)?;
+            runs.push(report);
+        }
+        let seeded = SeededBenchmark::of(job.name.clone(), args.seeds.clone(), runs);
+        let markdown = seeded.markdown();
+        write(&args.out, &markdown, &serde_json::to_string_pretty(&seeded)?)?;
+        markdown
+    };
+    bar.finish_and_clear();
     print!("{markdown}");
     Ok(())
 }
