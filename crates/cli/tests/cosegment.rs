@@ -108,6 +108,10 @@ fn cosegment_synthetic_chairs_and_score_them() {
     fails(&["--category", "chair", "--k", "1"], "K must be at least 2");
     fails(&["--category", "chair", "--shapes", "0"], "at least 2 shapes; category 'chair' gives 1");
     fails(&["--category", "table"], "trained on category 'chair', the shapes are 'table'");
+    // … unless a prior of another category is what is asked for.
+    let cross = ["--category", "table", "--cross-category", "--config", FAST, "--epochs", "1", "--out", &p("cross")];
+    ok(&[&["cosegment", "--prior", &p("prior"), "--data", &p("data")][..], &cross].concat());
+    assert!(common::walk(&dir.path().join("cross")).iter().any(|f| f.ends_with("cosegment.json")));
     fails(&["--category", "chair", "--shapes", "0,nope"], "has no shapes [\"nope\"]");
     // A classifier of another K, or a folder with none (a baseline's), is refused by name.
     fails(&["--category", "chair", "--k", "3", "--init", &p("pred")], "classifier.ot: cannot start from it");
