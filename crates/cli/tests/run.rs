@@ -448,3 +448,34 @@ fn warm_started_batches_start_from_batch_zero_and_share_its_label_space() {
     assert_eq!(tuned_keys[0], keys[0]);
     assert_ne!(tuned_keys[1], keys[1]);
 }
+
+/// A category whose meshes are all the job has: `[prior] geometric_parts` trains its prior
+/// on label-free cuts of them (the same job without it has nothing to train on).
+#[test]
+fn a_prior_trains_on_geometric_cuts_of_meshes_no_person_segmented() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let write = |name: &str, cuts: &str| {
+        let text = common::tiny_job_text(&out, 6, "").replace(
+            "format = \"components\"\npath = \"{out}/raw/components/{category}\"",
+            &format!(
+                "format = \"meshes\"\npath = \"{{out}}/raw/coseg/{{category}}/shapes\"\ncategory = \"shapes\"{cuts}"
+            ),
+        );
+        let file = dir.path().join(name);
+        std::fs::write(&file, text).unwrap();
+        file.to_str().unwrap().to_string()
+    };
+    let bare = coseg(&["run", &write("bare.toml", "")]);
+    let stderr = String::from_utf8_lossy(&bare.stderr);
+    assert!(!bare.status.success() && stderr.contains("--geometric-parts"), "{stderr}");
+    let text = ok_with_log(&["run", &write("cut.toml", "\ngeometric_parts = [3, 5]")]);
+    assert!(text.contains("| chair | 6 | 2 (0) |"), "{text}");
+    let data = coseg_store::Dataset::open(
+        &RunLayout::parse(out.to_str().unwrap()).unwrap().prior_data(&CategoryKey::of("chair")),
+    )
+    .unwrap();
+    let cuts = data.read_segmentations("shapes").unwrap();
+    assert_eq!(cuts.len(), 6 * 2);
+    assert!(cuts.iter().all(|s| s.kind == coseg_store::SegmentationKind::Geometric));
+}
