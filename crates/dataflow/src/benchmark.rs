@@ -261,17 +261,11 @@ impl SeededBenchmark {
         let Some(first) = self.runs.first() else { return md };
         let on = first.elements.describe(first.area_weighted);
         let seconds: Vec<String> = self.runs.iter().map(|r| format!("{:.0}", r.job_seconds)).collect();
+        let _ = writeln!(md, "# Benchmark {} over seeds {}\n", self.name, seeds.join(", "));
         let _ = writeln!(
             md,
-            "# Benchmark {} over seeds {}
-",
-            self.name,
-            seeds.join(", ")
-        );
-        let _ = writeln!(
-            md,
-            "Each seed is one whole run of the job, the seed its co-segmentation's and, where the job trains              its prior, the prior's training seed. Scored on {on}; the runs took {} s.
-",
+            "Each seed is one whole run of the job, the seed its co-segmentation's and, where the job trains \
+             its prior, the prior's training seed. Scored on {on}; the runs took {} s.\n",
             seconds.join(" / ")
         );
         let range = |s: &Spread| format!("{:.4} – {:.4}", s.min, s.max);
@@ -299,12 +293,7 @@ impl SeededBenchmark {
         }
         for (i, scored) in first.also.iter().enumerate() {
             let on = scored.elements.describe(scored.area_weighted);
-            let _ = writeln!(
-                md,
-                "
-Also scored on {on}:
-"
-            );
+            let _ = writeln!(md, "\nAlso scored on {on}:\n");
             let _ = writeln!(md, "| category | 1 − RI, seeds {} | range | mean |", seeds.join(" / "));
             let _ = writeln!(md, "|---|---|---|---|");
             for (name, c) in &self.categories {
@@ -313,38 +302,14 @@ Also scored on {on}:
                 }
             }
         }
-        for table in &first.tables {
-            if table.metric != "ri_error" {
-                continue;
-            }
-            let mut columns: Vec<String> = table.rows.iter().flat_map(|r| r.values.keys().cloned()).collect();
-            columns.sort();
-            columns.dedup();
-            let _ = writeln!(
-                md,
-                "
-## {}
-",
-                table.title
-            );
-            let _ = writeln!(md, "| method | {} |", columns.join(" | "));
-            let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
-            for row in &table.rows {
-                let cells: Vec<String> =
-                    columns.iter().map(|c| row.values.get(c).map_or("–".into(), |v| format!("{v:.4}"))).collect();
-                let _ = writeln!(md, "| {} | {} |", row.method, cells.join(" | "));
-            }
-            let ours: Vec<String> = columns
-                .iter()
-                .map(|col| {
-                    self.categories.iter().find(|(n, _)| published_key(n) == *col).map_or("–".into(), |(_, c)| {
-                        let s = c.ri_error_spread;
-                        format!("{:.4} ({:.4} – {:.4})", s.mean, s.min, s.max)
-                    })
+        for table in first.tables.iter().filter(|t| t.metric == "ri_error") {
+            let label = format!("**coseg (mean of {} seeds, range; {on})**", self.seeds.len());
+            published_table(&mut md, table, &label, &|column| {
+                self.categories.iter().find(|(n, _)| published_key(n) == column).map_or("–".into(), |(_, c)| {
+                    let s = c.ri_error_spread;
+                    format!("{:.4} ({:.4} – {:.4})", s.mean, s.min, s.max)
                 })
-                .collect();
-            let _ =
-                writeln!(md, "| **coseg (mean of {} seeds, range; {on})** | {} |", self.seeds.len(), ours.join(" | "));
+            });
         }
         md
     }
@@ -399,27 +364,32 @@ impl BenchmarkReport {
             }
         }
         for table in &self.tables {
-            let mut columns: Vec<String> = table.rows.iter().flat_map(|r| r.values.keys().cloned()).collect();
-            columns.sort();
-            columns.dedup();
-            let _ = writeln!(md, "\n## {}\n", table.title);
-            let _ = writeln!(md, "| method | {} |", columns.join(" | "));
-            let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
-            for row in &table.rows {
-                let cells: Vec<String> = columns.iter().map(|c| f(row.values.get(c).copied())).collect();
-                let _ = writeln!(md, "| {} | {} |", row.method, cells.join(" | "));
-            }
-            if table.metric == "ri_error" {
-                let ours: Vec<String> = columns
-                    .iter()
-                    .map(|col| {
-                        f(self.categories.iter().find(|(n, _)| published_key(n) == *col).map(|(_, c)| c.ri_error))
-                    })
-                    .collect();
-                let _ = writeln!(md, "| **coseg (this run, {on})** | {} |", ours.join(" | "));
-            }
+            let label = format!("**coseg (this run, {on})**");
+            published_table(&mut md, table, &label, &|column| {
+                f(self.categories.iter().find(|(n, _)| published_key(n) == column).map(|(_, c)| c.ri_error))
+            });
         }
         md
+    }
+}
+
+/// A published table as Markdown, and coseg's row (`label`, `ours` of each column's
+/// category) where the table's metric is coseg's 1 − RI.
+fn published_table(md: &mut String, table: &PublishedTable, label: &str, ours: &dyn Fn(&str) -> String) {
+    let mut columns: Vec<String> = table.rows.iter().flat_map(|r| r.values.keys().cloned()).collect();
+    columns.sort();
+    columns.dedup();
+    let _ = writeln!(md, "\n## {}\n", table.title);
+    let _ = writeln!(md, "| method | {} |", columns.join(" | "));
+    let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
+    for row in &table.rows {
+        let cells: Vec<String> =
+            columns.iter().map(|c| row.values.get(c).map_or("–".into(), |v| format!("{v:.4}"))).collect();
+        let _ = writeln!(md, "| {} | {} |", row.method, cells.join(" | "));
+    }
+    if table.metric == "ri_error" {
+        let cells: Vec<String> = columns.iter().map(|c| ours(c)).collect();
+        let _ = writeln!(md, "| {label} | {} |", cells.join(" | "));
     }
 }
 

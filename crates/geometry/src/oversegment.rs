@@ -24,10 +24,7 @@ const FLAT_SEPARATION: f64 = 0.01;
 /// A mesh of more connected components than a count keeps one region per component.
 pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts: &[usize]) -> Vec<Vec<u32>> {
     let faces = mesh.face_count();
-    let mut area = vec![0.0f64; faces];
-    for (&face, a) in mesh.triangle_face().iter().zip(mesh.triangle_areas()) {
-        area[face as usize] += a;
-    }
+    let mut area = mesh.face_areas();
     let total_area: f64 = area.iter().sum::<f64>().max(f64::MIN_POSITIVE);
     // Per region: its neighbours' shared boundary length and fold-weighted length.
     let mut boundary: Vec<HashMap<u32, (f64, f64)>> = vec![HashMap::new(); faces];

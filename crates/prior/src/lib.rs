@@ -48,7 +48,7 @@ pub enum PriorError {
     #[error(transparent)]
     Store(#[from] coseg_store::StoreError),
     #[error(
-        "category '{category}' has no human or component segmentations to train a prior on ; `coseg ingest --geometric-parts 4,6,8` adds label-free cuts of its meshes"
+        "category '{category}' has no human or component segmentations to train a prior on; `coseg ingest --geometric-parts 4,6,8` adds label-free cuts of its meshes"
     )]
     NoSegmentations { category: String },
     #[error("the shape has {have} points; preset '{preset}' needs exactly {need}")]
