@@ -64,11 +64,20 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
             let n = shapes.iter().filter(|s| &s.category == category).count();
             assert!(n >= 5, "{}: {n} shapes of '{category}' in {}", file.display(), input.display());
         }
-        let coseg_dataflow::PriorSource::Train { format, path, .. } = &job.prior.source else {
+        let coseg_dataflow::PriorSource::Train { format, path, geometric_parts } = &job.prior.source else {
             panic!("{}: a benchmark trains its prior", file.display())
         };
         let prior_shapes = discover(*format, &root.join(path)).unwrap();
         let prior_category = job.prior.category.as_deref().unwrap();
+        // A prior never learns the labels it is scored against: one that reads the scored
+        // shapes themselves trains on their label-free cuts, and their labels are ground truth,
+        // which prior training never takes (`parts_of_inconsistent_segmentations_only`).
+        let reads_scored_shapes = *format == job.input.format
+            && path == &job.input.path
+            && job.input.categories.iter().any(|c| c == prior_category);
+        if reads_scored_shapes {
+            assert!(!geometric_parts.is_empty(), "{}: a prior of the scored shapes without cuts", file.display());
+        }
         assert!(prior_shapes.iter().any(|s| s.category == prior_category), "{}", file.display());
     }
 }
