@@ -184,15 +184,10 @@ pub fn refine_and_score(
         LabelPairs::All => vec![true; labels.len()],
         LabelPairs::Used => used_labels(&parts),
     };
-    let mut pair_ranks = Vec::new();
-    for i in 0..labels.len() {
-        for j in i + 1..labels.len() {
-            if used[i] && used[j] {
-                pair_ranks.push(rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank));
-            }
-        }
-    }
-    // Fewer than two labels in use: nothing is contrasted, and nothing is rewarded.
+    let pair_ranks: Vec<Tensor> = contrasted_pairs(&used)
+        .into_iter()
+        .map(|(i, j)| rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank))
+        .collect();
     let min_pair_rank = if pair_ranks.is_empty() { max_rank.zeros_like() } else { Tensor::stack(&pair_ranks, 0).min() };
     let group = if config.ablation.contrastive { 1.0 + &max_rank - &min_pair_rank } else { 1.0 + &max_rank };
     let confidence = (-p.amax(&[1i64][..], false).mean(Kind::Float)).exp() * config.loss.confidence;
@@ -209,6 +204,25 @@ pub fn refine_and_score(
         completeness: value(&completeness),
     };
     Forward { loss, terms, parts }
+}
+
+/// The label pairs the contrastive term compares: every two used labels. While fewer than
+/// two are used, every pair: with none to contrast a set in one label gets no reward for
+/// splitting, and stays collapsed (the Labeled PSB chairs at K = 4 did, from epoch 15 of 30;
+/// bench/README.md).
+fn contrasted_pairs(used: &[bool]) -> Vec<(usize, usize)> {
+    let pairs = |only_used: bool| {
+        let mut pairs = Vec::new();
+        for i in 0..used.len() {
+            for j in i + 1..used.len() {
+                if !only_used || (used[i] && used[j]) {
+                    pairs.push((i, j));
+                }
+            }
+        }
+        pairs
+    };
+    if used.iter().filter(|u| **u).count() >= 2 { pairs(true) } else { pairs(false) }
 }
 
 /// For each label, whether it wins at least [`USED_LABEL_SHARE`] of some shape's points in
@@ -247,6 +261,13 @@ mod tests {
         assert!((s.iter().sum::<f32>() - 1.0).abs() < 1e-5);
         // 0.5⁸ : 0.3⁸ : (0.2 is under the threshold) → about 0.983 : 0.017 : 0.0003.
         assert!(s[0] > 0.98 && s[1] < 0.02 && s[2] < 1e-3, "{s:?}");
+    }
+
+    #[test]
+    fn used_labels_are_contrasted_and_every_pair_while_fewer_than_two_are_used() {
+        assert_eq!(contrasted_pairs(&[true, false, true, true]), vec![(0, 2), (0, 3), (2, 3)]);
+        assert_eq!(contrasted_pairs(&[false, true, false]), vec![(0, 1), (0, 2), (1, 2)]);
+        assert_eq!(contrasted_pairs(&[false, false]), vec![(0, 1)]);
     }
 
     #[test]
