@@ -98,7 +98,8 @@ pub enum LabelPairs {
     /// pair with it has the other label's own low rank: with every pair, one unused label
     /// pins the minimum there and the term rewards nothing, which filled K instead of
     /// bounding it (Labeled PSB, K = 5 on shapes of 2 parts: all 5 labels used) or left the
-    /// demo's chairs (K = 4, mostly 3 parts) in one part.
+    /// demo's chairs (K = 4, mostly 3 parts) in one part. While fewer than two labels are
+    /// used, every pair: with nothing to contrast, a collapsed set would stay collapsed.
     #[default]
     Used,
     /// Every pair, as the authors' code (whose K is the set's exact part count).
