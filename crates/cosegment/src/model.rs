@@ -188,6 +188,7 @@ pub fn refine_and_score(
         .into_iter()
         .map(|(i, j)| rank_of(&Tensor::cat(&[&labels[i], &labels[j]], 0), config.loss.rank))
         .collect();
+    // Empty only for K < 2, which no preset allows; `stack` must not see an empty list.
     let min_pair_rank = if pair_ranks.is_empty() { max_rank.zeros_like() } else { Tensor::stack(&pair_ranks, 0).min() };
     let group = if config.ablation.contrastive { 1.0 + &max_rank - &min_pair_rank } else { 1.0 + &max_rank };
     let confidence = (-p.amax(&[1i64][..], false).mean(Kind::Float)).exp() * config.loss.confidence;
@@ -211,18 +212,16 @@ pub fn refine_and_score(
 /// splitting, and stays collapsed (the Labeled PSB chairs at K = 4 did, from epoch 15 of 30;
 /// bench/README.md).
 fn contrasted_pairs(used: &[bool]) -> Vec<(usize, usize)> {
-    let pairs = |only_used: bool| {
-        let mut pairs = Vec::new();
-        for i in 0..used.len() {
-            for j in i + 1..used.len() {
-                if !only_used || (used[i] && used[j]) {
-                    pairs.push((i, j));
-                }
+    let every_pair = used.iter().filter(|u| **u).count() < 2;
+    let mut pairs = Vec::new();
+    for i in 0..used.len() {
+        for j in i + 1..used.len() {
+            if every_pair || (used[i] && used[j]) {
+                pairs.push((i, j));
             }
         }
-        pairs
-    };
-    if used.iter().filter(|u| **u).count() >= 2 { pairs(true) } else { pairs(false) }
+    }
+    pairs
 }
 
 /// For each label, whether it wins at least [`USED_LABEL_SHARE`] of some shape's points in
