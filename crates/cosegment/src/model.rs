@@ -96,6 +96,9 @@ pub struct FrozenPrior<'a> {
     pub network: &'a PartPrior,
     /// `[C, N]` per shape of the set, from `PartPrior::shape_features`.
     pub shape_features: &'a [Tensor],
+    /// `[C, N]` per shape of the set, from `PartPrior::shape_msg_features`, when the prior's
+    /// MSG encoder does not see the indicator.
+    pub msg_features: Option<&'a [Tensor]>,
 }
 
 fn rank_of(m: &Tensor, rank: Rank) -> Tensor {
@@ -153,10 +156,16 @@ pub fn refine_and_score(
         None => p.shallow_clone(),
     };
     // Every proposal map through the frozen prior, in one batch of B·K.
-    let shape_rows: Vec<Tensor> = shapes.iter().map(|&s| prior.shape_features[s].shallow_clone()).collect();
-    let shape_features =
-        Tensor::stack(&shape_rows, 0).unsqueeze(1).expand([b, k, -1, n], false).reshape([b * k, -1, n]);
-    let out = prior.network.forward_with_shape(repeated, &proposals.reshape([b * k, n]), &shape_features, false);
+    let repeat = |per_shape: &[Tensor]| {
+        let rows: Vec<Tensor> = shapes.iter().map(|&s| per_shape[s].shallow_clone()).collect();
+        Tensor::stack(&rows, 0).unsqueeze(1).expand([b, k, -1, n], false).reshape([b * k, -1, n])
+    };
+    let shape_features = repeat(prior.shape_features);
+    let indicators = proposals.reshape([b * k, n]);
+    let out = match prior.msg_features {
+        Some(msg) => prior.network.forward_with_features(&indicators, &shape_features, repeat(msg), false),
+        None => prior.network.forward_with_shape(repeated, &indicators, &shape_features, false),
+    };
     let refined = if config.ablation.prior {
         out.log_probs.select(1, 1).exp().view([b, k, n])
     } else {

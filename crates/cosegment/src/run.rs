@@ -149,15 +149,40 @@ pub(crate) fn prior_shape_features(
     shapes: &[ShapeRecord],
     plans: &[GroupingPlan],
 ) -> Result<Vec<Tensor>, CosegError> {
+    let features = per_shape(prior, shapes, plans, |batch| Ok(Some(prior.network.shape_features(batch, false)?)))?;
+    Ok(features.unwrap_or_default())
+}
+
+/// The frozen prior's MSG features of every shape, `[C, N]` each, when its MSG encoder does
+/// not see the indicator (`[msg] indicator = false`): then they too are the shape's own, and
+/// are computed once instead of once per proposal map and step.
+pub(crate) fn prior_msg_features(
+    prior: &TrainedPrior,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+) -> Result<Option<Vec<Tensor>>, CosegError> {
+    per_shape(prior, shapes, plans, |batch| Ok(prior.network.shape_msg_features(batch, false)))
+}
+
+/// `features` of every shape, in batches of 8, one `[C, N]` tensor per shape; `None` when
+/// `features` gives none.
+fn per_shape(
+    prior: &TrainedPrior,
+    shapes: &[ShapeRecord],
+    plans: &[GroupingPlan],
+    features: impl Fn(&PlanBatch) -> Result<Option<Tensor>, coseg_prior::PriorError>,
+) -> Result<Option<Vec<Tensor>>, CosegError> {
     let device = prior.vs.device();
     let rows: Vec<usize> = (0..shapes.len()).collect();
     let mut all = Vec::with_capacity(shapes.len());
     for chunk in rows.chunks(8) {
         let batch = PlanBatch::for_shapes(shapes, plans, chunk, device);
-        let features = coseg_nn::tch::no_grad(|| prior.network.shape_features(&batch, false))?;
-        all.extend((0..chunk.len() as i64).map(|i| features.get(i)));
+        let Some(batch_features) = coseg_nn::tch::no_grad(|| features(&batch))? else {
+            return Ok(None);
+        };
+        all.extend((0..chunk.len() as i64).map(|i| batch_features.get(i)));
     }
-    Ok(all)
+    Ok(Some(all))
 }
 
 /// Renumbers the labels that occur to 0.. (in label order) and counts them.
@@ -331,10 +356,15 @@ pub fn cosegment(
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
+    let msg_features = prior_msg_features(prior, &shapes, &plans)?;
     let set = SetInputs {
         shapes: &shapes,
         plans: &plans,
-        frozen: FrozenPrior { network: &prior.network, shape_features: &shape_features },
+        frozen: FrozenPrior {
+            network: &prior.network,
+            shape_features: &shape_features,
+            msg_features: msg_features.as_deref(),
+        },
     };
 
     let restarts = config.schedule.restarts.max(1);
@@ -403,7 +433,9 @@ pub fn labeling_loss(
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-    let frozen = FrozenPrior { network: &prior.network, shape_features: &shape_features };
+    let msg_features = prior_msg_features(prior, &shapes, &plans)?;
+    let frozen =
+        FrozenPrior { network: &prior.network, shape_features: &shape_features, msg_features: msg_features.as_deref() };
     let set = SetInputs { shapes: &shapes, plans: &plans, frozen };
     score_labels(&set, &labels, config)
 }

@@ -10,7 +10,7 @@ pub struct PriorConfig {
     pub name: String,
     /// Points per shape the network is built for.
     pub points: usize,
-    /// The encoder that sees the noisy part indicator.
+    /// The encoder whose features, averaged over the noisy part indicator, describe the part.
     pub msg: MsgConfig,
     /// The encoder that sees the whole shape.
     pub shape_encoder: ShapeEncoder,
@@ -27,6 +27,17 @@ pub struct MsgConfig {
     pub scales: Vec<Scale>,
     /// Widths of the feature-propagation MLP; the last is the per-point feature size.
     pub propagation: Vec<usize>,
+    /// Whether the MSG encoder takes the indicator as a feature channel (true, the default:
+    /// every preset before December 2026) or sees the points alone (false: the authors' code,
+    /// `condEncoderMSG(shape, None)`, and the paper's text), the indicator then entering only
+    /// through the foreground average. Without it the MSG features are the shape's own, so a
+    /// frozen prior computes them once per shape instead of once per proposal map.
+    #[serde(default = "sees_indicator")]
+    pub indicator: bool,
+}
+
+fn sees_indicator() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]

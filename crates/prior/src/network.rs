@@ -1,7 +1,8 @@
 //! The part prior network (AdaCoSeg Fig. 3), built from a preset. The MSG encoder sees the
-//! shape and the noisy indicator. Its per-point features, averaged over the foreground, are
-//! the part's descriptor, which is concatenated with every point's whole-shape feature (SSG
-//! or MRG) and classified as foreground or background.
+//! shape, and the noisy indicator as a feature channel unless the preset says `[msg]
+//! indicator = false` (the authors' code). Its per-point features, averaged over the
+//! foreground, are the part's descriptor, which is concatenated with every point's
+//! whole-shape feature (SSG or MRG) and classified as foreground or background.
 use coseg_geometry::derive_seed;
 use coseg_nn::pointnet::{FeaturePropagation, GroupAll, Interpolation, SetAbstraction, SharedMlp};
 use coseg_nn::seeded_dropout;
@@ -140,6 +141,8 @@ pub struct PartPrior {
     dropout_draws: std::cell::Cell<(u64, u64)>,
     classifier: nn::Conv2D,
     point_features: bool,
+    /// `[msg] indicator`: whether the MSG encoder takes the indicator as a channel.
+    msg_sees_indicator: bool,
 }
 
 /// The whole-shape encoder (SSG or MRG PointNet++ down to a group-all level and back to
@@ -278,8 +281,8 @@ impl ShapeEncoderNet {
 impl PartPrior {
     pub fn new(vs: &nn::Path, config: &PriorConfig) -> Self {
         let scales: Vec<(usize, Vec<usize>)> = config.msg.scales.iter().map(|s| (s.samples, s.mlp.clone())).collect();
-        // The MSG encoder's one feature channel is the (noisy) indicator.
-        let msg = SetAbstraction::new(&(vs / "msg"), 1, &scales);
+        // The MSG encoder's one feature channel is the (noisy) indicator, or none.
+        let msg = SetAbstraction::new(&(vs / "msg"), i64::from(config.msg.indicator), &scales);
         let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
         let shape = ShapeEncoderNet::new(vs, config);
         let local = if config.head.point_features { msg_fp.out } else { 0 };
@@ -294,6 +297,7 @@ impl PartPrior {
             dropout_draws: std::cell::Cell::new((0, 0)),
             classifier,
             point_features: config.head.point_features,
+            msg_sees_indicator: config.msg.indicator,
         }
     }
 
@@ -313,6 +317,28 @@ impl PartPrior {
         self.shape.forward_t(plans, train)
     }
 
+    /// The MSG features of the shapes alone, `[B, C, N]`, for a prior whose MSG encoder does
+    /// not see the indicator (`[msg] indicator = false`): a frozen prior computes them once
+    /// per shape and passes them to `forward_with_features`. `None` when the features depend
+    /// on the indicator.
+    pub fn shape_msg_features(&self, plans: &PlanBatch, train: bool) -> Option<Tensor> {
+        (!self.msg_sees_indicator).then(|| self.msg_features(plans, None, train))
+    }
+
+    /// The MSG encoder and its propagation back to every point; `mask` `[B, 1, N]` is its
+    /// feature channel when it sees the indicator.
+    fn msg_features(&self, plans: &PlanBatch, mask: Option<&Tensor>, train: bool) -> Tensor {
+        let msg = self.msg.forward_t(&plans.xyz, mask, &plans.msg_centroids, &plans.msg_neighbors, train);
+        let (idx, w, k) = &plans.msg_interpolation;
+        self.msg_fp.forward_t(
+            &msg,
+            Interpolation::Weighted { indices: idx, weights: w, k: *k },
+            plans.points,
+            None,
+            train,
+        )
+    }
+
     /// `indicator`: `[B, N]` in [0, 1] (soft or binary).
     pub fn forward_t(
         &self,
@@ -324,10 +350,11 @@ impl PartPrior {
         Ok(self.forward_with_shape(plans, indicator, &shape, train))
     }
 
-    /// As `forward_t` for a batch whose rows repeat shapes: the whole-shape encoder runs once
-    /// per distinct shape (`shapes`, a batch of those) and its features are copied to the
-    /// rows, `shape_rows[b]` being row b's index into `shapes`. Gradients from the copies of a
-    /// shape add up. Batch norm in the shape encoder then sees each distinct shape once.
+    /// As `forward_t` for a batch whose rows repeat shapes: the whole-shape encoder (and the
+    /// MSG encoder, when it does not see the indicator) runs once per distinct shape
+    /// (`shapes`, a batch of those) and its features are copied to the rows, `shape_rows[b]`
+    /// being row b's index into `shapes`. Gradients from the copies of a shape add up. Batch
+    /// norm in those encoders then sees each distinct shape once.
     pub fn forward_shared(
         &self,
         rows: &PlanBatch,
@@ -337,7 +364,10 @@ impl PartPrior {
         train: bool,
     ) -> Result<PriorOutput, crate::PriorError> {
         let shape = self.shape.forward_t(shapes, train)?.index_select(0, shape_rows);
-        Ok(self.forward_with_shape(rows, indicator, &shape, train))
+        match self.shape_msg_features(shapes, train) {
+            Some(msg) => Ok(self.forward_with_features(indicator, &shape, msg.index_select(0, shape_rows), train)),
+            None => Ok(self.forward_with_shape(rows, indicator, &shape, train)),
+        }
     }
 
     /// As `forward_t`, with the whole-shape features `[B, C, N]` given.
@@ -350,14 +380,34 @@ impl PartPrior {
     ) -> PriorOutput {
         let (b, n) = (plans.batch, plans.points);
         let mask = indicator.view([b, 1, n]).to_kind(Kind::Float);
-        let msg = self.msg.forward_t(&plans.xyz, Some(&mask), &plans.msg_centroids, &plans.msg_neighbors, train);
-        let (idx, w, k) = &plans.msg_interpolation;
-        let msg_features =
-            self.msg_fp.forward_t(&msg, Interpolation::Weighted { indices: idx, weights: w, k: *k }, n, None, train);
+        let msg_features = self.msg_features(plans, self.msg_sees_indicator.then_some(&mask), train);
+        // One mask for both uses: two views of `indicator` would sum its gradient in another
+        // order, and a co-segmentation with an unchanged preset would no longer repeat its
+        // earlier runs to the bit (the 22 COSEG chairs' seed 0 drifted from 0.1192 to 0.0995).
+        self.head_forward(&mask, shape, msg_features, train)
+    }
+
+    /// The head of `forward_with_shape`, with the MSG features `[B, C, N]` given too (those of
+    /// `shape_msg_features` for a prior whose MSG encoder does not see the indicator).
+    pub fn forward_with_features(
+        &self,
+        indicator: &Tensor,
+        shape: &Tensor,
+        msg_features: Tensor,
+        train: bool,
+    ) -> PriorOutput {
+        let (b, n) = (msg_features.size()[0], msg_features.size()[2]);
+        self.head_forward(&indicator.view([b, 1, n]).to_kind(Kind::Float), shape, msg_features, train)
+    }
+
+    /// The foreground average of the MSG features under `mask` (`[B, 1, N]`), beside every
+    /// point's whole-shape feature, classified.
+    fn head_forward(&self, mask: &Tensor, shape: &Tensor, msg_features: Tensor, train: bool) -> PriorOutput {
+        let (b, c, n) = (msg_features.size()[0], msg_features.size()[1], msg_features.size()[2]);
         // Foreground average of the MSG features: the part's descriptor, tiled over points.
         let weight_sum = mask.sum_dim_intlist(&[2i64][..], true, Kind::Float).clamp_min(1e-6);
-        let descriptor = (&msg_features * &mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
-        let tiled = descriptor.expand([b, msg_features.size()[1], n], false);
+        let descriptor = (&msg_features * mask).sum_dim_intlist(&[2i64][..], true, Kind::Float) / weight_sum;
+        let tiled = descriptor.expand([b, c, n], false);
         let x = if self.point_features {
             Tensor::cat(&[shape.shallow_clone(), tiled, msg_features.shallow_clone()], 1)
         } else {
@@ -464,6 +514,37 @@ mod tests {
         let grads: f64 =
             vs.trainable_variables().iter().map(|v| v.grad().abs().sum(Kind::Double).double_value(&[])).sum();
         assert!(grads.is_finite() && grads > 0.0);
+    }
+
+    #[test]
+    fn an_msg_encoder_without_the_indicator_gives_features_of_the_shape_alone() {
+        let mut config = preset("prior-fast-local");
+        config.msg.indicator = false;
+        let vs = nn::VarStore::new(Device::Cpu);
+        let prior = PartPrior::new(&vs.root(), &config);
+        let (points, part) = sphere(config.points, 40);
+        let plan = GroupingPlan::compute(&points, &config).unwrap();
+        let rows = PlanBatch::new(&[&points[..], &points[..]], &[&plan, &plan], Device::Cpu);
+        let one = PlanBatch::new(&[&points[..]], &[&plan], Device::Cpu);
+        // Row 0: the cap; row 1: everything but the cap.
+        let cap: Vec<f32> = part.iter().map(|&c| f32::from(u8::from(c))).collect();
+        let rest: Vec<f32> = cap.iter().map(|c| 1.0 - c).collect();
+        let indicator = Tensor::from_slice(&[cap, rest].concat()).view([2, config.points as i64]);
+        let out = prior.forward_t(&rows, &indicator, false).unwrap();
+        let features_gap = (out.msg_features.get(0) - out.msg_features.get(1)).abs().max().double_value(&[]);
+        assert!(features_gap < 1e-6, "the two indicators' MSG features differ by {features_gap}");
+        let msg = prior.shape_msg_features(&one, false).expect("computed once per shape");
+        let shape = prior.shape_features(&one, false).unwrap().expand([2, -1, -1], false);
+        let given = prior.forward_with_features(&indicator, &shape, msg.expand([2, -1, -1], false), false);
+        let gap = (&given.log_probs - &out.log_probs).abs().max().double_value(&[]);
+        assert!(gap < 1e-5, "precomputed features change the output by {gap}");
+        // The indicator still decides the answer, through the foreground average.
+        let answers_gap = (out.log_probs.get(0) - out.log_probs.get(1)).abs().max().double_value(&[]);
+        assert!(answers_gap > 1e-4);
+        // A prior whose MSG encoder sees the indicator has no such features.
+        config.msg.indicator = true;
+        let seeing = PartPrior::new(&nn::VarStore::new(Device::Cpu).root(), &config);
+        assert!(seeing.shape_msg_features(&one, false).is_none());
     }
 
     #[test]
