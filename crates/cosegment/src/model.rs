@@ -125,13 +125,14 @@ fn sharpen(p: &Tensor, threshold: f64, power: f64) -> Tensor {
     &powered / powered.sum_dim_intlist(&[1i64][..], true, Kind::Float)
 }
 
-/// One forward pass over a minibatch: `plans` of its B shapes, `repeated` the same plans with
-/// every shape repeated K times (rows `b·K + k`), `shapes` their indices into the set.
+/// One forward pass over a minibatch: `plans` of its B shapes, `repeated` makes the same plans
+/// with every shape repeated K times (rows `b·K + k`; called only for a prior whose MSG
+/// features depend on the proposals), `shapes` their indices into the set.
 pub fn forward(
     classifier: &PartClassifier,
     prior: &FrozenPrior<'_>,
     plans: &PlanBatch,
-    repeated: &PlanBatch,
+    repeated: &dyn Fn() -> PlanBatch,
     shapes: &[usize],
     config: &CosegConfig,
     train: bool,
@@ -146,7 +147,7 @@ pub fn forward(
 pub fn refine_and_score(
     prior: &FrozenPrior<'_>,
     p: &Tensor,
-    repeated: &PlanBatch,
+    repeated: &dyn Fn() -> PlanBatch,
     shapes: &[usize],
     config: &CosegConfig,
 ) -> Forward {
@@ -164,7 +165,7 @@ pub fn refine_and_score(
     let indicators = proposals.reshape([b * k, n]);
     let out = match prior.msg_features {
         Some(msg) => prior.network.forward_with_features(&indicators, &shape_features, repeat(msg), false),
-        None => prior.network.forward_with_shape(repeated, &indicators, &shape_features, false),
+        None => prior.network.forward_with_shape(&repeated(), &indicators, &shape_features, false),
     };
     let refined = if config.ablation.prior {
         out.log_probs.select(1, 1).exp().view([b, k, n])

@@ -547,7 +547,7 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
             let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(set.device());
             let one_hot = given.one_hot(config.k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
             let out = coseg_nn::tch::no_grad(|| {
-                refine_and_score(&set.frozen, &one_hot, &set.repeated(&chunk, config.k), &chunk, config)
+                refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
             });
             sum = sum.plus(&out.terms);
             count += 1;
@@ -610,8 +610,7 @@ fn optimise(
         let mut sums: Option<LossTerms> = None;
         for (step, chunk) in chunks.iter().enumerate() {
             let batch = set.batch(chunk);
-            let repeated = set.repeated(chunk, k);
-            let out = forward(&classifier, frozen, &batch, &repeated, chunk, config, true)?;
+            let out = forward(&classifier, frozen, &batch, &|| set.repeated(chunk, k), chunk, config, true)?;
             if !out.terms.total.is_finite() {
                 restore(&vs, &last_good);
                 stopped = Some(format!(
@@ -653,7 +652,7 @@ fn optimise(
     let all: Vec<usize> = (0..shapes.len()).collect();
     for chunk in all.chunks(minibatch.max(2)) {
         let batch = set.batch(chunk);
-        let repeated = set.repeated(chunk, k);
+        let repeated = || set.repeated(chunk, k);
         let parts = coseg_nn::tch::no_grad(|| match config.labels {
             LabelSource::Refined => {
                 forward(&classifier, frozen, &batch, &repeated, chunk, config, false).map(|f| f.parts.argmax(1, false))
