@@ -87,6 +87,14 @@ pub struct LossConfig {
     /// Which label pairs the contrastive term `min_{i≠j} r(M_i ⊕ M_j)` takes its minimum over.
     #[serde(default)]
     pub pairs: LabelPairs,
+    /// A label's refined map in a shape is scaled by `min(1, m / presence)`, m the label's
+    /// share of the shape in the proposals. A prior whose MSG encoder sees the points alone
+    /// describes the part by a foreground average, which is blind to how much of the shape
+    /// the indicator holds: a label the classifier has all but dropped from a shape (or a
+    /// one-hot label absent from it: an all-zero indicator) is refined as if it held a
+    /// whole part, and takes points from the labels that do. None: no scaling.
+    #[serde(default)]
+    pub presence: Option<f64>,
 }
 
 /// The pairs of labels the contrastive term compares.
@@ -215,6 +223,11 @@ impl CosegConfig {
         {
             return bad("loss.sharpen needs 0 <= threshold < 1 and power > 0");
         }
+        if let Some(share) = l.presence
+            && !(share > 0.0 && share <= 1.0)
+        {
+            return bad("loss.presence must be in (0, 1]");
+        }
         Ok(config)
     }
 }
@@ -242,5 +255,11 @@ mod tests {
         let zero = text.replace("head = [64, 16]", "head = [64, 16]\nbackbone_width = 0.0");
         let err = CosegConfig::from_toml_str(&zero, "x.toml").unwrap_err().to_string();
         assert_eq!(err, "x.toml: classifier.backbone_width must be in (0, 4]");
+        assert_eq!(fast.loss.presence, Some(0.05));
+        assert_eq!(authors.loss.presence, None);
+        let err = CosegConfig::from_toml_str(&text.replace("presence = 0.05", "presence = 0.0"), "x.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(err, "x.toml: loss.presence must be in (0, 1]");
     }
 }

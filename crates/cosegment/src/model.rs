@@ -168,7 +168,11 @@ pub fn refine_and_score(
         None => prior.network.forward_with_shape(&repeated(), &indicators, &shape_features, false),
     };
     let refined = if config.ablation.prior {
-        out.log_probs.select(1, 1).exp().view([b, k, n])
+        let refined = out.log_probs.select(1, 1).exp().view([b, k, n]);
+        match config.loss.presence {
+            Some(share) => scaled_by_presence(&refined, &proposals, share),
+            None => refined,
+        }
     } else {
         proposals.shallow_clone()
     };
@@ -215,6 +219,14 @@ pub fn refine_and_score(
         completeness: value(&completeness),
     };
     Forward { loss, terms, parts }
+}
+
+/// `refined` (`[B, K, N]`) with each shape's label k scaled by `min(1, m / share)`, m the
+/// label's mean over the shape's points in `proposals`: a label under `share` of a shape is
+/// refined as much less than a part as it holds less of the shape ([`crate::config::LossConfig::presence`]).
+fn scaled_by_presence(refined: &Tensor, proposals: &Tensor, share: f64) -> Tensor {
+    let mass = proposals.mean_dim(&[2i64][..], true, Kind::Float); // [B, K, 1]
+    refined * (mass / share).clamp_max(1.0)
 }
 
 /// The label pairs the contrastive term compares: every two used labels. While fewer than
@@ -270,6 +282,33 @@ mod tests {
         assert!((s.iter().sum::<f32>() - 1.0).abs() < 1e-5);
         // 0.5⁸ : 0.3⁸ : (0.2 is under the threshold) → about 0.983 : 0.017 : 0.0003.
         assert!(s[0] > 0.98 && s[1] < 0.02 && s[2] < 1e-3, "{s:?}");
+    }
+
+    #[test]
+    fn a_label_under_the_presence_share_of_a_shape_is_refined_down_in_proportion() {
+        // One shape of 100 points, K = 3: label 0 proposed on 90 points, label 1 on 9, label 2
+        // on 1; the prior answers 0.8 everywhere for every label (as a prior blind to the
+        // indicator's mass does for an all-but-empty map).
+        let mut p = vec![0.0f32; 3 * 100];
+        for n in 0..100 {
+            p[if n < 90 {
+                n
+            } else if n < 99 {
+                100 + n
+            } else {
+                200 + n
+            }] = 1.0;
+        }
+        let proposals = Tensor::from_slice(&p).view([1, 3, 100]);
+        let refined = Tensor::full([1, 3, 100], 0.8, (Kind::Float, coseg_nn::tch::Device::Cpu));
+        let scaled = scaled_by_presence(&refined, &proposals, 0.05);
+        let at = |k: i64| scaled.double_value(&[0, k, 0]);
+        // 90% and 9% are over 5%: unchanged; 1% is a fifth of it: 0.8 / 5.
+        assert!((at(0) - 0.8).abs() < 1e-6 && (at(1) - 0.8).abs() < 1e-6, "{} {}", at(0), at(1));
+        assert!((at(2) - 0.16).abs() < 1e-6, "{}", at(2));
+        // An absent label (an all-zero one-hot map) gets nothing.
+        let absent = scaled_by_presence(&refined, &proposals.zeros_like(), 0.05);
+        assert_eq!(absent.abs().sum(Kind::Float).double_value(&[]), 0.0);
     }
 
     #[test]
