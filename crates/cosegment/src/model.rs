@@ -291,13 +291,12 @@ mod tests {
         // indicator's mass does for an all-but-empty map).
         let mut p = vec![0.0f32; 3 * 100];
         for n in 0..100 {
-            p[if n < 90 {
-                n
-            } else if n < 99 {
-                100 + n
-            } else {
-                200 + n
-            }] = 1.0;
+            let label = match n {
+                0..90 => 0,
+                90..99 => 1,
+                _ => 2,
+            };
+            p[label * 100 + n] = 1.0;
         }
         let proposals = Tensor::from_slice(&p).view([1, 3, 100]);
         let refined = Tensor::full([1, 3, 100], 0.8, (Kind::Float, coseg_nn::tch::Device::Cpu));
