@@ -67,6 +67,18 @@ impl Location {
             }
             "s3" | "s3a" => {
                 let bucket = url.host_str().ok_or_else(|| bad("an s3 URL needs a bucket".into()))?;
+                // rustls is built without a provider of its own (Cargo.toml, object_store):
+                // ring's is the process default from here on. An `Err` says one is
+                // installed already (an earlier s3 URL, or the embedding program's), which
+                // is as good. rustls 0.23.48 deprecates ring's provider because it has no
+                // post-quantum key exchange: connections to S3 agree their keys by X25519 or
+                // the NIST curves, as they did before TLS stacks offered more.
+                #[expect(
+                    deprecated,
+                    reason = "no post-quantum key exchange in ring; aws-lc-rs has one and is a 92 s C build"
+                )]
+                let provider = rustls::crypto::ring::default_provider();
+                let _ = provider.install_default();
                 let store = object_store::aws::AmazonS3Builder::from_env()
                     .with_bucket_name(bucket)
                     .build()
@@ -208,5 +220,20 @@ fn remove_empty_folders(folder: &std::path::Path) {
             }
         }
         let _ = std::fs::remove_dir(folder);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// rustls is built without a provider of its own (see Cargo.toml), and reqwest panics
+    /// when it builds a client without one: parsing an s3 URL builds the client, so this
+    /// fails the moment the provider is not installed first. No request is sent.
+    #[test]
+    fn an_s3_url_builds_its_https_client() {
+        let location = Location::parse("s3://a-bucket/some/prefix");
+        assert!(location.is_ok(), "{:?}", location.err());
+        assert_eq!(location.ok().map(|l| l.url().to_string()).as_deref(), Some("s3://a-bucket/some/prefix"));
     }
 }
