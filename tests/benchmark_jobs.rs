@@ -34,6 +34,7 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
             "meshcnn-aliens",
             "meshcnn-chairs-sample",
             "meshcnn-chairs",
+            "meshcnn-vases-sample",
             "meshcnn-vases",
             "shapenet-cap",
             "synth-chairs-batches",
