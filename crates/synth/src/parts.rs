@@ -1,5 +1,5 @@
 //! The shape grammar: primitives, parts, and one generator per category.
-use coseg_geometry::SeededRng;
+use coseg_geometry::{DisjointSets, SeededRng};
 
 type Mesh = (Vec<[f32; 3]>, Vec<Vec<u32>>);
 
@@ -149,31 +149,17 @@ impl SynthShape {
     /// parts is merged with probability 0.3, each multi-piece part left alone is split into
     /// its pieces with probability 0.5, and the components come out in random order.
     pub fn inconsistent_components(&self, rng: &mut SeededRng) -> Vec<Mesh> {
-        let mut group: Vec<usize> = (0..self.parts.len()).collect();
-        fn root(group: &mut [usize], mut i: usize) -> usize {
-            while group[i] != i {
-                group[i] = group[group[i]];
-                i = group[i];
-            }
-            i
-        }
+        let mut merged = DisjointSets::new(self.parts.len());
         for &(a, b) in &self.adjacent {
             if rng.chance(0.3) {
-                let (ra, rb) = (root(&mut group, a), root(&mut group, b));
-                group[ra] = rb;
+                merged.join(a, b);
             }
         }
         let mut components: Vec<Mesh> = Vec::new();
-        let roots: Vec<usize> = (0..self.parts.len()).map(|i| root(&mut group, i)).collect();
-        let mut seen = Vec::new();
-        for (i, &g) in roots.iter().enumerate() {
-            if seen.contains(&g) {
-                continue;
-            }
-            seen.push(g);
-            let members: Vec<usize> = (i..self.parts.len()).filter(|&j| roots[j] == g).collect();
-            if members.len() == 1 && self.parts[i].pieces.len() > 1 && rng.chance(0.5) {
-                components.extend(self.parts[i].pieces.iter().cloned());
+        for members in merged.groups() {
+            let first = members[0];
+            if members.len() == 1 && self.parts[first].pieces.len() > 1 && rng.chance(0.5) {
+                components.extend(self.parts[first].pieces.iter().cloned());
             } else {
                 let pieces: Vec<Mesh> = members.iter().flat_map(|&j| self.parts[j].pieces.iter().cloned()).collect();
                 components.push(concat(&pieces));
