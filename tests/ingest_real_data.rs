@@ -132,7 +132,13 @@ fn psb_chair_human_segmentations_become_prior_training_parts() {
     ingest(Format::Psb, &root, &out, &opts, &mut |_| {}).unwrap();
     let ds = Dataset::open(&out).unwrap();
     let held_out: Vec<String> = (111..=120).map(|i| i.to_string()).collect();
-    let set = coseg_prior::TrainingSet::from_dataset(&ds, "Chair", 8, &|id| !held_out.iter().any(|h| h == id)).unwrap();
+    let set = coseg_prior::TrainingSet::from_dataset(
+        &ds,
+        "Chair",
+        coseg_prior::PartRules { min_points: 8, unions_of_copies: false },
+        &|id| !held_out.iter().any(|h| h == id),
+    )
+    .unwrap();
     assert_eq!(set.shapes.len(), 10);
     // Several people segmented each chair into several parts.
     assert!(set.samples.len() > 10 * 10, "{} parts", set.samples.len());

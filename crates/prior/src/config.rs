@@ -159,6 +159,21 @@ pub struct TrainingConfig {
     /// once per sample. Unset: samples are shuffled freely, as the authors' code does.
     #[serde(default)]
     pub shapes_per_batch: Option<usize>,
+    /// When set, each segmentation also gives the union of every group of its parts that are
+    /// copies of one another (a chair's legs, its two arms: see `samples::copy_groups`) as one
+    /// more part. People and component collections cut a chair's legs one by one, each under
+    /// `min_part`, where a co-segmentation's part is all of them.
+    #[serde(default)]
+    pub unions_of_copies: bool,
+}
+
+/// Which parts of a category's segmentations the prior trains on (`PriorConfig::part_rules`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PartRules {
+    /// Parts with fewer points are left out.
+    pub min_points: usize,
+    /// Unions of parts that are copies of one another are added (`[training] unions_of_copies`).
+    pub unions_of_copies: bool,
 }
 
 fn default_min_part() -> f64 {
@@ -169,6 +184,11 @@ impl PriorConfig {
     /// The smallest part, in points, that training and evaluation use.
     pub fn min_part_points(&self) -> usize {
         ((self.points as f64 * self.training.min_part).ceil() as usize).max(1)
+    }
+
+    /// Which parts of the training data are samples: training and evaluation use the same.
+    pub fn part_rules(&self) -> PartRules {
+        PartRules { min_points: self.min_part_points(), unions_of_copies: self.training.unions_of_copies }
     }
 
     pub fn from_file(path: &std::path::Path) -> Result<Self, PriorError> {

@@ -71,9 +71,8 @@ pub fn evaluate(
         return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: category });
     }
     let trained = &prior.metadata.shapes;
-    let min_points = prior.config.min_part_points();
     let keep = |id: &str| trained.iter().any(|t| t == id) == options.training_shapes;
-    let set = match TrainingSet::from_dataset(dataset, &category, min_points, &keep) {
+    let set = match TrainingSet::from_dataset(dataset, &category, prior.config.part_rules(), &keep) {
         Err(PriorError::NoSegmentations { .. }) => {
             return Err(PriorError::NothingToEvaluate { data: dataset.location().url().to_string(), category });
         }

@@ -28,7 +28,7 @@ mod samples;
 mod train;
 
 pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata};
-pub use config::{HeadConfig, MsgConfig, Noise, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
+pub use config::{HeadConfig, MsgConfig, Noise, PartRules, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation, grouping_plans};
 pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};

@@ -160,8 +160,8 @@ pub fn train(
 
     let all_ids: Vec<String> = dataset.read_shapes(&category)?.into_iter().map(|s| s.shape_id).collect();
     let held_out = held_out_shapes(all_ids, options.holdout, t.seed);
-    let min_points = config.min_part_points();
-    let set = TrainingSet::from_dataset(dataset, &category, min_points, &|id| !held_out.iter().any(|h| h == id))?;
+    let set =
+        TrainingSet::from_dataset(dataset, &category, config.part_rules(), &|id| !held_out.iter().any(|h| h == id))?;
     let shapes: Vec<String> = set.shapes.iter().map(|s| s.shape_id.clone()).collect();
 
     if let Some(previous) = &existing {
