@@ -345,6 +345,11 @@ mod tests {
         assert!(!paper.head.point_features && !authors.head.point_features, "both keep the published head");
         let local = PriorConfig::from_toml_str(&presets[1].1, &presets[1].0).unwrap();
         assert!(local.head.point_features);
+        // Only prior-fast, the benchmarks' preset, adds the unions of copies to its data.
+        let fast = PriorConfig::from_toml_str(&presets[2].1, &presets[2].0).unwrap();
+        assert_eq!(fast.name, "prior-fast");
+        assert!(fast.part_rules().unions_of_copies);
+        assert!(!authors.part_rules().unions_of_copies && !paper.part_rules().unions_of_copies);
     }
 
     #[test]
