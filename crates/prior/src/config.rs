@@ -159,10 +159,11 @@ pub struct TrainingConfig {
     /// once per sample. Unset: samples are shuffled freely, as the authors' code does.
     #[serde(default)]
     pub shapes_per_batch: Option<usize>,
-    /// When set, each segmentation also gives the union of every group of its parts that are
-    /// copies of one another (a chair's legs, its two arms: see `samples::copy_groups`) as one
-    /// more part. People and component collections cut a chair's legs one by one, each under
-    /// `min_part`, where a co-segmentation's part is all of them.
+    /// When set, each human or component segmentation also gives the union of every group of
+    /// its parts that are copies of one another (a chair's legs, its two arms: see
+    /// `samples::copy_groups`) as one more part. People and component collections cut a
+    /// chair's legs one by one, each under `min_part`, where a co-segmentation's part is all of
+    /// them; label-free cuts get no unions.
     #[serde(default)]
     pub unions_of_copies: bool,
 }

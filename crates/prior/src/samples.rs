@@ -53,7 +53,11 @@ impl TrainingSet {
             labels.dedup();
             let parts: Vec<(i32, Vec<bool>)> =
                 labels.iter().map(|&label| (label, seg.point_labels.iter().map(|&l| l == label).collect())).collect();
-            let unions: Vec<(i32, Vec<bool>)> = if rules.unions_of_copies {
+            // People and component collections cut repeated parts one by one; a label-free cut
+            // into 4–8 regions does not, and the regions it finds alike are slices of one
+            // part (the MeshCNN vases' cuts with their unions: 0.309 → 0.344 on edges over two
+            // seeds, bench/README.md).
+            let unions: Vec<(i32, Vec<bool>)> = if rules.unions_of_copies && seg.kind != SegmentationKind::Geometric {
                 let indicators: Vec<&[bool]> = parts.iter().map(|(_, p)| p.as_slice()).collect();
                 copy_groups(&shapes[shape].points, &indicators)
                     .iter()
@@ -229,5 +233,13 @@ mod tests {
         let without =
             TrainingSet::from_dataset(&ds, "chair", PartRules { unions_of_copies: false, ..rules }, &|_| true);
         assert_eq!(without.unwrap().samples.len(), 2);
+        // A label-free cut's alike regions are not joined.
+        let root = Location::parse("memory://prior-samples/copies-cut").unwrap();
+        let mut w = DatasetWriter::create(&root).unwrap();
+        w.add_shape(set.shapes[0].clone()).unwrap();
+        w.add_segmentation(seg("a", "geometric-6", SegmentationKind::Geometric, labels)).unwrap();
+        w.commit(Manifest::default()).unwrap();
+        let cuts = TrainingSet::from_dataset(&Dataset::open(&root).unwrap(), "chair", rules, &|_| true).unwrap();
+        assert_eq!(cuts.samples.iter().map(|s| s.label).collect::<Vec<_>>(), vec![4, 5]);
     }
 }
