@@ -204,8 +204,8 @@ mod tests {
             points.push([x, y, -0.5]);
             labels.push(5);
         }
-        let legs: Vec<Vec<bool>> = (0..6).map(|part| labels.iter().map(|&l| l == part).collect()).collect();
-        let parts: Vec<&[bool]> = legs.iter().map(Vec::as_slice).collect();
+        let indicators: Vec<Vec<bool>> = (0..6).map(|part| labels.iter().map(|&l| l == part).collect()).collect();
+        let parts: Vec<&[bool]> = indicators.iter().map(Vec::as_slice).collect();
         assert_eq!(copy_groups(&points, &parts), vec![vec![0, 1, 2, 3]]);
         // A leg twice as tall is no copy of the others.
         let mut longer = points.clone();
