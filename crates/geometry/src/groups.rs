@@ -27,6 +27,36 @@ impl DisjointSets {
         self.parent[ra.max(rb)] = ra.min(rb);
     }
 
+    /// Puts `gone`'s group under `keep`'s, whose root stands for the union: for merges that
+    /// must keep one side's name (a region that keeps its neighbour map).
+    pub fn join_into(&mut self, keep: usize, gone: usize) {
+        let (rk, rg) = (self.find(keep), self.find(gone));
+        if rk != rg {
+            self.parent[rg] = rk;
+        }
+    }
+
+    /// Whether `x` stands for its group.
+    pub fn is_root(&self, x: usize) -> bool {
+        self.parent[x] == x
+    }
+
+    /// Each element's group number, the groups numbered from 0 in the order of their first
+    /// member (the order of `groups`).
+    pub fn labels(&mut self) -> Vec<u32> {
+        let mut number: Vec<Option<u32>> = vec![None; self.parent.len()];
+        let mut next = 0u32;
+        (0..self.parent.len())
+            .map(|x| {
+                let r = self.find(x);
+                *number[r].get_or_insert_with(|| {
+                    next += 1;
+                    next - 1
+                })
+            })
+            .collect()
+    }
+
     /// Every group as its members in increasing order, the groups in the order of their first
     /// member.
     pub fn groups(&mut self) -> Vec<Vec<usize>> {
@@ -59,5 +89,17 @@ mod tests {
         assert_eq!(sets.groups(), vec![vec![0, 3], vec![1, 4, 5], vec![2]]);
         assert_eq!(sets.find(5), sets.find(4));
         assert_ne!(sets.find(2), sets.find(0));
+        assert_eq!(sets.labels(), vec![0, 1, 2, 0, 1, 1]);
+    }
+
+    #[test]
+    fn a_join_into_keeps_the_first_groups_root() {
+        let mut sets = DisjointSets::new(5);
+        sets.join_into(3, 1);
+        assert!(sets.is_root(3) && !sets.is_root(1));
+        sets.join_into(4, 3);
+        assert_eq!(sets.find(1), 4);
+        sets.join_into(4, 1);
+        assert_eq!(sets.groups(), vec![vec![0], vec![1, 3, 4], vec![2]]);
     }
 }

@@ -5,7 +5,7 @@
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 
-use crate::{FaceAdjacency, TriangleMesh};
+use crate::{DisjointSets, FaceAdjacency, TriangleMesh};
 
 /// The separation of two regions that meet over flat surface, so that among flat
 /// boundaries the smaller region still merges first.
@@ -45,7 +45,7 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
     let cost = |a_area: f64, b_area: f64, (length, folded): (f64, f64)| -> f64 {
         (folded / length + FLAT_SEPARATION) * (a_area.min(b_area) / total_area).sqrt()
     };
-    let mut parent: Vec<u32> = (0..faces as u32).collect();
+    let mut regions_of = DisjointSets::new(faces);
     let mut version = vec![0u32; faces];
     let mut heap: BinaryHeap<Reverse<Candidate>> = BinaryHeap::new();
     for (a, neighbors) in boundary.iter().enumerate() {
@@ -61,18 +61,18 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
     let mut out: Vec<Vec<u32>> = vec![Vec::new(); region_counts.len()];
     let mut regions = faces;
     let mut next = 0;
-    let snapshot = |parent: &mut Vec<u32>, regions: usize, next: &mut usize, out: &mut Vec<Vec<u32>>| {
+    let snapshot = |sets: &mut DisjointSets, regions: usize, next: &mut usize, out: &mut Vec<Vec<u32>>| {
         while *next < wanted.len() && wanted[*next].0 >= regions {
-            out[wanted[*next].1] = compact_labels(parent);
+            out[wanted[*next].1] = sets.labels();
             *next += 1;
         }
     };
-    snapshot(&mut parent, regions, &mut next, &mut out);
+    snapshot(&mut regions_of, regions, &mut next, &mut out);
     while next < wanted.len() {
         let Some(Reverse(candidate)) = heap.pop() else { break };
         let (a, b) = (candidate.a as usize, candidate.b as usize);
-        if parent[a] != a as u32
-            || parent[b] != b as u32
+        if !regions_of.is_root(a)
+            || !regions_of.is_root(b)
             || version[a] != candidate.versions[0]
             || version[b] != candidate.versions[1]
         {
@@ -81,7 +81,7 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
         // Merge the region of fewer neighbours into the other: each merge then costs the
         // smaller map.
         let (keep, gone) = if boundary[a].len() >= boundary[b].len() { (a, b) } else { (b, a) };
-        parent[gone] = keep as u32;
+        regions_of.join_into(keep, gone);
         area[keep] += area[gone];
         version[keep] += 1;
         let moved = std::mem::take(&mut boundary[gone]);
@@ -104,10 +104,10 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
             heap.push(Reverse(Candidate { cost: c, a: x as u32, b: y as u32, versions: [version[x], version[y]] }));
         }
         regions -= 1;
-        snapshot(&mut parent, regions, &mut next, &mut out);
+        snapshot(&mut regions_of, regions, &mut next, &mut out);
     }
     // Counts below the number of connected components: one region per component.
-    let finest = compact_labels(&mut parent);
+    let finest = regions_of.labels();
     for labels in &mut out {
         if labels.is_empty() {
             labels.clone_from(&finest);
@@ -141,31 +141,6 @@ impl Ord for Candidate {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.cost.total_cmp(&other.cost).then(self.a.cmp(&other.a)).then(self.b.cmp(&other.b))
     }
-}
-
-/// Each face's region root, renumbered `0..n` in order of each region's first face.
-fn compact_labels(parent: &mut [u32]) -> Vec<u32> {
-    let mut number: HashMap<u32, u32> = HashMap::new();
-    (0..parent.len())
-        .map(|f| {
-            let root = find(parent, f as u32);
-            let next = number.len() as u32;
-            *number.entry(root).or_insert(next)
-        })
-        .collect()
-}
-
-fn find(parent: &mut [u32], mut x: u32) -> u32 {
-    let mut root = x;
-    while parent[root as usize] != root {
-        root = parent[root as usize];
-    }
-    while parent[x as usize] != root {
-        let up = parent[x as usize];
-        parent[x as usize] = root;
-        x = up;
-    }
-    root
 }
 
 #[cfg(test)]
