@@ -166,6 +166,26 @@ pub struct TrainingConfig {
     /// them; label-free cuts get no unions.
     #[serde(default)]
     pub unions_of_copies: bool,
+    /// When set, every epoch sees every training shape turned about the up axis and
+    /// stretched per axis anew (`augment::augmented`): the prior's few shapes stand for a
+    /// category in any orientation and proportion.
+    #[serde(default)]
+    pub augment: Option<Augmentation>,
+}
+
+/// `[training] augment`: the random turn and stretch of a training shape, drawn per shape and
+/// epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Augmentation {
+    /// Largest turn about the up axis (y), in degrees: the angle is uniform in
+    /// [-rotate, rotate].
+    #[serde(default)]
+    pub rotate: f64,
+    /// Largest stretch of one axis: each axis is scaled by (1 + stretch)^u, u uniform in
+    /// [-1, 1], before the shape is put back into the unit ball.
+    #[serde(default)]
+    pub stretch: f64,
 }
 
 /// Which parts of a category's segmentations the prior trains on (`PriorConfig::part_rules`).
@@ -290,6 +310,11 @@ impl PriorConfig {
         }
         if t.batch == 0 || t.epochs == 0 || t.learning_rate <= 0.0 || t.class_weights.iter().any(|w| *w <= 0.0) {
             return Err("training needs batch, epochs, learning_rate and class_weights all positive".into());
+        }
+        if let Some(a) = t.augment
+            && !((0.0..=180.0).contains(&a.rotate) && (0.0..1.0).contains(&a.stretch))
+        {
+            return Err("training.augment needs rotate in [0, 180] degrees and stretch in [0, 1)".into());
         }
         if let Some(s) = t.shapes_per_batch
             && (s == 0 || s > t.batch)

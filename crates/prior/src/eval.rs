@@ -86,7 +86,7 @@ pub fn evaluate(
     for (done, chunk) in chunks.iter().enumerate() {
         let noisy: Vec<Vec<f32>> =
             chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &options.noise, &mut rng)).collect();
-        let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, prior.vs.device());
+        let batch = TrainingBatch::new(&set, &set.shapes, &plans, chunk, &noisy, prior.vs.device());
         let out = coseg_nn::tch::no_grad(|| batch.forward(&prior.network, false))?;
         let predicted: Vec<i64> = Vec::<i64>::try_from(out.log_probs.argmax(1, false).flatten(0, -1))?;
         let n = batch.rows.points as usize;

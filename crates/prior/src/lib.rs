@@ -1,8 +1,9 @@
 //! The part prior of AdaCoSeg: a PointNet++ network that takes a shape and a noisy
 //! indicator of one part and returns the clean part. This crate holds its presets
 //! (`configs/prior-*.toml`), the per-shape grouping plan (computed once, because a shape's
-//! points never change, and reused by every training and co-segmentation step), the
-//! network, its training with resumable checkpoints, and its evaluation.
+//! points never change, and reused by every training and co-segmentation step; an augmented
+//! training epoch computes its turned and stretched shapes' plans once), the network, its
+//! training with resumable checkpoints, and its evaluation.
 //!
 //! ```
 //! use coseg_prior::{GroupingPlan, PriorConfig};
@@ -18,6 +19,7 @@
 //! # Ok::<(), coseg_prior::PriorError>(())
 //! ```
 
+pub mod augment;
 mod checkpoint;
 mod config;
 mod eval;
@@ -28,7 +30,9 @@ mod samples;
 mod train;
 
 pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata};
-pub use config::{HeadConfig, MsgConfig, Noise, PartRules, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig};
+pub use config::{
+    Augmentation, HeadConfig, MsgConfig, Noise, PartRules, PriorConfig, SaLevel, Scale, ShapeEncoder, TrainingConfig,
+};
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation, grouping_plans};
 pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};

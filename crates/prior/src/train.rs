@@ -80,8 +80,11 @@ pub(crate) struct TrainingBatch {
 }
 
 impl TrainingBatch {
+    /// `shapes` and `plans` are `set.shapes` and their plans, or an epoch's augmented
+    /// copies of them (the same points in the same order, so the samples' indicators hold).
     pub(crate) fn new(
         set: &TrainingSet,
+        shapes: &[coseg_store::ShapeRecord],
         plans: &[GroupingPlan],
         chunk: &[usize],
         noisy: &[Vec<f32>],
@@ -100,12 +103,12 @@ impl TrainingBatch {
                 at as i64
             })
             .collect();
-        let batch = PlanBatch::for_shapes(&set.shapes, plans, &rows, device);
+        let batch = PlanBatch::for_shapes(shapes, plans, &rows, device);
         let (b, n) = (batch.batch, batch.points);
         let flat_noisy: Vec<f32> = noisy.iter().flatten().copied().collect();
         let flat_clean: Vec<i64> = samples.iter().flat_map(|s| s.indicator.iter().map(|&c| i64::from(c))).collect();
         Self {
-            shapes: PlanBatch::for_shapes(&set.shapes, plans, &distinct, device),
+            shapes: PlanBatch::for_shapes(shapes, plans, &distinct, device),
             rows: batch,
             shape_rows: Tensor::from_slice(&shape_rows).to_device(device),
             indicator: Tensor::from_slice(&flat_noisy).view([b, n]).to_device(device),
@@ -227,11 +230,23 @@ pub fn train(
         network.seed_dropout(derive_seed(t.seed, &format!("dropout-{epoch}")));
         let mut rng = SeededRng::new(derive_seed(t.seed, &format!("epoch-{epoch}")));
         let order = epoch_order(&set, t.batch, t.shapes_per_batch, &mut rng);
+        let augmented = match &t.augment {
+            Some(augmentation) => {
+                let shapes = crate::augment::epoch_shapes(&set.shapes, augmentation, t.seed, epoch);
+                let plans = grouping_plans(&shapes, config, dataset.location().url())?;
+                Some((shapes, plans))
+            }
+            None => None,
+        };
+        let (epoch_shapes, epoch_plans) = match &augmented {
+            Some((shapes, plans)) => (&shapes[..], &plans[..]),
+            None => (&set.shapes[..], &plans[..]),
+        };
         let mut total = 0.0;
         for (step, chunk) in order.chunks(t.batch).enumerate() {
             let noisy: Vec<Vec<f32>> =
                 chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
-            let batch = TrainingBatch::new(&set, &plans, chunk, &noisy, device);
+            let batch = TrainingBatch::new(&set, epoch_shapes, epoch_plans, chunk, &noisy, device);
             let out = batch.forward(&network, true)?;
             let loss = out.log_probs.nll_loss_nd::<Tensor>(
                 &batch.clean,

@@ -110,31 +110,47 @@ fn training_raises_held_out_iou_and_records_what_it_did() {
     assert_eq!(report, again);
 }
 
+fn largest_difference(a: &[(String, Vec<f32>)], b: &[(String, Vec<f32>)]) -> (String, f32) {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|((name, x), (_, y))| (name.clone(), x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max)))
+        .fold((String::new(), 0.0f32), |worst, d| if d.1 > worst.1 { d } else { worst })
+}
+
+/// The tiny preset with every epoch's shapes turned and stretched.
+const TINY_AUGMENTED: &str = "\naugment = { rotate = 180.0, stretch = 0.3 }\n";
+
 #[test]
 fn an_interrupted_training_resumes_to_the_same_weights() {
-    let config = tiny();
-    let data = dataset("resume", 8, config.points);
-    let straight = Location::parse("memory://prior-training-resume/straight").unwrap();
-    train(&config, TINY, &data, &straight, &options(3), &mut |_| {}).unwrap();
-    let resumed = Location::parse("memory://prior-training-resume/resumed").unwrap();
-    train(&config, TINY, &data, &resumed, &options(1), &mut |_| {}).unwrap();
-    let mut started_at = None;
-    let summary = train(&config, TINY, &data, &resumed, &options(3), &mut |e| {
-        if let TrainEvent::Start { epoch, .. } = e {
-            started_at = Some(*epoch);
-        }
-    })
-    .unwrap();
-    assert_eq!((started_at, summary.resumed_from, summary.epochs_run), (Some(1), 1, 2));
-    let (a, b) = (weights(&straight), weights(&resumed));
-    assert_eq!(a.len(), b.len());
-    for ((name, x), (_, y)) in a.iter().zip(&b) {
-        let worst = x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
-        assert!(worst < 1e-5, "{name} differs by {worst}");
+    let augmented_text = format!("{TINY}{TINY_AUGMENTED}");
+    let augmented = PriorConfig::from_toml_str(&augmented_text, "tiny-augmented.toml").unwrap();
+    assert!(augmented.training.augment.is_some());
+    let data = dataset("resume", 8, tiny().points);
+    let mut finals = Vec::new();
+    for (name, config, text) in [("plain", tiny(), TINY), ("augmented", augmented, &augmented_text[..])] {
+        let straight = Location::parse(&format!("memory://prior-training-resume/{name}-straight")).unwrap();
+        train(&config, text, &data, &straight, &options(3), &mut |_| {}).unwrap();
+        let resumed = Location::parse(&format!("memory://prior-training-resume/{name}-resumed")).unwrap();
+        train(&config, text, &data, &resumed, &options(1), &mut |_| {}).unwrap();
+        let mut started_at = None;
+        let summary = train(&config, text, &data, &resumed, &options(3), &mut |e| {
+            if let TrainEvent::Start { epoch, .. } = e {
+                started_at = Some(*epoch);
+            }
+        })
+        .unwrap();
+        assert_eq!((started_at, summary.resumed_from, summary.epochs_run), (Some(1), 1, 2));
+        // An augmented epoch draws its turns and stretches from (seed, epoch) alone.
+        let (tensor, worst) = largest_difference(&weights(&straight), &weights(&resumed));
+        assert!(worst < 1e-5, "{name}: {tensor} differs by {worst}");
+        // A finished checkpoint is not retrained.
+        let again = train(&config, text, &data, &resumed, &options(3), &mut |_| {}).unwrap();
+        assert_eq!(again.epochs_run, 0);
+        finals.push(weights(&straight));
     }
-    // A finished checkpoint is not retrained.
-    let again = train(&config, TINY, &data, &resumed, &options(3), &mut |_| {}).unwrap();
-    assert_eq!(again.epochs_run, 0);
+    let (tensor, worst) = largest_difference(&finals[0], &finals[1]);
+    assert!(worst > 1e-3, "augmented training moved no weight ({tensor} by {worst})");
 }
 
 #[test]
