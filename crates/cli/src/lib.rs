@@ -35,6 +35,8 @@ enum Command {
     Report(commands::report::ReportArgs),
     /// Run a benchmark job and write benchmark.md and benchmark.json beside published figures.
     Benchmark(commands::benchmark::BenchmarkArgs),
+    /// Vote several results over the same shapes (e.g. a benchmark's seeds) into one labelling.
+    Vote(commands::vote::VoteArgs),
     /// Label shapes of a category with its category model (a job's `final/<category>/model`).
     Label(commands::label::LabelArgs),
     /// Run a whole job: ingest, priors, overlapping batches, stitching, evaluation.
@@ -62,6 +64,7 @@ pub fn run() -> ExitCode {
         Command::Report(args) => commands::report::run(args, &progress),
         Command::Benchmark(args) => commands::benchmark::run(args, &progress),
         Command::Label(args) => commands::label::run(args, &progress),
+        Command::Vote(args) => commands::vote::run(args),
         Command::Run(args) => commands::run::run(args, &progress),
         Command::Prior(args) => commands::prior::run(args, &progress),
         Command::Synth(args) => commands::synth::run(args, &progress),

@@ -440,37 +440,10 @@ pub fn labeling_loss(
     score_labels(&set, &labels, config)
 }
 
-/// Several labellings of one set (per labelling, per shape, a label in 0..k per point) as
-/// one: each matched into the first one's label space by the Hungarian matching of most
-/// agreeing points (the stitch's matching), then voted per point, ties to the first. Each is
-/// matched to the first alone, not to the others as the stitch's batches are, so that one
-/// collapsed restart cannot pull the others' matchings onto its one label.
+/// The restarts' labellings as one, in the first's (the lowest loss's) label space
+/// (`coseg_stitch::ensemble::vote`). They label one set, so a mismatch is a bug here.
 fn vote(labellings: &[&[Vec<i32>]], k: usize) -> Result<Vec<Vec<i32>>, CosegError> {
-    let internal = |e: coseg_stitch::StitchError| CosegError::Internal(format!("voting the restarts: {e}"));
-    let Some(first) = labellings.first() else { return Ok(Vec::new()) };
-    let mut votes = coseg_stitch::PointVotes::new(k, first.len());
-    for (r, other) in labellings.iter().enumerate() {
-        if other.len() != first.len() || other.iter().zip(first.iter()).any(|(a, b)| a.len() != b.len()) {
-            return Err(CosegError::Internal(format!("restart {r} labelled other points than restart 0")));
-        }
-        let map: Vec<usize> = if r == 0 {
-            (0..k).collect()
-        } else {
-            let mut agree = vec![0i64; k * k];
-            for (&a, &b) in other.iter().flatten().zip(first.iter().flatten()) {
-                let (a, b) = (usize::try_from(a).ok().filter(|&a| a < k), usize::try_from(b).ok().filter(|&b| b < k));
-                let (Some(a), Some(b)) = (a, b) else {
-                    return Err(CosegError::Internal(format!("restart {r} has a label outside 0..{k}")));
-                };
-                agree[a * k + b] += 1;
-            }
-            coseg_stitch::best_assignment(&agree, k).map_err(internal)?
-        };
-        for (shape, labels) in other.iter().enumerate() {
-            votes.add(shape, labels, &map).map_err(internal)?;
-        }
-    }
-    Ok(votes.winners())
+    coseg_stitch::ensemble::vote(labellings, k).map_err(|e| CosegError::Internal(format!("voting the restarts: {e}")))
 }
 
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.

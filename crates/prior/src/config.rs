@@ -392,7 +392,10 @@ mod tests {
             (text.replace("batch = 16", "batch = 16\nbogus = 1"), "unknown field"),
             (text.replace("batch = 16", "batch = 16\nshapes_per_batch = 0"), "shapes_per_batch must be in 1..=16"),
             (text.replace("batch = 16", "batch = 16\nshapes_per_batch = 17"), "shapes_per_batch must be in 1..=16"),
-            (text.replace("batch = 16", "batch = 16\naugment = { rotate = 270.0 }"), "augment needs rotate in [0, 180]"),
+            (
+                text.replace("batch = 16", "batch = 16\naugment = { rotate = 270.0 }"),
+                "augment needs rotate in [0, 180]",
+            ),
             (text.replace("batch = 16", "batch = 16\naugment = { stretch = 1.0 }"), "stretch in [0, 1)"),
             (text.replace("batch = 16", "batch = 16\naugment = { turn = 90.0 }"), "unknown field"),
         ];

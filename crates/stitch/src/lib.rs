@@ -17,6 +17,7 @@
 //! # Ok::<(), coseg_stitch::StitchError>(())
 //! ```
 
+pub mod ensemble;
 mod plan;
 mod propagation;
 mod stitching;
@@ -47,6 +48,9 @@ pub enum StitchError {
     FixedMap { batch: usize, map: Vec<usize>, k: usize },
     #[error("shape '{shape}' has {a} points in batch {batch_a} and {b} in batch {batch_b}")]
     PointCount { shape: String, batch_a: usize, a: usize, batch_b: usize, b: usize },
+    /// Labellings voted as one that do not label one set alike.
+    #[error("labelling {labelling}: {message}")]
+    Labelling { labelling: usize, message: String },
     /// A state the code should never reach: a bug in coseg, not in the input. Reported
     /// instead of being papered over (an identity map would have given wrong labels quietly).
     #[error("internal error (a bug in coseg, please report it): {0}")]

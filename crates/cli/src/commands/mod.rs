@@ -9,3 +9,4 @@ pub mod prior;
 pub mod report;
 pub mod run;
 pub mod synth;
+pub mod vote;

@@ -1,0 +1,94 @@
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+//! `coseg vote`: several results over the same shapes voted into one labelling, in the label
+//! space of the result the others agree with most.
+mod common;
+
+use std::path::Path;
+
+use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+
+fn shape(id: &str, lift: f32) -> ShapeRecord {
+    let mut s = ShapeRecord::example("chair", id);
+    s.points = (0..4).map(|i| [i as f32 * 0.1, lift, 0.0]).collect();
+    s.source_index = (0..4).collect();
+    s.element_count = 4;
+    s
+}
+
+/// A job's output at `root` whose `final/chair` labels shapes a, b (and `extra`) as given.
+fn result(root: &Path, labels: &[(&str, [i32; 4])], lift: f32) -> String {
+    dataset(&root.join("final/chair"), labels, lift, SegmentationKind::Predicted);
+    root.display().to_string()
+}
+
+fn dataset(root: &Path, labels: &[(&str, [i32; 4])], lift: f32, kind: SegmentationKind) {
+    let at = Location::parse(root.to_str().unwrap()).unwrap();
+    let mut w = DatasetWriter::create(&at).unwrap();
+    for (id, l) in labels {
+        w.add_shape(shape(id, lift)).unwrap();
+        w.add_segmentation(SegmentationRecord {
+            category: "chair".into(),
+            shape_id: (*id).into(),
+            segmentation_id: "stitched".into(),
+            kind,
+            point_labels: l.to_vec(),
+            element_labels: None,
+            label_names: None,
+            provenance: None,
+        })
+        .unwrap();
+    }
+    w.commit(Manifest::default()).unwrap();
+}
+
+fn voted(out: &Path) -> Vec<(String, Vec<i32>)> {
+    let data = Dataset::open(&Location::parse(out.join("final/chair").to_str().unwrap()).unwrap()).unwrap();
+    let mut labels: Vec<(String, Vec<i32>)> =
+        data.read_segmentations("chair").unwrap().into_iter().map(|r| (r.shape_id, r.point_labels)).collect();
+    labels.sort();
+    labels
+}
+
+#[test]
+fn results_are_voted_in_the_label_space_of_the_one_the_others_agree_with() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Seed 1 merges two parts; seeds 0 and 2 find the same three under other names.
+    let merged = result(&d.join("s1"), &[("a", [0, 0, 1, 1]), ("b", [0, 1, 1, 1])], 0.0);
+    let three = result(&d.join("s0"), &[("a", [0, 0, 1, 2]), ("b", [0, 1, 1, 2])], 0.0);
+    let renamed = result(&d.join("s2"), &[("b", [2, 0, 0, 1]), ("a", [2, 2, 0, 1])], 0.0);
+    let out = d.join("vote");
+    let printed = common::ok(&["vote", &merged, &three, &renamed, "--out", out.to_str().unwrap()]);
+    assert!(printed.contains(&format!("| chair | 2 | 3 | {three} |")), "{printed}");
+    assert_eq!(voted(&out), vec![("a".to_string(), vec![0, 0, 1, 2]), ("b".to_string(), vec![0, 1, 1, 2])]);
+    // The vote is a result like a job's: eval scores it.
+    let truth = d.join("truth");
+    dataset(&truth, &[("a", [5, 5, 6, 7]), ("b", [5, 6, 6, 7])], 0.0, SegmentationKind::GroundTruth);
+    let pred = out.join("final/chair");
+    let scored = common::ok(&["eval", "--pred", pred.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--json"]);
+    let scored: serde_json::Value = serde_json::from_str(&scored).unwrap();
+    assert_eq!(scored["categories"]["chair"]["ri_error"], 0.0, "{scored}");
+}
+
+#[test]
+fn results_over_other_shapes_or_points_are_refused_naming_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let first = result(&d.join("s0"), &[("a", [0, 0, 1, 1]), ("b", [0, 1, 1, 1])], 0.0);
+    let missing = result(&d.join("s1"), &[("a", [0, 0, 1, 1])], 0.0);
+    let extra = result(&d.join("s2"), &[("a", [0, 0, 1, 1]), ("b", [0, 1, 1, 1]), ("c", [0, 0, 0, 0])], 0.0);
+    let moved = result(&d.join("s3"), &[("a", [0, 0, 1, 1]), ("b", [0, 1, 1, 1])], 0.5);
+    let out = d.join("vote");
+    for (other, expected) in [
+        (&missing, "no shape 'b', which the first result has"),
+        (&extra, "shape 'c' is not in the first result"),
+        (&moved, "shape 'a' has other points than in"),
+    ] {
+        let run = common::coseg(&["vote", &first, other, "--out", out.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(!run.status.success() && err.contains(expected) && err.contains(other.as_str()), "{err}");
+    }
+    assert!(!out.join("final").exists(), "nothing written for a refused vote");
+    let one = common::coseg(&["vote", &first, "--out", out.to_str().unwrap()]);
+    assert!(!one.status.success(), "one result is not a vote");
+}
