@@ -22,15 +22,15 @@ fn a_benchmark_over_seeds_keeps_each_run_and_reports_each_figure_over_them() {
     let dir = tempfile::tempdir().unwrap();
     let bench = dir.path().join("bench");
     let job = benchmark_job(dir.path(), "\"adacoseg-coseg\"");
-    let printed = ok(&["benchmark", job.to_str().unwrap(), "--out", bench.to_str().unwrap(), "--seeds", "3,5"]);
+    let printed = ok(&["benchmark", job.to_str().unwrap(), "--out", bench.to_str().unwrap(), "--seeds", "3,5,7"]);
     let md = std::fs::read_to_string(bench.join("benchmark.md")).unwrap();
     assert_eq!(printed, md);
-    assert!(md.contains("# Benchmark tiny-benchmark over seeds 3, 5"), "{md}");
+    assert!(md.contains("# Benchmark tiny-benchmark over seeds 3, 5, 7"), "{md}");
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(bench.join("benchmark.json")).unwrap()).unwrap();
-    assert_eq!(json["seeds"], serde_json::json!([3, 5]));
+    assert_eq!(json["seeds"], serde_json::json!([3, 5, 7]));
     let chair = &json["categories"]["chair"];
-    for (i, seed) in [3, 5].into_iter().enumerate() {
+    for (i, seed) in [3, 5, 7].into_iter().enumerate() {
         // Each seed's run and report stay in their own folder, as one `coseg benchmark` writes them.
         let own: serde_json::Value =
             serde_json::from_slice(&std::fs::read(bench.join(format!("seed-{seed}/benchmark.json"))).unwrap()).unwrap();
@@ -60,7 +60,18 @@ fn a_benchmark_over_seeds_keeps_each_run_and_reports_each_figure_over_them() {
     assert!(min <= spread["mean"].as_f64().unwrap() && spread["mean"].as_f64().unwrap() <= max, "{spread}");
     // `[evaluate] also` is spread too, and the published table gets coseg's mean and range.
     assert!(md.contains("Also scored on sampled points:"), "{md}");
-    assert!(md.contains("| **coseg (mean of 2 seeds, range; mesh faces)** |"), "{md}");
+    assert!(md.contains("| **coseg (mean of 3 seeds, range; mesh faces)** |"), "{md}");
+    // Three seeds are voted into one labelling, scored as `coseg eval` scores a run.
+    assert!(md.contains("The seeds voted (`vote/final/<category>`)"), "{md}");
+    let voted = &json["voted"]["chair"];
+    assert!([3, 5, 7].contains(&voted["medoid_seed"].as_u64().unwrap()), "{voted}");
+    let pred = bench.join("vote/final/chair");
+    let truth = bench.join("seed-3/run/dataset");
+    let scored =
+        ok(&["eval", "--pred", pred.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--on", "faces", "--json"]);
+    let scored: serde_json::Value = serde_json::from_str(&scored).unwrap();
+    assert_eq!(scored["categories"]["chair"]["ri_error"], voted["ri_error"], "{scored}");
+    assert!(voted["also"][0][1].as_f64().is_some(), "{voted}");
 }
 
 /// Chromium from Debian's package (scripts/test.sh installs it).

@@ -71,6 +71,16 @@ pub struct BenchmarkReport {
     pub tables: Vec<PublishedTable>,
 }
 
+/// How the job's `[evaluate]` scores its labels (on its main elements).
+fn eval_options(job: &Job) -> EvalOptions {
+    EvalOptions {
+        segmentation: None,
+        elements: job.evaluate.on,
+        area_weighted: job.evaluate.area_weighted,
+        transfer: job.evaluate.transfer,
+    }
+}
+
 /// Runs `job` and scores its final labels against the ground truth it ingested.
 pub fn run_benchmark(
     job: &Job,
@@ -91,12 +101,7 @@ pub fn run_benchmark(
     let job_seconds = started.elapsed().as_secs_f64();
     let layout = RunLayout::parse(&summary.out)?;
     let truth = Dataset::open(&layout.dataset())?;
-    let eval = EvalOptions {
-        segmentation: None,
-        elements: job.evaluate.on,
-        area_weighted: job.evaluate.area_weighted,
-        transfer: job.evaluate.transfer,
-    };
+    let eval = eval_options(job);
     // Area weights are for faces only, whatever the job file says.
     let weighted = |elements: Elements| eval.area_weighted && elements == Elements::Faces;
     let mut categories = BTreeMap::new();
@@ -176,7 +181,10 @@ impl Spread {
     pub fn of(values: &[f64]) -> Option<Spread> {
         let first = *values.first()?;
         let (min, max) = values.iter().fold((first, first), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-        Some(Spread { min, mean: values.iter().sum::<f64>() / values.len() as f64, max })
+        // Clamped: the mean of equal values can round below them (three of 0.4798438094930083
+        // averaged to …0826).
+        let mean = (values.iter().sum::<f64>() / values.len() as f64).clamp(min, max);
+        Some(Spread { min, mean, max })
     }
 }
 
@@ -204,13 +212,29 @@ pub struct SeededBenchmark {
     pub runs: Vec<BenchmarkReport>,
     /// Per category scored by every run.
     pub categories: BTreeMap<String, CategorySpread>,
+    /// Per category, the seeds' runs voted into one labelling (`vote_seeds`), scored as each
+    /// run is; empty unless voted.
+    pub voted: BTreeMap<String, VotedScore>,
+}
+
+/// The vote of a benchmark's seeds for one category (`crate::vote_results`), scored as each
+/// seed's run is.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VotedScore {
+    pub ri_error: f64,
+    pub accuracy: Option<f64>,
+    pub parts_per_shape: f64,
+    /// The seed whose run named the labels (the runs' medoid).
+    pub medoid_seed: u64,
+    /// 1 − RI on each of `[evaluate] also`'s elements, in its order.
+    pub also: Vec<(Elements, f64)>,
 }
 
 impl SeededBenchmark {
     /// The spreads of the categories every run scored.
     pub fn of(name: String, seeds: Vec<u64>, runs: Vec<BenchmarkReport>) -> Self {
         let mut categories = BTreeMap::new();
-        let Some(first) = runs.first() else { return Self { name, seeds, runs, categories } };
+        let Some(first) = runs.first() else { return Self { name, seeds, runs, categories, voted: BTreeMap::new() } };
         for category in first.categories.keys() {
             let scores: Vec<&BenchmarkCategory> = runs.iter().filter_map(|r| r.categories.get(category)).collect();
             if scores.len() < runs.len() {
@@ -250,7 +274,48 @@ impl SeededBenchmark {
                 },
             );
         }
-        Self { name, seeds, runs, categories }
+        Self { name, seeds, runs, categories, voted: BTreeMap::new() }
+    }
+
+    /// Votes every category's labels of the seeds' runs (`runs[i]` the output of seed i's run,
+    /// `seed-<s>/run`) into `out/final/<category>` and scores each vote against the first
+    /// run's ground truth as the job scores a run. Needs three runs or more: two runs' medoid
+    /// is the first, and so is their vote.
+    pub fn vote_seeds(&mut self, job: &Job, runs: &[String], out: &str) -> Result<(), JobError> {
+        if runs.len() < 3 || runs.len() != self.seeds.len() {
+            return Ok(());
+        }
+        let layouts: Vec<RunLayout> = runs.iter().map(|r| RunLayout::parse(r)).collect::<Result<_, _>>()?;
+        let truth = Dataset::open(&layouts[0].dataset())?;
+        let into = RunLayout::parse(out)?;
+        let eval = eval_options(job);
+        let weighted = |elements: Elements| eval.area_weighted && elements == Elements::Faces;
+        for category in self.categories.keys() {
+            let key = CategoryKey::of(category);
+            let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
+            let voted = crate::vote_results(&finals, category, &into.final_labels(&key))?;
+            let pred = Dataset::open(&into.final_labels(&key))?;
+            let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
+            let Some(score) = report.categories.into_values().next() else { continue };
+            let mut also = Vec::new();
+            for &elements in &job.evaluate.also {
+                let options = EvalOptions { elements, area_weighted: weighted(elements), ..eval.clone() };
+                if let Some(s) = coseg_eval::evaluate(&pred, &truth, &options)?.categories.into_values().next() {
+                    also.push((elements, s.ri_error));
+                }
+            }
+            self.voted.insert(
+                category.clone(),
+                VotedScore {
+                    ri_error: score.ri_error,
+                    accuracy: score.accuracy,
+                    parts_per_shape: score.parts_per_shape,
+                    medoid_seed: self.seeds[voted.medoid],
+                    also,
+                },
+            );
+        }
+        Ok(())
     }
 
     /// The spreads as Markdown, then the published tables with the mean and range of
@@ -290,6 +355,26 @@ impl SeededBenchmark {
                 c.runs_with_warnings,
                 self.runs.len()
             );
+        }
+        if !self.voted.is_empty() {
+            let _ = writeln!(
+                md,
+                "\nThe seeds voted (`vote/final/<category>`): each point takes the label most runs give it, in the \
+                 label space of the run the others agree with most (no ground truth), scored on {on}{}:\n",
+                first.also.iter().map(|a| format!(" and {}", a.elements.describe(a.area_weighted))).collect::<String>()
+            );
+            let _ = writeln!(md, "| category | 1 − RI | also | accuracy | parts per shape | medoid seed |");
+            let _ = writeln!(md, "|---|---|---|---|---|---|");
+            for (name, v) in &self.voted {
+                let also: Vec<String> = v.also.iter().map(|(_, x)| format!("{x:.4}")).collect();
+                let also = if also.is_empty() { "–".to_string() } else { also.join(" / ") };
+                let accuracy = v.accuracy.map_or("–".to_string(), |a| format!("{a:.4}"));
+                let _ = writeln!(
+                    md,
+                    "| {name} | **{:.4}** | {also} | {accuracy} | {:.2} | {} |",
+                    v.ri_error, v.parts_per_shape, v.medoid_seed
+                );
+            }
         }
         for (i, scored) in first.also.iter().enumerate() {
             let on = scored.elements.describe(scored.area_weighted);
@@ -438,6 +523,8 @@ mod tests {
 
     #[test]
     fn seeded_benchmarks_give_each_figure_its_range_and_mean_over_the_seeds() {
+        let same = Spread::of(&[0.4798438094930083; 3]).unwrap();
+        assert!(same.min <= same.mean && same.mean <= same.max, "{same:?}");
         let table = PublishedTable {
             id: "coseg".into(),
             title: "COSEG".into(),

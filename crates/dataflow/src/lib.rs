@@ -33,9 +33,11 @@ mod inputs;
 mod job;
 mod run;
 mod stages;
+mod vote;
 
 pub use benchmark::{
-    AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, CategorySpread, SeededBenchmark, Spread, run_benchmark,
+    AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, CategorySpread, SeededBenchmark, Spread, VotedScore,
+    run_benchmark,
 };
 pub use cluster::Cluster;
 pub use files::{JobSummary, StitchFile};
@@ -46,6 +48,7 @@ pub use job::{
 };
 pub use run::{JobEvent, RunOptions, run};
 pub use stages::{CategorySummary, ModelSummary};
+pub use vote::{Voted, vote_results};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {

@@ -19,7 +19,8 @@ pub struct BenchmarkArgs {
     out: PathBuf,
     /// Run the job once per seed (comma-separated, e.g. `0,1,2`), each seed its
     /// co-segmentation's and, where the job trains its prior, the prior's; each run's report
-    /// goes to `seed-<s>/`, each figure's range over the seeds to `benchmark.md`.
+    /// goes to `seed-<s>/`, each figure's range over the seeds to `benchmark.md`; with three
+    /// seeds or more, their runs voted (`coseg vote`) to `vote/` and scored beside them.
     #[arg(long, value_delimiter = ',')]
     seeds: Vec<u64>,
     #[command(flatten)]
@@ -60,7 +61,12 @@ pub fn run(args: BenchmarkArgs, progress: &crate::progress::Progress) -> anyhow:
             write(&dir, &report.markdown(), &serde_json::to_string_pretty(&report)?)?;
             runs.push(report);
         }
-        let seeded = SeededBenchmark::of(job.name.clone(), args.seeds.clone(), runs);
+        let mut seeded = SeededBenchmark::of(job.name.clone(), args.seeds.clone(), runs);
+        if args.cluster.process_index() == 0 {
+            let run_dirs: Vec<String> =
+                args.seeds.iter().map(|s| args.out.join(format!("seed-{s}/run")).display().to_string()).collect();
+            seeded.vote_seeds(&job, &run_dirs, &args.out.join("vote").display().to_string())?;
+        }
         let markdown = seeded.markdown();
         write(&args.out, &markdown, &serde_json::to_string_pretty(&seeded)?)?;
         markdown

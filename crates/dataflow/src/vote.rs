@@ -1,0 +1,144 @@
+//! Several results over the same shapes voted into one labelling (`coseg vote`, and the vote
+//! of `coseg benchmark --seeds`): the runs of a job under other seeds, each with a prior of its
+//! own, find the same category's parts with different luck; their medoid (the run the others
+//! agree with most, chosen without ground truth) names the labels and every point takes the
+//! label most runs give it (`coseg_stitch::ensemble`).
+use std::collections::HashMap;
+
+use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+
+use crate::JobError;
+
+/// What a vote of one category did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Voted {
+    pub category: String,
+    pub shapes: usize,
+    /// Which result named the labels (an index into the results).
+    pub medoid: usize,
+    /// Per result, the share of points where it agrees with the vote (its labels matched).
+    pub agreement: Vec<f64>,
+}
+
+/// One result's labels of one category, in the order of the first result's shapes.
+struct RunLabels {
+    url: String,
+    labels: Vec<Vec<i32>>,
+    records: Vec<SegmentationRecord>,
+    shapes: Vec<ShapeRecord>,
+}
+
+fn refused(url: &str, message: String) -> JobError {
+    JobError::Job { file: url.to_string(), message }
+}
+
+fn read_run(at: &Location, category: &str, order: Option<&[String]>) -> Result<RunLabels, JobError> {
+    let url = at.url().to_string();
+    let data = Dataset::open(at)?;
+    let name = data
+        .category(category)
+        .map_err(|_| refused(&url, format!("no category '{category}' to vote on")))?
+        .name
+        .clone();
+    let mut shapes = data.read_shapes(&name)?;
+    let mut predicted: HashMap<String, SegmentationRecord> = HashMap::new();
+    for record in data.read_segmentations(&name)?.into_iter().filter(|r| r.kind == SegmentationKind::Predicted) {
+        if let Some(first) = predicted.get(&record.shape_id) {
+            return Err(refused(
+                &url,
+                format!(
+                    "shape '{}' has two predicted segmentations ('{}', '{}'); vote on results with one each",
+                    record.shape_id, first.segmentation_id, record.segmentation_id
+                ),
+            ));
+        }
+        predicted.insert(record.shape_id.clone(), record);
+    }
+    if let Some(order) = order {
+        let mut by_id: HashMap<String, ShapeRecord> = shapes.into_iter().map(|s| (s.shape_id.clone(), s)).collect();
+        shapes = order
+            .iter()
+            .map(|id| {
+                by_id.remove(id).ok_or_else(|| refused(&url, format!("no shape '{id}', which the first result has")))
+            })
+            .collect::<Result<_, _>>()?;
+        if let Some(extra) = by_id.keys().min() {
+            return Err(refused(
+                &url,
+                format!("shape '{extra}' is not in the first result: vote on results over the same shapes"),
+            ));
+        }
+    }
+    let mut labels = Vec::with_capacity(shapes.len());
+    let mut records = Vec::with_capacity(shapes.len());
+    for shape in &shapes {
+        let record = predicted
+            .remove(&shape.shape_id)
+            .ok_or_else(|| refused(&url, format!("shape '{}' has no predicted segmentation", shape.shape_id)))?;
+        if record.point_labels.len() != shape.points.len() {
+            return Err(refused(
+                &url,
+                format!(
+                    "shape '{}' has {} labels for {} points",
+                    shape.shape_id,
+                    record.point_labels.len(),
+                    shape.points.len()
+                ),
+            ));
+        }
+        labels.push(record.point_labels.clone());
+        records.push(record);
+    }
+    Ok(RunLabels { url, labels, records, shapes })
+}
+
+/// Votes the labels of `category` in `results` (datasets of predicted labels over the same
+/// shapes and points, such as a job's `final/<category>`) into a dataset at `out`: the medoid's
+/// shapes and records, each point's label the vote's, in the medoid's label space.
+pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Result<Voted, JobError> {
+    let Some((first, rest)) = results.split_first() else {
+        return Err(refused(out.url(), "a vote needs results".into()));
+    };
+    let reference = read_run(first, category, None)?;
+    let order: Vec<String> = reference.shapes.iter().map(|s| s.shape_id.clone()).collect();
+    let mut runs = vec![reference];
+    for at in rest {
+        let run = read_run(at, category, Some(&order))?;
+        if let Some(a) = runs[0].shapes.iter().zip(&run.shapes).find(|(a, b)| a.points != b.points).map(|(a, _)| a) {
+            return Err(refused(
+                &run.url,
+                format!(
+                    "shape '{}' has other points than in {}: the results were not made from one dataset",
+                    a.shape_id, runs[0].url
+                ),
+            ));
+        }
+        runs.push(run);
+    }
+    let k = runs.iter().flat_map(|r| r.labels.iter().flatten()).copied().max().unwrap_or(0).max(0) as usize + 1;
+    let labellings: Vec<&[Vec<i32>]> = runs.iter().map(|r| r.labels.as_slice()).collect();
+    let medoid = coseg_stitch::ensemble::medoid(&labellings, k)?;
+    let mut ordered = vec![labellings[medoid]];
+    ordered.extend(labellings.iter().enumerate().filter(|&(i, _)| i != medoid).map(|(_, l)| *l));
+    let voted = coseg_stitch::ensemble::vote(&ordered, k)?;
+    let points: usize = voted.iter().map(Vec::len).sum();
+    let agreement = labellings
+        .iter()
+        .enumerate()
+        .map(|(i, l)| Ok(coseg_stitch::ensemble::matching(&voted, l, k, i)?.1 as f64 / points.max(1) as f64))
+        .collect::<Result<Vec<f64>, JobError>>()?;
+    let urls: Vec<&str> = runs.iter().map(|r| r.url.as_str()).collect();
+    let provenance = serde_json::json!({"stage": "vote", "results": urls, "medoid": urls[medoid]});
+    let medoid_run = runs.swap_remove(medoid);
+    let mut writer = DatasetWriter::create(out)?;
+    for ((shape, mut record), labels) in medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted) {
+        record.point_labels = labels;
+        // Face labels are carried from the points again by whoever reads them.
+        record.element_labels = None;
+        record.provenance = Some(provenance.to_string());
+        writer.add_segmentation(record)?;
+        writer.add_shape(shape)?;
+    }
+    writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
+    Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement })
+}
