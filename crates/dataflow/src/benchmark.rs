@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 use std::time::Instant;
 
-use coseg_eval::{Elements, EvalOptions, PublishedTable, published_key, published_tables};
+use coseg_eval::{Elements, EvalOptions, EvalReport, PublishedTable, published_key, published_tables};
 use coseg_store::{CategoryKey, Dataset, RunLayout};
 use serde::Serialize;
 
@@ -81,6 +81,19 @@ fn eval_options(job: &Job) -> EvalOptions {
     }
 }
 
+/// `pred` scored as the job's `[evaluate]` says: on its main elements, then on each of `also`'s
+/// in its order. A run and the seeds' vote are scored by this one function.
+fn scored(job: &Job, pred: &Dataset, truth: &Dataset) -> Result<(EvalReport, Vec<EvalReport>), JobError> {
+    let eval = eval_options(job);
+    let also = job
+        .evaluate
+        .also
+        .iter()
+        .map(|&elements| coseg_eval::evaluate(pred, truth, &EvalOptions { elements, ..eval.clone() }))
+        .collect::<Result<_, _>>()?;
+    Ok((coseg_eval::evaluate(pred, truth, &eval)?, also))
+}
+
 /// Runs `job` and scores its final labels against the ground truth it ingested.
 pub fn run_benchmark(
     job: &Job,
@@ -113,10 +126,9 @@ pub fn run_benchmark(
         .collect();
     for c in &summary.categories {
         let pred = Dataset::open(&layout.final_labels(&CategoryKey::of(&c.category)))?;
-        for scored in &mut also {
-            let report =
-                coseg_eval::evaluate(&pred, &truth, &EvalOptions { elements: scored.elements, ..eval.clone() })?;
-            for (name, s) in report.categories {
+        let (report, also_reports) = scored(job, &pred, &truth)?;
+        for (scored, also_report) in also.iter_mut().zip(also_reports) {
+            for (name, s) in also_report.categories {
                 let score = AlsoScore {
                     ri_error: s.ri_error,
                     accuracy: s.accuracy,
@@ -126,7 +138,6 @@ pub fn run_benchmark(
                 scored.categories.insert(name, score);
             }
         }
-        let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
         let Some((name, score)) = report.categories.into_iter().next() else { continue };
         let key = published_key(&name);
         let published = tables
@@ -288,22 +299,20 @@ impl SeededBenchmark {
         let layouts: Vec<RunLayout> = runs.iter().map(|r| RunLayout::parse(r)).collect::<Result<_, _>>()?;
         let truth = Dataset::open(&layouts[0].dataset())?;
         let into = RunLayout::parse(out)?;
-        let eval = eval_options(job);
-        let weighted = |elements: Elements| eval.area_weighted && elements == Elements::Faces;
         for category in self.categories.keys() {
             let key = CategoryKey::of(category);
             let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
             let voted = crate::vote_results(&finals, category, &into.final_labels(&key))?;
             let pred = Dataset::open(&into.final_labels(&key))?;
-            let report = coseg_eval::evaluate(&pred, &truth, &eval)?;
+            let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };
-            let mut also = Vec::new();
-            for &elements in &job.evaluate.also {
-                let options = EvalOptions { elements, area_weighted: weighted(elements), ..eval.clone() };
-                if let Some(s) = coseg_eval::evaluate(&pred, &truth, &options)?.categories.into_values().next() {
-                    also.push((elements, s.ri_error));
-                }
-            }
+            let also = job
+                .evaluate
+                .also
+                .iter()
+                .zip(also_reports)
+                .filter_map(|(&elements, r)| r.categories.into_values().next().map(|s| (elements, s.ri_error)))
+                .collect();
             self.voted.insert(
                 category.clone(),
                 VotedScore {

@@ -72,7 +72,7 @@ fn read_run(at: &Location, category: &str, order: Option<&[String]>) -> Result<R
     let mut labels = Vec::with_capacity(shapes.len());
     let mut records = Vec::with_capacity(shapes.len());
     for shape in &shapes {
-        let record = predicted
+        let mut record = predicted
             .remove(&shape.shape_id)
             .ok_or_else(|| refused(&url, format!("shape '{}' has no predicted segmentation", shape.shape_id)))?;
         if record.point_labels.len() != shape.points.len() {
@@ -86,7 +86,8 @@ fn read_run(at: &Location, category: &str, order: Option<&[String]>) -> Result<R
                 ),
             ));
         }
-        labels.push(record.point_labels.clone());
+        // The labels move out: the written records get the vote's.
+        labels.push(std::mem::take(&mut record.point_labels));
         records.push(record);
     }
     Ok(RunLabels { url, labels, records, shapes })

@@ -230,18 +230,15 @@ pub fn train(
         network.seed_dropout(derive_seed(t.seed, &format!("dropout-{epoch}")));
         let mut rng = SeededRng::new(derive_seed(t.seed, &format!("epoch-{epoch}")));
         let order = epoch_order(&set, t.batch, t.shapes_per_batch, &mut rng);
-        let augmented = match &t.augment {
-            Some(augmentation) => {
-                let shapes = crate::augment::epoch_shapes(&set.shapes, augmentation, t.seed, epoch);
-                let plans = grouping_plans(&shapes, config, dataset.location().url())?;
-                Some((shapes, plans))
-            }
-            None => None,
-        };
-        let (epoch_shapes, epoch_plans) = match &augmented {
-            Some((shapes, plans)) => (&shapes[..], &plans[..]),
-            None => (&set.shapes[..], &plans[..]),
-        };
+        let augmented = t
+            .augment
+            .map(|augmentation| {
+                let shapes = crate::augment::epoch_shapes(&set.shapes, &augmentation, t.seed, epoch);
+                grouping_plans(&shapes, config, dataset.location().url()).map(|plans| (shapes, plans))
+            })
+            .transpose()?;
+        let (epoch_shapes, epoch_plans) =
+            augmented.as_ref().map_or((&set.shapes[..], &plans[..]), |(shapes, plans)| (&shapes[..], &plans[..]));
         let mut total = 0.0;
         for (step, chunk) in order.chunks(t.batch).enumerate() {
             let noisy: Vec<Vec<f32>> =

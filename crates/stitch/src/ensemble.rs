@@ -32,21 +32,19 @@ pub fn matching(
 }
 
 /// The labelling that agrees with the others on the most points, each matched to it: the
-/// runs' consensus, chosen without ground truth. Ties go to the earliest.
+/// runs' consensus, chosen without ground truth. Ties go to the earliest. A pair's agreeing
+/// points are the same whichever of the two is matched to the other (the best one-to-one map
+/// and its transpose), so each pair is matched once.
 pub fn medoid(labellings: &[&Labelling], k: usize) -> Result<usize, StitchError> {
-    let mut best = (0usize, i64::MIN);
+    let mut totals = vec![0i64; labellings.len()];
     for (r, reference) in labellings.iter().enumerate() {
-        let mut total = 0i64;
-        for (o, other) in labellings.iter().enumerate() {
-            if o != r {
-                total += matching(reference, other, k, o)?.1;
-            }
-        }
-        if total > best.1 {
-            best = (r, total);
+        for (o, other) in labellings.iter().enumerate().skip(r + 1) {
+            let agreeing = matching(reference, other, k, o)?.1;
+            totals[r] += agreeing;
+            totals[o] += agreeing;
         }
     }
-    Ok(best.0)
+    Ok(totals.iter().enumerate().fold(0, |best, (r, &total)| if total > totals[best] { r } else { best }))
 }
 
 /// The vote of `labellings`, in the first one's label space: each matched to the first, then
