@@ -92,3 +92,62 @@ fn results_over_other_shapes_or_points_are_refused_naming_them() {
     let one = common::coseg(&["vote", &first, "--out", out.to_str().unwrap()]);
     assert!(!one.status.success(), "one result is not a vote");
 }
+
+#[test]
+fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("job");
+    let text = format!("{}[vote]\nseeds = [3, 5, 7]\n", common::tiny_job_text(&out, 10, ""));
+    let file = d.join("voted.toml");
+    std::fs::write(&file, text).unwrap();
+    let printed = common::ok(&["run", file.to_str().unwrap()]);
+    assert!(printed.contains("vote chair: seeds 3, 5, 7 voted per point in seed "), "{printed}");
+
+    // Each seed is a whole run of its own; the job's final labels are their vote, as
+    // `coseg vote` of the three runs gives it.
+    let runs: Vec<String> = [3, 5, 7].iter().map(|s| out.join(format!("seeds/{s}")).display().to_string()).collect();
+    let by_hand = d.join("by-hand");
+    common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand.to_str().unwrap()]);
+    assert_eq!(voted(&out), voted(&by_hand));
+    let layout = |at: &Path| coseg_store::RunLayout::parse(at.to_str().unwrap()).unwrap();
+    let summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
+    let chair = &summary.categories[0];
+    let vote = chair.vote.as_ref().unwrap();
+    assert_eq!(vote.seeds, vec![3, 5, 7]);
+    assert!(vote.seeds.contains(&vote.medoid_seed) && vote.agreement.len() == 3, "{vote:?}");
+    for (run, ri_error) in runs.iter().zip(&vote.ri_errors) {
+        let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
+        assert_eq!(own.categories[0].ri_error, *ri_error, "each run's own score, as its summary has it");
+    }
+    // The output reads as a run's: eval scores the vote against its dataset as the summary did.
+    let (pred, truth) = (out.join("final/chair"), out.join("dataset"));
+    let scored = common::ok(&["eval", "--pred", pred.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--json"]);
+    let scored: serde_json::Value = serde_json::from_str(&scored).unwrap();
+    assert_eq!(scored["categories"]["chair"]["ri_error"].as_f64(), chair.ri_error, "{scored}");
+
+    let report = d.join("report");
+    common::ok(&["report", out.to_str().unwrap(), "--out", report.to_str().unwrap()]);
+    let page = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(page.contains("Voted: the job ran once per seed") && page.contains("seed 5 "), "{page}");
+
+    // A rerun reuses every seed's batches and votes the same labels; a stitch record left by
+    // an earlier run without the vote in the same folder describes none of it and goes.
+    std::fs::write(pred.join("stitch.json"), b"{}").unwrap();
+    let again = common::ok(&["run", file.to_str().unwrap()]);
+    assert!(again.contains("| chair | 10 | 3 (3) |"), "{again}");
+    assert_eq!(voted(&out), voted(&by_hand));
+    assert!(!pred.join("stitch.json").exists());
+
+    // `benchmark --seeds` would run each seed without its vote: refused, naming the job.
+    let bench = common::coseg(&[
+        "benchmark",
+        file.to_str().unwrap(),
+        "--out",
+        d.join("b").to_str().unwrap(),
+        "--seeds",
+        "0,1,2",
+    ]);
+    let err = String::from_utf8_lossy(&bench.stderr);
+    assert!(!bench.status.success() && err.contains("voted.toml") && err.contains("[vote] seeds"), "{err}");
+}

@@ -28,14 +28,30 @@ pub struct Job {
     /// How `coseg benchmark` scores the result (the job's own summary always scores points).
     #[serde(default)]
     pub evaluate: EvaluateStage,
+    /// The whole job run once per seed and the runs voted per point into its final labels.
+    pub vote: Option<VoteStage>,
+}
+
+/// `[vote]`: every seed's run of the job (its own prior and co-segmentation, under
+/// `OUT/seeds/<seed>`) voted point by point into `OUT/final/<category>`, in the label space
+/// of the run the others agree with most (`crate::vote_results`; no ground truth). A seed's
+/// luck moves a category's 1 − RI by 0.05 on the COSEG chairs; three seeds voted were better
+/// than their mean on eight of nine benchmark sets (bench/README.md, "Seeds voted").
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VoteStage {
+    /// At least three, distinct: the medoid of two runs is the first, and so is their vote.
+    pub seeds: Vec<u64>,
 }
 
 impl Job {
     /// The job with every seed it draws set to `seed`: the co-segmentation's, and the
     /// prior's training seed when the job trains its prior (a given prior is trained
-    /// already). One run per seed of `coseg benchmark --seeds` is this job.
+    /// already). One run per seed of `coseg benchmark --seeds`, and of `[vote]`, is this job,
+    /// with no vote of its own.
     pub fn with_seed(&self, seed: u64) -> Job {
         let mut job = self.clone();
+        job.vote = None;
         if matches!(job.prior.source, PriorSource::Train { .. }) {
             job.prior.seed = Some(seed);
         }
@@ -299,6 +315,20 @@ impl Job {
         if job.compute.threads_per_task == 0 {
             return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });
         }
+        if let Some(vote) = &job.vote {
+            let mut distinct = vote.seeds.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            if distinct.len() < 3 || distinct.len() != vote.seeds.len() {
+                return Err(JobError::Job {
+                    file,
+                    message: format!(
+                        "[vote] seeds = {:?}: give three distinct seeds or more (a vote of two runs is the first of them)",
+                        vote.seeds
+                    ),
+                });
+            }
+        }
         Ok(job)
     }
 
@@ -381,5 +411,20 @@ mod tests {
         assert!(too_small.to_string().contains("at least the batch size"), "{too_small}");
         let unknown = parse(&job_text("given = \"g\"", "obj")).unwrap_err().to_string();
         assert!(unknown.contains("job.toml") && unknown.contains("unknown variant `obj`"), "{unknown}");
+    }
+
+    #[test]
+    fn a_vote_takes_three_distinct_seeds_or_more_and_its_runs_vote_no_further() {
+        let voting = |seeds: &str| parse(&format!("{}[vote]\nseeds = {seeds}\n", job_text("given = \"g\"", "coseg")));
+        let job = voting("[4, 0, 9]").unwrap();
+        assert_eq!(job.vote.as_ref().map(|v| v.seeds.clone()), Some(vec![4, 0, 9]));
+        assert_eq!(job.with_seed(4).vote, None, "a seed's run is one run");
+        for bad in ["[0, 1]", "[0, 1, 1]", "[]"] {
+            let err = voting(bad).unwrap_err().to_string();
+            assert!(
+                err.contains("job.toml") && err.contains("[vote] seeds") && err.contains("three distinct"),
+                "{err}"
+            );
+        }
     }
 }

@@ -44,10 +44,10 @@ pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
     BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, ModelStage, PriorSource, PriorStage,
-    ShapeOrder, SynthStage,
+    ShapeOrder, SynthStage, VoteStage,
 };
 pub use run::{JobEvent, RunOptions, run};
-pub use stages::{CategorySummary, ModelSummary};
+pub use stages::{CategorySummary, ModelSummary, VoteSummary};
 pub use vote::{Voted, vote_results};
 
 #[derive(Debug, thiserror::Error)]

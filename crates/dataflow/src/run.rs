@@ -485,8 +485,21 @@ fn work(
     Ok(summary)
 }
 
-/// Runs `job` as this process's part of a (possibly one-process) timely cluster.
+/// Runs `job` as this process's part of a (possibly one-process) timely cluster; a job with a
+/// `[vote]` runs once per seed, and its runs are voted (`crate::vote::run_voted`).
 pub fn run(
+    job: &Job,
+    options: &RunOptions,
+    on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
+) -> Result<JobSummary, JobError> {
+    match &job.vote {
+        Some(vote) => crate::vote::run_voted(job, &vote.seeds, options, on_event),
+        None => run_once(job, options, on_event),
+    }
+}
+
+/// One run of `job` (no vote): every stage over the cluster's workers.
+pub(crate) fn run_once(
     job: &Job,
     options: &RunOptions,
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
@@ -610,6 +623,7 @@ mod tests {
             parts_per_shape: 2.0,
             warnings: Vec::new(),
             model: None,
+            vote: None,
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

@@ -4,10 +4,16 @@
 //! agree with most, chosen without ground truth) names the labels and every point takes the
 //! label most runs give it (`coseg_stitch::ensemble`).
 use std::collections::HashMap;
+use std::sync::Arc;
 
-use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
+use coseg_store::{
+    CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
+    ShapeRecord,
+};
 
-use crate::JobError;
+use crate::run::run_once;
+use crate::stages::{VoteSummary, summarised, to_json};
+use crate::{Job, JobError, JobEvent, JobSummary, RunOptions, StageOutcome};
 
 /// What a vote of one category did.
 #[derive(Debug, Clone, PartialEq)]
@@ -142,4 +148,93 @@ pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Res
     }
     writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
     Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement })
+}
+
+/// A job with `[vote]`: the job run once per seed, each a whole run under `OUT/seeds/<seed>`
+/// (keyed, resumed and reused as any run), then every category's final labels voted into
+/// `OUT/final/<category>`, the first seed's dataset copied to `OUT/dataset` and the summary
+/// written to `OUT/summary.json`, so that `eval`, `export` and `report` read the vote as they
+/// read a run. The vote is made again on every run from the runs' labels (it takes under a
+/// second on 22 chairs), so it is never older than they are. Process 0 votes; the others
+/// return a summary without categories.
+pub(crate) fn run_voted(
+    job: &Job,
+    seeds: &[u64],
+    options: &RunOptions,
+    on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
+) -> Result<JobSummary, JobError> {
+    let layout = RunLayout::parse(&options.out.clone().unwrap_or_else(|| job.out.clone()))?;
+    let mut runs = Vec::with_capacity(seeds.len());
+    for &seed in seeds {
+        let seed_options = RunOptions { out: Some(layout.seed_run(seed).url().to_string()), ..options.clone() };
+        let events = on_event.clone();
+        let of_seed: Arc<dyn Fn(&JobEvent) + Send + Sync> = Arc::new(move |event: &JobEvent| {
+            events(&match event {
+                JobEvent::Stage { stage, outcome } => {
+                    JobEvent::Stage { stage: format!("seed {seed}: {stage}"), outcome: outcome.clone() }
+                }
+                JobEvent::Batch { category, batch, batches, skipped } => JobEvent::Batch {
+                    category: format!("{category} (seed {seed})"),
+                    batch: *batch,
+                    batches: *batches,
+                    skipped: *skipped,
+                },
+            });
+        });
+        runs.push(run_once(&job.with_seed(seed), &seed_options, of_seed)?);
+    }
+    let root = layout.root().url().to_string();
+    if options.cluster.process != 0 {
+        return Ok(JobSummary { layout_version: RunLayout::VERSION, out: root, categories: Vec::new() });
+    }
+    let run_layouts: Vec<RunLayout> = runs.iter().map(|r| RunLayout::parse(&r.out)).collect::<Result<_, _>>()?;
+    let copied = Dataset::open(&run_layouts[0].dataset())?.copy_to(&layout.dataset())?;
+    let outcome = if copied { StageOutcome::Computed(format!("seed {}'s", seeds[0])) } else { StageOutcome::Reused };
+    on_event(&JobEvent::Stage { stage: "vote: dataset".into(), outcome });
+    let dataset = Dataset::open(&layout.dataset())?;
+    let mut categories = Vec::with_capacity(runs[0].categories.len());
+    for category in &runs[0].categories {
+        let name = category.category.as_str();
+        let key = CategoryKey::of(name);
+        let per_run =
+            runs.iter()
+                .map(|r| {
+                    r.categories.iter().find(|c| c.category == name).ok_or_else(|| {
+                        refused(&r.out, format!("no category '{name}', which seed {}'s run has", seeds[0]))
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+        let finals: Vec<Location> = run_layouts.iter().map(|l| l.final_labels(&key)).collect();
+        let final_at = layout.final_labels(&key);
+        // A stitch record here is an earlier run's without [vote] into the same folder: it
+        // describes no batch of the vote.
+        final_at.delete(RunLayout::STITCH)?;
+        let voted = vote_results(&finals, name, &final_at)?;
+        let written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
+            .read_segmentations(name)?
+            .into_iter()
+            .map(|s| (s.shape_id, s.point_labels))
+            .collect();
+        let medoid = per_run[voted.medoid];
+        let summary = crate::CategorySummary {
+            batches: medoid.batches,
+            batches_reused: medoid.batches_reused,
+            consistency: medoid.consistency,
+            low_overlaps: medoid.low_overlaps,
+            model: medoid.model.clone(),
+            vote: Some(VoteSummary {
+                seeds: seeds.to_vec(),
+                medoid_seed: seeds[voted.medoid],
+                agreement: voted.agreement.clone(),
+                ri_errors: per_run.iter().map(|c| c.ri_error).collect(),
+            }),
+            ..summarised(name, &final_at, &dataset, &written)?
+        };
+        let outcome = StageOutcome::Computed(format!("seed {}'s labels, {} runs", seeds[voted.medoid], runs.len()));
+        on_event(&JobEvent::Stage { stage: format!("vote {name}"), outcome });
+        categories.push(summary);
+    }
+    let summary = JobSummary { layout_version: RunLayout::VERSION, out: root, categories };
+    layout.root().put(RunLayout::SUMMARY, to_json("vote", &summary)?.into())?;
+    Ok(summary)
 }

@@ -196,6 +196,15 @@ struct CategoryPage {
     charts: Vec<Chart>,
     prior_trained: bool,
     model: Option<ModelPage>,
+    vote: Option<VotePage>,
+}
+
+/// How the seeds' runs were voted (`[vote]`), as the page shows it.
+#[derive(Debug, Serialize)]
+struct VotePage {
+    /// Per seed: the seed, its run's agreement with the vote, its own 1 − RI.
+    runs: Vec<(u64, String, String)>,
+    medoid_seed: u64,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -350,6 +359,16 @@ fn category_page(
         charts,
         prior_trained: training.is_some(),
         model,
+        vote: c.vote.as_ref().map(|v| VotePage {
+            runs: v
+                .seeds
+                .iter()
+                .zip(&v.agreement)
+                .zip(&v.ri_errors)
+                .map(|((&seed, &agreement), &ri_error)| (seed, number(Some(agreement)), number(ri_error)))
+                .collect(),
+            medoid_seed: v.medoid_seed,
+        }),
     })
 }
 
@@ -419,6 +438,7 @@ mod markup_tests {
                 least_confident: vec![("a<b".into(), number(Some(0.5)))],
                 refined: 3,
             }),
+            vote: Some(VotePage { runs: vec![(4, number(Some(0.9)), number(None))], medoid_seed: 4 }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
@@ -431,5 +451,6 @@ mod markup_tests {
                 && html.contains("least confident: a&lt;b (0.5000)"),
             "{html}"
         );
+        assert!(html.contains("in the labels of seed 4's run") && html.contains("seed 4 0.9000 / –."), "{html}");
     }
 }

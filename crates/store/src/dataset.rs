@@ -339,6 +339,34 @@ impl Dataset {
         &self.manifest
     }
 
+    /// Copies the dataset to `to` object by object, its manifest last, so that a copy cut
+    /// short is no dataset and the next one starts over; does nothing where `to` already
+    /// holds this manifest. Returns whether it copied.
+    pub fn copy_to(&self, to: &Location) -> Result<bool, StoreError> {
+        let manifest = self
+            .root
+            .get(MANIFEST)?
+            .ok_or_else(|| StoreError::NotADataset { url: self.root.url().to_string(), file: MANIFEST.into() })?;
+        if to.get(MANIFEST)?.as_ref() == Some(&manifest) {
+            return Ok(false);
+        }
+        // The old manifest goes first: from here until the new one lands, `to` is no dataset.
+        to.delete(MANIFEST)?;
+        to.delete_all("")?;
+        for key in self.root.list("")? {
+            if key == MANIFEST {
+                continue;
+            }
+            let bytes = self.root.get(&key)?.ok_or_else(|| StoreError::NotADataset {
+                url: self.root.url().to_string(),
+                file: format!("{key} (listed, then gone)"),
+            })?;
+            to.put(&key, bytes)?;
+        }
+        to.put(MANIFEST, manifest)?;
+        Ok(true)
+    }
+
     pub fn location(&self) -> &Location {
         &self.root
     }
@@ -557,6 +585,27 @@ mod tests {
         let ds = Dataset::open(&root).unwrap();
         assert_eq!(ds.read_shapes("lamp").unwrap().len(), 1);
         assert_eq!(root.list("").unwrap().len(), 2, "the manifest and its one part");
+    }
+
+    #[test]
+    fn a_copied_dataset_reads_as_its_source_and_replaces_what_was_there() {
+        let (from, to) =
+            (Location::parse("memory://copy-test/a").unwrap(), Location::parse("memory://copy-test/b").unwrap());
+        let mut w = DatasetWriter::create(&from).unwrap();
+        for id in ["x", "y"] {
+            w.add_shape(ShapeRecord::example("lamp", id)).unwrap();
+        }
+        w.commit(Manifest::default()).unwrap();
+        let mut old = DatasetWriter::create(&to).unwrap();
+        old.add_shape(ShapeRecord::example("chair", "old")).unwrap();
+        old.commit(Manifest::default()).unwrap();
+        let source = Dataset::open(&from).unwrap();
+        assert!(source.copy_to(&to).unwrap());
+        let copy = Dataset::open(&to).unwrap();
+        assert_eq!(copy.categories(), vec!["lamp".to_string()], "the old dataset is gone");
+        assert_eq!(copy.read_shapes("lamp").unwrap(), source.read_shapes("lamp").unwrap());
+        assert_eq!(to.list("").unwrap(), from.list("").unwrap(), "the same objects, nothing left over");
+        assert!(!source.copy_to(&to).unwrap(), "a copy already there is kept");
     }
 
     #[test]

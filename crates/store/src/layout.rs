@@ -13,6 +13,8 @@
 //! OUT/final/<category>/model/       its category model ([model]; model.json last)
 //! OUT/labels/<category>/<key>/      labels the model gave, one file per shape part
 //! OUT/summary.json                  the job's summary
+//! OUT/seeds/<seed>/                 with [vote]: the job run under one seed, a whole run;
+//!                                   OUT/dataset is the first seed's, OUT/final the vote
 //! ```
 //!
 //! An input stage's folder (`raw`, `dataset`, `prior-data/<category>`, `priors/<category>`)
@@ -105,6 +107,11 @@ impl RunLayout {
     /// The category model distilled from the category's stitched labels.
     pub fn model(&self, category: &CategoryKey) -> Location {
         self.root.child(&format!("final/{category}/model"))
+    }
+
+    /// With `[vote]`: the whole run of the job under `seed`.
+    pub fn seed_run(&self, seed: u64) -> Location {
+        self.root.child(&format!("seeds/{seed}"))
     }
 
     /// The labels a model (of key `key`) gave the category's shapes outside its batches.

@@ -29,6 +29,13 @@ pub struct BenchmarkArgs {
 
 pub fn run(args: BenchmarkArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let job = Job::from_file(&args.job)?;
+    if let (Some(vote), false) = (&job.vote, args.seeds.is_empty()) {
+        anyhow::bail!(
+            "{}: the job votes its own seeds ([vote] seeds = {:?}); run it without --seeds, or drop its [vote] to compare seeds",
+            args.job.display(),
+            vote.seeds
+        );
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("{}: cannot create", args.out.display()))?;
     let options = |dir: PathBuf| RunOptions {
         out: Some(dir.join("run").display().to_string()),

@@ -105,6 +105,26 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
         }
     }
     for c in &summary.categories {
+        if let Some(v) = &c.vote {
+            let seeds: Vec<String> = v.seeds.iter().map(u64::to_string).collect();
+            let agreement: Vec<String> = v.agreement.iter().map(|a| format!("{a:.3}")).collect();
+            let scores: Vec<String> =
+                v.ri_errors.iter().map(|r| r.map_or("–".to_string(), |r| format!("{r:.4}"))).collect();
+            println!(
+                "vote {}: seeds {} voted per point in seed {}'s label space; each run agrees with the vote on {} of the points{}",
+                c.category,
+                seeds.join(", "),
+                v.medoid_seed,
+                agreement.join(" / "),
+                if v.ri_errors.iter().any(Option::is_some) {
+                    format!("; the runs' own 1 − RI {}", scores.join(" / "))
+                } else {
+                    String::new()
+                }
+            );
+        }
+    }
+    for c in &summary.categories {
         for warning in &c.warnings {
             eprintln!("WARNING {}: {warning}", c.category);
         }

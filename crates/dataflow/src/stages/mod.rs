@@ -13,6 +13,7 @@ mod prior;
 mod stitch;
 
 pub use model::ModelSummary;
+pub(crate) use stitch::summarised;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -68,6 +69,22 @@ pub struct CategorySummary {
     /// What the category model did, when the job has one.
     #[serde(default)]
     pub model: Option<ModelSummary>,
+    /// How the seeds' runs were voted, when the job has a `[vote]`.
+    #[serde(default)]
+    pub vote: Option<VoteSummary>,
+}
+
+/// A category's vote (`[vote]`): which seed's run named the labels, and how far each agrees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoteSummary {
+    pub seeds: Vec<u64>,
+    /// The seed whose run the others agree with most (its labels, consistency and batches
+    /// are the category's).
+    pub medoid_seed: u64,
+    /// Per seed, the share of points where its run (its labels matched) gives the vote's label.
+    pub agreement: Vec<f64>,
+    /// Per seed, its run's own 1 − RI, where the dataset has ground truth.
+    pub ri_errors: Vec<Option<f64>>,
 }
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {

@@ -99,34 +99,51 @@ impl Stages {
         let provenance = serde_json::json!({"stage": "stitch", "category": category, "shapes": written.len()});
         writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
 
-        let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
-        let score = if has_truth {
-            let report =
-                coseg_eval::evaluate(&Dataset::open(&final_at)?, &dataset, &coseg_eval::EvalOptions::default())?;
-            report.categories.values().next().map(|c| (c.ri_error, c.accuracy, c.miou))
-        } else {
-            None
-        };
-        let mut used: Vec<i32> = written.iter().flat_map(|(_, l)| l.iter().copied()).collect();
-        used.sort_unstable();
-        used.dedup();
-        let parts = coseg_eval::part_counts(written.iter().map(|(id, l)| (id.as_str(), l.as_slice())));
-        Ok(CategorySummary {
-            category: category.to_string(),
-            shapes: written.len(),
-            batches: record.plan.batches.len(),
-            batches_reused: 0,
-            consistency: record.consistency,
-            low_overlaps: record.overlaps.iter().filter(|o| o.low).count(),
-            labels_used: used.len(),
-            ri_error: score.map(|s| s.0),
-            accuracy: score.and_then(|s| s.1),
-            miou: score.and_then(|s| s.2),
-            parts_per_shape: parts.parts_per_shape,
-            warnings: parts.warnings,
-            model: None,
-        })
+        let mut summary = summarised(category, &final_at, &dataset, &written)?;
+        summary.batches = record.plan.batches.len();
+        summary.consistency = record.consistency;
+        summary.low_overlaps = record.overlaps.iter().filter(|o| o.low).count();
+        Ok(summary)
     }
+}
+
+/// A category's summary from its final labels at `final_at` (`written`: each shape's labels,
+/// as written there): the labels and parts per shape they use, the warnings of a collapse,
+/// and their score against `dataset`'s ground truth where it has one. The stitch fills in
+/// its batches and overlaps; the seeds' vote, its runs'.
+pub(crate) fn summarised(
+    category: &str,
+    final_at: &Location,
+    dataset: &Dataset,
+    written: &[(String, Vec<i32>)],
+) -> Result<CategorySummary, JobError> {
+    let has_truth = dataset.read_segmentations(category)?.iter().any(|s| s.kind == SegmentationKind::GroundTruth);
+    let score = if has_truth {
+        let report = coseg_eval::evaluate(&Dataset::open(final_at)?, dataset, &coseg_eval::EvalOptions::default())?;
+        report.categories.values().next().map(|c| (c.ri_error, c.accuracy, c.miou))
+    } else {
+        None
+    };
+    let mut used: Vec<i32> = written.iter().flat_map(|(_, l)| l.iter().copied()).collect();
+    used.sort_unstable();
+    used.dedup();
+    let parts = coseg_eval::part_counts(written.iter().map(|(id, l)| (id.as_str(), l.as_slice())));
+    Ok(CategorySummary {
+        category: category.to_string(),
+        shapes: written.len(),
+        batches: 0,
+        batches_reused: 0,
+        consistency: 0.0,
+        low_overlaps: 0,
+        labels_used: used.len(),
+        ri_error: score.map(|s| s.0),
+        accuracy: score.and_then(|s| s.1),
+        miou: score.and_then(|s| s.2),
+        parts_per_shape: parts.parts_per_shape,
+        warnings: parts.warnings,
+        model: None,
+        vote: None,
+    })
 }
 
 /// A finished batch's labels, in the batch's shape order.
