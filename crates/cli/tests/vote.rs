@@ -139,6 +139,14 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     assert_eq!(voted(&out), voted(&by_hand));
     assert!(!pred.join("stitch.json").exists());
 
+    // Two workers run two seeds side by side, one worker each; one worker runs them one after
+    // the other: the same labels.
+    let alone = d.join("one-worker");
+    common::ok(&["run", file.to_str().unwrap(), "--out", alone.to_str().unwrap(), "-w", "1"]);
+    let two = d.join("two-workers");
+    common::ok(&["run", file.to_str().unwrap(), "--out", two.to_str().unwrap(), "-w", "2"]);
+    assert_eq!(voted(&alone), voted(&two));
+
     // `benchmark --seeds` would run each seed without its vote: refused, naming the job.
     let bench = common::coseg(&[
         "benchmark",

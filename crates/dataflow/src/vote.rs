@@ -164,30 +164,45 @@ pub(crate) fn run_voted(
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
     let layout = RunLayout::parse(&options.out.clone().unwrap_or_else(|| job.out.clone()))?;
+    let run_seed = |seed: u64, workers: usize| -> Result<JobSummary, JobError> {
+        let mut cluster = options.cluster.clone();
+        cluster.threads = workers;
+        let seed_options =
+            RunOptions { out: Some(layout.seed_run(seed).url().to_string()), cluster, ..options.clone() };
+        run_once(&job.with_seed(seed), &seed_options, seed_events(seed, &on_event))
+    };
+    // In one process, the seeds run side by side, the workers split between them: a
+    // category's prior trains on one worker while the others wait for its batches (80% of a
+    // COSEG chairs run), so one seed at a time leaves cores idle. Labels do not depend on the
+    // workers a run has ([compute] threads_per_task); processes of a cluster share one
+    // hostfile's ports, so there the seeds run one after the other.
+    let workers = options.cluster.threads.max(1);
+    // rayon's pool is the process's, built once: sized here for all the workers, not by the
+    // first run to start with its share of them.
+    if rayon::ThreadPoolBuilder::new().num_threads(job.compute.threads_per_task * workers).build_global().is_err() {
+        tracing::debug!("rayon's pool was already built; keeping it");
+    }
+    let side_by_side = if options.cluster.processes > 1 { 1 } else { workers };
     let mut runs = Vec::with_capacity(seeds.len());
-    for &seed in seeds {
-        let seed_options = RunOptions { out: Some(layout.seed_run(seed).url().to_string()), ..options.clone() };
-        let events = on_event.clone();
-        let of_seed: Arc<dyn Fn(&JobEvent) + Send + Sync> = Arc::new(move |event: &JobEvent| {
-            events(&match event {
-                JobEvent::Stage { stage, outcome } => {
-                    JobEvent::Stage { stage: format!("seed {seed}: {stage}"), outcome: outcome.clone() }
-                }
-                JobEvent::Batch { category, batch, batches, skipped } => JobEvent::Batch {
-                    category: format!("{category} (seed {seed})"),
-                    batch: *batch,
-                    batches: *batches,
-                    skipped: *skipped,
-                },
-            });
+    for wave in seeds.chunks(side_by_side) {
+        let each = (workers / wave.len()).max(1);
+        let results: Vec<Result<JobSummary, String>> = std::thread::scope(|scope| {
+            let handles: Vec<_> =
+                wave.iter().map(|&seed| scope.spawn(move || run_seed(seed, each).map_err(|e| e.to_string()))).collect();
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a seed's run panicked".to_string()))).collect()
         });
-        runs.push(run_once(&job.with_seed(seed), &seed_options, of_seed)?);
+        for (seed, result) in wave.iter().zip(results) {
+            runs.push(result.map_err(|e| JobError::Failed(format!("seed {seed}'s run: {e}")))?);
+        }
     }
     let root = layout.root().url().to_string();
     if options.cluster.process != 0 {
         return Ok(JobSummary { layout_version: RunLayout::VERSION, out: root, categories: Vec::new() });
     }
     let run_layouts: Vec<RunLayout> = runs.iter().map(|r| RunLayout::parse(&r.out)).collect::<Result<_, _>>()?;
+    // Until the vote's own summary lands, the output says the job has not finished: an earlier
+    // vote's would describe final labels this one is replacing.
+    layout.root().delete(RunLayout::SUMMARY)?;
     let copied = Dataset::open(&run_layouts[0].dataset())?.copy_to(&layout.dataset())?;
     let outcome = if copied { StageOutcome::Computed(format!("seed {}'s", seeds[0])) } else { StageOutcome::Reused };
     on_event(&JobEvent::Stage { stage: "vote: dataset".into(), outcome });
@@ -237,4 +252,22 @@ pub(crate) fn run_voted(
     let summary = JobSummary { layout_version: RunLayout::VERSION, out: root, categories };
     layout.root().put(RunLayout::SUMMARY, to_json("vote", &summary)?.into())?;
     Ok(summary)
+}
+
+/// A seed's run's events, named by its seed (runs side by side interleave theirs).
+fn seed_events(seed: u64, on_event: &Arc<dyn Fn(&JobEvent) + Send + Sync>) -> Arc<dyn Fn(&JobEvent) + Send + Sync> {
+    let events = on_event.clone();
+    Arc::new(move |event: &JobEvent| {
+        events(&match event {
+            JobEvent::Stage { stage, outcome } => {
+                JobEvent::Stage { stage: format!("seed {seed}: {stage}"), outcome: outcome.clone() }
+            }
+            JobEvent::Batch { category, batch, batches, skipped } => JobEvent::Batch {
+                category: format!("{category} (seed {seed})"),
+                batch: *batch,
+                batches: *batches,
+                skipped: *skipped,
+            },
+        });
+    })
 }
