@@ -130,6 +130,8 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     common::ok(&["report", out.to_str().unwrap(), "--out", report.to_str().unwrap()]);
     let page = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(page.contains("Voted: the job ran once per seed") && page.contains("seed 5 "), "{page}");
+    // The medoid's run's curves: its batches' losses and its prior's training.
+    assert!(page.contains("batch 2") && page.contains("prior training loss per epoch"), "{page}");
 
     // A rerun reuses every seed's batches and votes the same labels; a stitch record left by
     // an earlier run without the vote in the same folder describes none of it and goes.

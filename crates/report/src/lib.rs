@@ -305,7 +305,13 @@ fn category_page(
         why: format!("{} holds no category", final_at.url()),
     })?;
     let (shape_count, gallery) = draw_gallery(&data, &category, &key, out, options, report)?;
-    let stitch = StitchFile::read(&final_at)?;
+    // A voted category's batches, prior and model are its medoid seed's run's (the run whose
+    // labels the vote is in); the job's own folder holds none of them.
+    let made_by = match &c.vote {
+        Some(vote) => RunLayout::new(layout.seed_run(vote.medoid_seed)),
+        None => layout.clone(),
+    };
+    let stitch = StitchFile::read(&made_by.final_labels(&key))?;
     let overlaps = stitch
         .iter()
         .flat_map(|s| &s.overlaps)
@@ -320,15 +326,15 @@ fn category_page(
         .collect();
     let mut curves = Vec::new();
     for (i, k) in stitch.iter().flat_map(|s| &s.batch_keys).enumerate() {
-        let Some(batch) = BatchResultFile::read(&layout.batch(&key, k))? else { continue };
+        let Some(batch) = BatchResultFile::read(&made_by.batch(&key, k))? else { continue };
         curves.push((format!("batch {i}"), batch.result.epoch_losses.iter().map(|t| t.total).collect()));
     }
     let mut charts = vec![chart("co-segmentation loss per epoch", &curves)];
-    let training = Checkpoint::read_metadata(&layout.prior(&key))?;
+    let training = Checkpoint::read_metadata(&made_by.prior(&key))?;
     if let Some(training) = &training {
         charts.push(chart("prior training loss per epoch", &[("prior".to_string(), training.epoch_losses.clone())]));
     }
-    if let Some(model) = coseg_model::ModelFile::read(&layout.model(&key))? {
+    if let Some(model) = coseg_model::ModelFile::read(&made_by.model(&key))? {
         let losses = model.training.epoch_losses.clone();
         charts.push(chart("category model's distillation loss per epoch", &[("model".to_string(), losses)]));
     }
