@@ -498,6 +498,18 @@ pub fn run(
     }
 }
 
+/// Sizes rayon's pool (grouping plans in the batches) to this process's share of the host's
+/// cores, as libtorch gets: a pool over every core in each process oversubscribes the host,
+/// and rayon's idle threads spin before they sleep, taking time from the other processes (on
+/// 2,000 synthetic chairs, 2 processes: batches 31–33 s without this, 26.5 s with it). The
+/// pool is the process's, built once: the first call sizes it, later ones keep it.
+pub(crate) fn size_rayon_pool(job: &Job, workers: usize) {
+    let share = job.compute.threads_per_task * workers.max(1);
+    if rayon::ThreadPoolBuilder::new().num_threads(share).build_global().is_err() {
+        tracing::debug!(share, "rayon's pool was already built; keeping it");
+    }
+}
+
 /// One run of `job` (no vote): every stage over the cluster's workers.
 pub(crate) fn run_once(
     job: &Job,
@@ -507,15 +519,8 @@ pub(crate) fn run_once(
     let out_dir = options.out.clone().unwrap_or_else(|| job.out.clone());
     coseg_store::Location::parse(&out_dir)?;
     let presets = Presets::read(job)?;
-    // rayon (grouping plans in the batches) gets this process's share of the host's cores, as
-    // libtorch does: a pool over every core in each process oversubscribes the host, and
-    // rayon's idle threads spin before they sleep, taking time from the other processes (on
-    // 2,000 synthetic chairs, 2 processes: batches 31–33 s without this, 26.5 s with it).
-    let share = job.compute.threads_per_task * options.cluster.threads.max(1);
     options.cluster.warn_if_oversubscribed(job.compute.threads_per_task);
-    if rayon::ThreadPoolBuilder::new().num_threads(share).build_global().is_err() {
-        tracing::debug!(share, "rayon's pool was already built; keeping it");
-    }
+    size_rayon_pool(job, options.cluster.threads);
     let (builders, others) = options.cluster.connect()?;
     let (job, options) = (job.clone(), options.clone());
     let guards = timely::execute::execute_from(builders, others, timely::WorkerConfig::default(), move |worker| {

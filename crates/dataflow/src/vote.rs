@@ -177,11 +177,8 @@ pub(crate) fn run_voted(
     // workers a run has ([compute] threads_per_task); processes of a cluster share one
     // hostfile's ports, so there the seeds run one after the other.
     let workers = options.cluster.threads.max(1);
-    // rayon's pool is the process's, built once: sized here for all the workers, not by the
-    // first run to start with its share of them.
-    if rayon::ThreadPoolBuilder::new().num_threads(job.compute.threads_per_task * workers).build_global().is_err() {
-        tracing::debug!("rayon's pool was already built; keeping it");
-    }
+    // Sized here for all the workers, not by the first seed's run with its share of them.
+    crate::run::size_rayon_pool(job, workers);
     let side_by_side = if options.cluster.processes > 1 { 1 } else { workers };
     let mut runs = Vec::with_capacity(seeds.len());
     for wave in seeds.chunks(side_by_side) {
