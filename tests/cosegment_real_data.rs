@@ -36,7 +36,7 @@ fn psb_prior_cosegments_coseg_chairs_and_the_rand_index_checks_out() {
     let tiny_text = std::fs::read_to_string(&tiny_path).unwrap();
     let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
     let prior_at = Location::parse("memory://real-coseg-flow/prior").unwrap();
-    let options = TrainOptions { category: "chair".into(), holdout: 0.25, epochs: Some(1) };
+    let options = TrainOptions { category: "chair".into(), holdout: 0.25, epochs: Some(1), second_thread: false };
     train(&tiny, &tiny_text, &Dataset::open(&psb_data).unwrap(), &prior_at, &options, &mut |_| {}).unwrap();
     let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
 

@@ -49,7 +49,12 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, epochs:
     let (dataset, plan_seconds) =
         sphere_dataset("bench-prior-step", shapes * STEPS_PER_EPOCH, batch / shapes, &config)?;
     let out = Location::parse("memory://bench-prior-step/prior")?;
-    let options = coseg_prior::TrainOptions { category: "sphere".into(), holdout: 0.0, epochs: Some(epochs + 1) };
+    let options = coseg_prior::TrainOptions {
+        category: "sphere".into(),
+        holdout: 0.0,
+        epochs: Some(epochs + 1),
+        second_thread: false,
+    };
     let summary = coseg_prior::train(&config, &text, &dataset, &out, &options, &mut |_| {})?;
     let mut times: Vec<f64> = summary.metadata.epoch_seconds[1..].to_vec();
     times.sort_by(f64::total_cmp);

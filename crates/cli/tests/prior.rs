@@ -52,3 +52,43 @@ fn train_then_eval_a_prior_from_synthetic_components() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("nowhere/prior.safetensors: no prior checkpoint there"), "{err}");
 }
+
+#[test]
+fn side_by_side_training_gives_the_same_prior_or_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |rel: &str| dir.path().join(rel).to_str().unwrap().to_string();
+    ok(&["synth", "--out", &p("synth"), "--categories", "chair", "--shapes", "6"]);
+    ok(&["ingest", "--format", "components", &p("synth/components/chair"), "--out", &p("data"), "--points", "256"]);
+    let train = |config: &str, out: &str, extra: &[&str]| {
+        let args = ["prior", "train", "--data", &p("data"), "--category", "chair", "--config", config];
+        coseg(&[&args[..], &["--out", &p(out), "--epochs", "2", "--threads", "1"], extra].concat())
+    };
+    // The tiny preset's MSG encoder sees the indicator: refused, naming the preset.
+    let out = train(TINY, "refused", &["--side-by-side"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("prior-tiny.toml") && err.contains("indicator = false"), "{err}");
+    assert!(!dir.path().join("refused/prior.safetensors").exists());
+
+    let points_alone = p("points-alone.toml");
+    std::fs::write(
+        &points_alone,
+        std::fs::read_to_string(TINY).unwrap().replace("[msg]\n", "[msg]\nindicator = false\n"),
+    )
+    .unwrap();
+    for (out, extra) in [("one", &[][..]), ("two", &["--side-by-side"][..])] {
+        let run = train(&points_alone, out, extra);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    }
+    // The same weights, optimiser state and statistics to the byte (the checkpoint's
+    // metadata holds each epoch's seconds, so the tensors are compared, not the files).
+    let tensors = |out: &str| {
+        let bytes = std::fs::read(dir.path().join(out).join("prior.safetensors")).unwrap();
+        let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let mut all: Vec<(String, Vec<u8>)> = file.tensors().into_iter().map(|(n, t)| (n, t.data().to_vec())).collect();
+        all.sort();
+        all
+    };
+    let (one, two) = (tensors("one"), tensors("two"));
+    assert!(one.len() > 10, "{} tensors", one.len());
+    assert!(one == two, "side by side trained other weights");
+}

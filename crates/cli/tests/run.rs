@@ -145,14 +145,29 @@ fn one_or_two_workers_in_one_or_two_processes_give_the_same_labels() {
     let dir = tempfile::tempdir().unwrap();
     // Shapes ordered by their global descriptor, so that path is covered too.
     let file = job_with(dir.path(), r#"order = "descriptor""#);
+    // A prior whose MSG encoder sees the points alone, so that with `-w 2` the one
+    // category's prior trains on two threads, the idle worker's core running that encoder.
+    let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/../prior/tests/fixtures/prior-tiny.toml");
+    let points_alone = dir.path().join("prior-tiny-points-alone.toml");
+    let preset = std::fs::read_to_string(tiny).unwrap().replace("[msg]\n", "[msg]\nindicator = false\n");
+    std::fs::write(&points_alone, preset).unwrap();
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("/crates/prior/tests/fixtures/prior-tiny.toml"));
+    let text = text.replace(
+        &format!("{}/../../crates/prior/tests/fixtures/prior-tiny.toml", env!("CARGO_MANIFEST_DIR")),
+        points_alone.to_str().unwrap(),
+    );
+    std::fs::write(&file, text).unwrap();
     let file = file.to_str().unwrap();
     let one = dir.path().join("one");
-    let single = ok(&["run", file, "--out", one.to_str().unwrap(), "-w", "2"]);
+    let single = ok_with_log(&["run", file, "--out", one.to_str().unwrap(), "-w", "2", "--log", "coseg_dataflow=info"]);
     assert!(single.contains("| chair | 10 | 3 (0) |"), "{single}");
+    assert!(single.contains("second_thread=true"), "{single}");
     // One worker computes what each of two does (libtorch's thread count is the job's, not
-    // the host's cores over the workers).
+    // the host's cores over the workers), and its prior, trained on one thread, is the same.
     let lone = dir.path().join("lone");
-    ok(&["run", file, "--out", lone.to_str().unwrap(), "-w", "1"]);
+    let alone = ok_with_log(&["run", file, "--out", lone.to_str().unwrap(), "-w", "1", "--log", "coseg_dataflow=info"]);
+    assert!(alone.contains("second_thread=false"), "{alone}");
     assert_eq!(final_labels(&lone), final_labels(&one), "1 worker gives the labels of 2");
     assert_eq!(batch_losses(&lone), batch_losses(&one), "1 worker computes what 2 do");
 

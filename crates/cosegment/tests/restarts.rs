@@ -34,7 +34,7 @@ fn prior_and_chairs(test: &str) -> (TrainedPrior, Dataset) {
     let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
     let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
     let prior_at = Location::parse(&format!("memory://{test}/prior")).unwrap();
-    let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1) };
+    let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1), second_thread: false };
     train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
     let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
     (prior, chairs(0, &format!("memory://{test}/data"), false))

@@ -43,10 +43,12 @@ pub struct RunOptions {
 enum Task {
     Synth,
     Ingest,
-    /// `slot` (the category's index) spreads categories over the workers.
+    /// `slot` (the category's index) spreads categories over the workers; `second_thread`:
+    /// a worker of the process has no task in the stage, so training may take its core.
     Prior {
         category: String,
         slot: usize,
+        second_thread: bool,
     },
     /// `slot` spreads batches over the workers.
     Batch {
@@ -92,6 +94,18 @@ impl Task {
             | Task::Label { slot, .. }
             | Task::Refine { slot, .. }
             | Task::Finish { slot, .. } => *slot as u64,
+        }
+    }
+
+    /// Lends the task the core of an idle worker, if it has use for one: a prior's
+    /// training (its result is the same to the bit with or without, `coseg_prior::train`).
+    fn lend_second_thread(&mut self) -> bool {
+        match self {
+            Task::Prior { second_thread, .. } => {
+                *second_thread = true;
+                true
+            }
+            _ => false,
         }
     }
 
@@ -156,8 +170,8 @@ fn perform(stages: &mut Stages, task: &Task) -> Result<Report, JobError> {
             let (outcome, categories) = stages.ingest()?;
             Report::Ingest { outcome, categories }
         }
-        Task::Prior { category, .. } => {
-            let (outcome, batches) = stages.prior(category)?;
+        Task::Prior { category, second_thread, .. } => {
+            let (outcome, batches) = stages.prior(category, *second_thread)?;
             Report::Prior { outcome, batches }
         }
         Task::Batch { category, index, .. } => Report::Batch { skipped: stages.batch(category, *index)? },
@@ -268,9 +282,11 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
     match stage {
         Stage::Synth => vec![Task::Synth],
         Stage::Ingest => vec![Task::Ingest],
-        Stage::Priors => {
-            categories.into_iter().enumerate().map(|(slot, category)| Task::Prior { category, slot }).collect()
-        }
+        Stage::Priors => categories
+            .into_iter()
+            .enumerate()
+            .map(|(slot, category)| Task::Prior { category, slot, second_thread: false })
+            .collect(),
         Stage::FirstBatches | Stage::Batches => {
             let first = match (stage, warm_start) {
                 (Stage::FirstBatches, false) => return Vec::new(),
@@ -334,6 +350,29 @@ fn tasks(stage: Stage, outcomes: &[Outcome], warm_start: bool, model: bool) -> V
         }
         Stage::Finish => {
             categories.into_iter().enumerate().map(|(slot, category)| Task::Finish { category, slot }).collect()
+        }
+    }
+}
+
+/// Lends the cores of a stage's idle workers to its tasks: a process whose `per_process`
+/// workers hold fewer tasks of the stage than workers gives that many of its tasks a second
+/// thread (a one-category job with `-w 2` trained its prior on one core while the other
+/// waited: issue 15). Workers of other processes are not lent: a process may be on a host of
+/// its own. Worker `i` is process `i / per_process`'s, and a task goes to worker `route %
+/// peers` (timely's exchange).
+fn lend_idle_workers(tasks: &mut [Task], peers: usize, per_process: usize) {
+    let (peers, per_process) = (peers.max(1), per_process.max(1));
+    let process_of = |task: &Task| (task.route() as usize % peers) / per_process;
+    for process in 0..peers.div_ceil(per_process) {
+        let held = tasks.iter().filter(|t| process_of(t) == process).count();
+        let mut idle = per_process.saturating_sub(held);
+        for task in tasks.iter_mut().filter(|t| process_of(t) == process) {
+            if idle == 0 {
+                break;
+            }
+            if task.lend_second_thread() {
+                idle -= 1;
+            }
         }
     }
 }
@@ -462,7 +501,10 @@ fn work(
 
     for stage in Stage::ALL {
         if index == 0 {
-            for task in tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some(), job.model.is_some()) {
+            let mut stage_tasks =
+                tasks(stage, &outcomes.borrow(), job.cosegment.warm_start.is_some(), job.model.is_some());
+            lend_idle_workers(&mut stage_tasks, worker.peers(), options.cluster.threads);
+            for task in stage_tasks {
                 input.send(task);
             }
         }
@@ -549,6 +591,35 @@ mod tests {
     }
 
     #[test]
+    fn a_prior_takes_the_core_of_a_worker_of_its_process_with_nothing_to_do() {
+        let priors = |n: usize| -> Vec<Task> {
+            (0..n).map(|slot| Task::Prior { category: format!("c{slot}"), slot, second_thread: false }).collect()
+        };
+        let lent = |mut tasks: Vec<Task>, peers: usize, per_process: usize| -> Vec<bool> {
+            lend_idle_workers(&mut tasks, peers, per_process);
+            tasks.iter().map(|t| matches!(t, Task::Prior { second_thread: true, .. })).collect()
+        };
+        // One category, two workers: the idle one's core goes to the prior.
+        assert_eq!(lent(priors(1), 2, 2), [true]);
+        // As many categories as workers, or one worker: none idle.
+        assert_eq!(lent(priors(2), 2, 2), [false, false]);
+        assert_eq!(lent(priors(1), 1, 1), [false]);
+        // Two processes of one worker each: the idle worker is another process's, maybe
+        // another host's, so nothing is lent.
+        assert_eq!(lent(priors(1), 2, 1), [false]);
+        // Three categories on four workers: one idle worker, one second thread.
+        assert_eq!(lent(priors(3), 4, 4), [true, false, false]);
+        // Two processes of two workers, three categories: process 0 holds c0, c1 (workers 0,
+        // 1), process 1 holds c2 (worker 2) and has worker 3 idle.
+        assert_eq!(lent(priors(3), 4, 2), [false, false, true]);
+        // Tasks with no use for a second thread take none.
+        let batch = Task::Batch { category: "c0".into(), index: 0, batches: 1, slot: 0 };
+        let mut tasks = vec![batch.clone()];
+        lend_idle_workers(&mut tasks, 2, 2);
+        assert_eq!(tasks, vec![batch]);
+    }
+
+    #[test]
     fn stages_issue_their_tasks_from_the_outcomes_before_them() {
         let mut outcomes = vec![done(
             Task::Ingest,
@@ -556,11 +627,11 @@ mod tests {
         )];
         assert_eq!(tasks(Stage::Priors, &outcomes, false, false).len(), 2);
         outcomes.push(done(
-            Task::Prior { category: "chair".into(), slot: 0 },
+            Task::Prior { category: "chair".into(), slot: 0, second_thread: false },
             Report::Prior { outcome: StageOutcome::Reused, batches: 3 },
         ));
         outcomes.push(done(
-            Task::Prior { category: "table".into(), slot: 1 },
+            Task::Prior { category: "table".into(), slot: 1, second_thread: false },
             Report::Prior { outcome: StageOutcome::Computed("not made yet".into()), batches: 2 },
         ));
         assert!(

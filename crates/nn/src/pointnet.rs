@@ -22,13 +22,50 @@ pub struct SharedMlp {
     pub out: i64,
 }
 
+/// One convolution and its batch norm, as the tensors of their variables (built by
+/// `nn::conv2d` and `nn::batch_norm2d`, so the names and shapes are theirs): unlike tch's
+/// modules, the tensors can be handed out again (`sharing_parameters`).
 #[derive(Debug)]
 struct MlpLayer {
-    conv: nn::Conv2D,
-    bn: nn::BatchNorm,
+    weight: Tensor,
+    bias: Option<Tensor>,
+    gamma: Option<Tensor>,
+    beta: Option<Tensor>,
+    running_mean: Tensor,
+    running_var: Tensor,
     /// The convolution's weight and bias with the batch norm's eval-mode affine map folded in
     /// (`fold_batch_norm`), used by eval-mode forwards of a frozen network.
     folded: Option<(Tensor, Tensor)>,
+}
+
+impl MlpLayer {
+    fn sharing_parameters(&self) -> Self {
+        let share = |t: &Option<Tensor>| t.as_ref().map(Tensor::shallow_clone);
+        Self {
+            weight: self.weight.shallow_clone(),
+            bias: share(&self.bias),
+            gamma: share(&self.gamma),
+            beta: share(&self.beta),
+            running_mean: self.running_mean.shallow_clone(),
+            running_var: self.running_var.shallow_clone(),
+            folded: self.folded.as_ref().map(|(w, b)| (w.shallow_clone(), b.shallow_clone())),
+        }
+    }
+
+    /// What `x.apply(&conv).apply_t(&bn, train)` computed with tch's modules, call for call.
+    fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
+        let config = crate::batch_norm_config();
+        x.conv2d(&self.weight, self.bias.as_ref(), [1, 1], [0, 0], [1, 1], 1).batch_norm(
+            self.gamma.as_ref(),
+            self.beta.as_ref(),
+            Some(&self.running_mean),
+            Some(&self.running_var),
+            train,
+            config.momentum,
+            config.eps,
+            config.cudnn_enabled,
+        )
+    }
 }
 
 impl SharedMlp {
@@ -39,16 +76,32 @@ impl SharedMlp {
             let w = w as i64;
             let conv = nn::conv2d(vs / format!("conv{i}"), c, w, 1, Default::default());
             let bn = nn::batch_norm2d(vs / format!("bn{i}"), w, crate::batch_norm_config());
-            layers.push(MlpLayer { conv, bn, folded: None });
+            layers.push(MlpLayer {
+                weight: conv.ws,
+                bias: conv.bs,
+                gamma: bn.ws,
+                beta: bn.bs,
+                running_mean: bn.running_mean,
+                running_var: bn.running_var,
+                folded: None,
+            });
             c = w;
         }
         Self { layers, out: c }
     }
 
+    /// A second handle on this MLP's parameters and batch-norm statistics, for a forward and
+    /// backward on another thread (libtorch tensors are `Send`, not `Sync`): its gradients
+    /// and statistic updates land in the same tensors as this one's. Use one of the two at
+    /// a time.
+    pub fn sharing_parameters(&self) -> Self {
+        Self { layers: self.layers.iter().map(MlpLayer::sharing_parameters).collect(), out: self.out }
+    }
+
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         self.layers.iter().fold(x.shallow_clone(), |x, layer| match (&layer.folded, train) {
             (Some((weight, bias)), false) => x.conv2d(weight, Some(bias), [1, 1], [0, 0], [1, 1], 1).relu_(),
-            _ => x.apply(&layer.conv).apply_t(&layer.bn, train).relu_(),
+            _ => layer.forward_t(&x, train).relu_(),
         })
     }
 
@@ -63,11 +116,11 @@ impl SharedMlp {
         let eps = crate::batch_norm_config().eps;
         tch::no_grad(|| {
             for layer in &mut self.layers {
-                let (Some(gamma), Some(beta)) = (&layer.bn.ws, &layer.bn.bs) else { continue };
-                let scale = gamma / (&layer.bn.running_var + eps).sqrt();
-                let weight = &layer.conv.ws * scale.view([-1, 1, 1, 1]);
-                let conv_bias = layer.conv.bs.as_ref().map_or_else(|| scale.zeros_like(), Tensor::shallow_clone);
-                let bias = (conv_bias - &layer.bn.running_mean) * &scale + beta;
+                let (Some(gamma), Some(beta)) = (&layer.gamma, &layer.beta) else { continue };
+                let scale = gamma / (&layer.running_var + eps).sqrt();
+                let weight = &layer.weight * scale.view([-1, 1, 1, 1]);
+                let conv_bias = layer.bias.as_ref().map_or_else(|| scale.zeros_like(), Tensor::shallow_clone);
+                let bias = (conv_bias - &layer.running_mean) * &scale + beta;
                 layer.folded = Some((weight.detach(), bias.detach()));
             }
         });
@@ -135,6 +188,13 @@ impl SetAbstraction {
     /// `SharedMlp::fold_batch_norm` for every scale.
     pub fn fold_batch_norm(&mut self) {
         self.scales.iter_mut().for_each(|s| s.mlp.fold_batch_norm());
+    }
+
+    /// `SharedMlp::sharing_parameters` for every scale.
+    pub fn sharing_parameters(&self) -> Self {
+        let scales =
+            self.scales.iter().map(|s| GroupScale { samples: s.samples, mlp: s.mlp.sharing_parameters() }).collect();
+        Self { scales, input: self.input, out: self.out }
     }
 }
 
@@ -217,6 +277,11 @@ impl FeaturePropagation {
     /// `SharedMlp::fold_batch_norm`.
     pub fn fold_batch_norm(&mut self) {
         self.mlp.fold_batch_norm();
+    }
+
+    /// `SharedMlp::sharing_parameters`.
+    pub fn sharing_parameters(&self) -> Self {
+        Self { mlp: self.mlp.sharing_parameters(), out: self.out }
     }
 }
 

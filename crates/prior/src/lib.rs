@@ -27,6 +27,7 @@ mod grouping;
 mod network;
 pub mod noise;
 mod samples;
+mod side_by_side;
 mod train;
 
 pub use checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainedPrior, TrainingMetadata};
@@ -35,7 +36,7 @@ pub use config::{
 };
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation, grouping_plans};
-pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
+pub use network::{MsgEncoder, MsgInputs, PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
 pub use samples::{PartSample, TrainingSet};
 pub use train::{TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 

@@ -44,7 +44,30 @@ fn weights(rows: Vec<&[f32]>, device: Device) -> Tensor {
     Tensor::from_slice(&flat).view([b, -1]).to_device(device)
 }
 
+/// What the MSG encoder reads of a `PlanBatch`: handles of its own on the same tensors, so
+/// that the encoder can run on another thread (`MsgEncoder::sharing_parameters`).
+#[derive(Debug)]
+pub struct MsgInputs {
+    xyz: Tensor,
+    centroids: Tensor,
+    neighbors: Vec<Tensor>,
+    interpolation: (Tensor, Tensor, i64),
+    points: i64,
+}
+
 impl PlanBatch {
+    /// The MSG encoder's inputs of this batch (no copy of any tensor).
+    pub fn msg_inputs(&self) -> MsgInputs {
+        let (indices, weights, k) = &self.msg_interpolation;
+        MsgInputs {
+            xyz: self.xyz.shallow_clone(),
+            centroids: self.msg_centroids.shallow_clone(),
+            neighbors: self.msg_neighbors.iter().map(Tensor::shallow_clone).collect(),
+            interpolation: (indices.shallow_clone(), weights.shallow_clone(), *k),
+            points: self.points,
+        }
+    }
+
     /// The batch whose row j is shape `rows[j]` of `shapes` (rows may repeat a shape).
     pub fn for_shapes(
         shapes: &[coseg_store::ShapeRecord],
@@ -129,11 +152,45 @@ pub struct PriorOutput {
     pub msg_features: Tensor,
 }
 
+/// The MSG encoder and its propagation back to every point: the prior's first encoder,
+/// whose features the part descriptor averages.
+#[derive(Debug)]
+pub struct MsgEncoder {
+    abstraction: SetAbstraction,
+    propagation: FeaturePropagation,
+}
+
+impl MsgEncoder {
+    /// `[B, C, N]` per-point features; `mask` `[B, 1, N]` is the encoder's feature channel
+    /// when it sees the indicator.
+    pub fn forward_t(&self, inputs: &MsgInputs, mask: Option<&Tensor>, train: bool) -> Tensor {
+        let coarse = self.abstraction.forward_t(&inputs.xyz, mask, &inputs.centroids, &inputs.neighbors, train);
+        let (indices, weights, k) = &inputs.interpolation;
+        self.propagation.forward_t(
+            &coarse,
+            Interpolation::Weighted { indices, weights, k: *k },
+            inputs.points,
+            None,
+            train,
+        )
+    }
+
+    /// A second handle on this encoder's parameters and batch-norm statistics, to train it
+    /// on another thread (`SharedMlp::sharing_parameters`).
+    pub fn sharing_parameters(&self) -> Self {
+        Self { abstraction: self.abstraction.sharing_parameters(), propagation: self.propagation.sharing_parameters() }
+    }
+
+    fn fold_batch_norm(&mut self) {
+        self.abstraction.fold_batch_norm();
+        self.propagation.fold_batch_norm();
+    }
+}
+
 /// The part prior network, every size from a `PriorConfig`.
 #[derive(Debug)]
 pub struct PartPrior {
-    msg: SetAbstraction,
-    msg_fp: FeaturePropagation,
+    msg: MsgEncoder,
     shape: ShapeEncoderNet,
     head: SharedMlp,
     dropout: f64,
@@ -282,15 +339,15 @@ impl PartPrior {
     pub fn new(vs: &nn::Path, config: &PriorConfig) -> Self {
         let scales: Vec<(usize, Vec<usize>)> = config.msg.scales.iter().map(|s| (s.samples, s.mlp.clone())).collect();
         // The MSG encoder's one feature channel is the (noisy) indicator, or none.
-        let msg = SetAbstraction::new(&(vs / "msg"), i64::from(config.msg.indicator), &scales);
-        let msg_fp = FeaturePropagation::new(&(vs / "msg_fp"), msg.out, &config.msg.propagation);
+        let abstraction = SetAbstraction::new(&(vs / "msg"), i64::from(config.msg.indicator), &scales);
+        let propagation = FeaturePropagation::new(&(vs / "msg_fp"), abstraction.out, &config.msg.propagation);
+        let msg_out = propagation.out;
         let shape = ShapeEncoderNet::new(vs, config);
-        let local = if config.head.point_features { msg_fp.out } else { 0 };
-        let head = SharedMlp::new(&(vs / "head"), shape.out + msg_fp.out + local, &config.head.layers);
+        let local = if config.head.point_features { msg_out } else { 0 };
+        let head = SharedMlp::new(&(vs / "head"), shape.out + msg_out + local, &config.head.layers);
         let classifier = nn::conv2d(vs / "classifier", head.out, 2, 1, Default::default());
         Self {
-            msg,
-            msg_fp,
+            msg: MsgEncoder { abstraction, propagation },
             shape,
             head,
             dropout: config.head.dropout,
@@ -306,7 +363,6 @@ impl PartPrior {
     /// forward and backward (`SharedMlp::fold_batch_norm`). Training forwards are unchanged.
     pub fn fold_batch_norm(&mut self) {
         self.msg.fold_batch_norm();
-        self.msg_fp.fold_batch_norm();
         self.shape.fold_batch_norm();
         self.head.fold_batch_norm();
     }
@@ -328,15 +384,13 @@ impl PartPrior {
     /// The MSG encoder and its propagation back to every point; `mask` `[B, 1, N]` is its
     /// feature channel when it sees the indicator.
     fn msg_features(&self, plans: &PlanBatch, mask: Option<&Tensor>, train: bool) -> Tensor {
-        let msg = self.msg.forward_t(&plans.xyz, mask, &plans.msg_centroids, &plans.msg_neighbors, train);
-        let (idx, w, k) = &plans.msg_interpolation;
-        self.msg_fp.forward_t(
-            &msg,
-            Interpolation::Weighted { indices: idx, weights: w, k: *k },
-            plans.points,
-            None,
-            train,
-        )
+        self.msg.forward_t(&plans.msg_inputs(), mask, train)
+    }
+
+    /// The MSG encoder, when it sees the shape alone (`[msg] indicator = false`): training
+    /// then runs it on each batch's distinct shapes apart from the rest of the network.
+    pub fn shape_msg_encoder(&self) -> Option<&MsgEncoder> {
+        (!self.msg_sees_indicator).then_some(&self.msg)
     }
 
     /// `indicator`: `[B, N]` in [0, 1] (soft or binary).

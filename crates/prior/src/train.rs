@@ -12,6 +12,7 @@ use coseg_store::{Dataset, Location};
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
 use crate::noise::corrupt;
+use crate::side_by_side::MsgBranch;
 use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, grouping_plans};
 
 #[derive(Debug, Clone)]
@@ -21,6 +22,11 @@ pub struct TrainOptions {
     pub holdout: f64,
     /// Overrides the preset's epoch count.
     pub epochs: Option<usize>,
+    /// Runs the MSG encoder's half of each step on a second thread, beside the whole-shape
+    /// encoder's (presets whose MSG encoder does not see the indicator; others train on one
+    /// thread). The prior is the same to the bit either way (`side_by_side`): a job gives a
+    /// task the second thread when a worker of its process has nothing to do in the stage.
+    pub second_thread: bool,
 }
 
 /// What the training loop reports as it goes.
@@ -223,6 +229,11 @@ pub fn train(
     let steps = set.samples.len().div_ceil(t.batch);
     on_event(&TrainEvent::Start { epoch: resumed_from, epochs, steps, samples: set.samples.len() });
     let class_weights = Tensor::from_slice(&t.class_weights.map(|w| w as f32)).to_device(device);
+    let threads = tch::get_num_threads().max(1) as usize;
+    let mut msg_branch = network
+        .shape_msg_encoder()
+        .map(|encoder| MsgBranch::new(encoder, options.second_thread, threads))
+        .transpose()?;
 
     for epoch in resumed_from..epochs {
         let started = Instant::now();
@@ -244,7 +255,10 @@ pub fn train(
             let noisy: Vec<Vec<f32>> =
                 chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
             let batch = TrainingBatch::new(&set, epoch_shapes, epoch_plans, chunk, &noisy, device);
-            let out = batch.forward(&network, true)?;
+            let (out, encoders) = match &mut msg_branch {
+                Some(branch) => batch.forward_apart(&network, branch).map(|(out, apart)| (out, Some(apart)))?,
+                None => (batch.forward(&network, true)?, None),
+            };
             let loss = out.log_probs.nll_loss_nd::<Tensor>(
                 &batch.clean,
                 Some(class_weights.shallow_clone()),
@@ -257,6 +271,9 @@ pub fn train(
             }
             adam.zero_grad();
             loss.backward();
+            if let (Some(branch), Some(encoders)) = (&mut msg_branch, encoders) {
+                encoders.backward(branch)?;
+            }
             adam.step();
             total += value;
             on_event(&TrainEvent::Step { epoch, step, loss: value });

@@ -67,7 +67,7 @@ fn dataset(name: &str, shapes: usize, points: usize) -> Dataset {
 }
 
 fn options(epochs: usize) -> TrainOptions {
-    TrainOptions { category: "sphere".into(), holdout: 0.25, epochs: Some(epochs) }
+    TrainOptions { category: "sphere".into(), holdout: 0.25, epochs: Some(epochs), second_thread: false }
 }
 
 fn weights(location: &Location) -> Vec<(String, Vec<f32>)> {

@@ -41,6 +41,11 @@ struct TrainArgs {
     /// libtorch threads (default: every core).
     #[arg(long)]
     threads: Option<usize>,
+    /// Train the MSG encoder on a second thread beside the whole-shape encoder, each with
+    /// `--threads` libtorch threads (presets whose MSG encoder does not see the indicator):
+    /// the same prior to the bit.
+    #[arg(long)]
+    side_by_side: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -80,9 +85,21 @@ fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     let preset_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
     let config = PriorConfig::from_toml_str(&preset_text, &args.config.display().to_string())?;
+    if args.side_by_side && config.msg.indicator {
+        anyhow::bail!(
+            "{}: --side-by-side trains an MSG encoder of the points alone beside the whole-shape encoder, \
+             and this preset's MSG encoder sees the indicator (set `[msg] indicator = false`, or drop the flag)",
+            args.config.display()
+        );
+    }
     let dataset = Dataset::open(&Location::parse(&args.data)?)?;
     let out = Location::parse(&args.out)?;
-    let options = TrainOptions { category: args.category.clone(), holdout: args.holdout, epochs: args.epochs };
+    let options = TrainOptions {
+        category: args.category.clone(),
+        holdout: args.holdout,
+        epochs: args.epochs,
+        second_thread: args.side_by_side,
+    };
     let mut bar = progress.bar(0, "prior");
     let mut last_epoch_loss = None;
     let summary = coseg_prior::train(&config, &preset_text, &dataset, &out, &options, &mut |event| match event {

@@ -3,8 +3,9 @@ use super::*;
 
 impl Stages {
     /// Trains (or resumes, or reuses) the category's prior and fixes its batch plan; returns
-    /// how the prior came to be, and the number of batches.
-    pub fn prior(&mut self, category: &str) -> Result<(StageOutcome, usize), JobError> {
+    /// how the prior came to be, and the number of batches. `second_thread`: training may
+    /// take a second core (`TrainOptions::second_thread`; the prior is the same either way).
+    pub fn prior(&mut self, category: &str, second_thread: bool) -> Result<(StageOutcome, usize), JobError> {
         let key_name = CategoryKey::of(category);
         let outcome = match &self.job.prior.source {
             // A given prior is only checked: it loads, and it is one of this category's.
@@ -64,7 +65,13 @@ impl Stages {
                     // Recorded first: a prior killed mid-way resumes from its checkpoint.
                     record(&at, "prior", &inputs)?;
                 }
-                let options = TrainOptions { category: prior_category, holdout: 0.0, epochs: self.job.prior.epochs };
+                tracing::info!(category, second_thread, "training the prior");
+                let options = TrainOptions {
+                    category: prior_category,
+                    holdout: 0.0,
+                    epochs: self.job.prior.epochs,
+                    second_thread,
+                };
                 let p = &self.presets;
                 let epochs_run = train(&p.prior, &p.prior_text, &prior_data, &at, &options, &mut |_| {})?.epochs_run;
                 match (stale, epochs_run) {
