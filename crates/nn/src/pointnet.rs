@@ -224,6 +224,11 @@ impl GroupAll {
     pub fn fold_batch_norm(&mut self) {
         self.mlp.fold_batch_norm();
     }
+
+    /// `SharedMlp::sharing_parameters`.
+    pub fn sharing_parameters(&self) -> Self {
+        Self { mlp: self.mlp.sharing_parameters(), out: self.out }
+    }
 }
 
 /// Feature propagation: interpolates coarse features onto finer points (inverse distance,

@@ -3,7 +3,8 @@
 //! (`configs/prior-*.toml`), the per-shape grouping plan (computed once, because a shape's
 //! points never change, and reused by every training and co-segmentation step; an augmented
 //! training epoch computes its turned and stretched shapes' plans once), the network, its
-//! training with resumable checkpoints, and its evaluation.
+//! training with resumable checkpoints (on one thread, or with its two encoders side by side
+//! on two, to the same bits), and its evaluation.
 //!
 //! ```
 //! use coseg_prior::{GroupingPlan, PriorConfig};
@@ -36,7 +37,7 @@ pub use config::{
 };
 pub use eval::{EVAL_NOISE, EvalOptions, EvalReport, evaluate, same_category};
 pub use grouping::{GroupingPlan, LevelGrouping, Propagation, grouping_plans};
-pub use network::{MsgEncoder, MsgInputs, PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
+pub use network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
 pub use samples::{PartSample, TrainingSet};
 pub use train::{TrainEvent, TrainOptions, TrainSummary, held_out_shapes, train};
 

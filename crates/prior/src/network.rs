@@ -44,26 +44,24 @@ fn weights(rows: Vec<&[f32]>, device: Device) -> Tensor {
     Tensor::from_slice(&flat).view([b, -1]).to_device(device)
 }
 
-/// What the MSG encoder reads of a `PlanBatch`: handles of its own on the same tensors, so
-/// that the encoder can run on another thread (`MsgEncoder::sharing_parameters`).
-#[derive(Debug)]
-pub struct MsgInputs {
-    xyz: Tensor,
-    centroids: Tensor,
-    neighbors: Vec<Tensor>,
-    interpolation: (Tensor, Tensor, i64),
-    points: i64,
-}
-
 impl PlanBatch {
-    /// The MSG encoder's inputs of this batch (no copy of any tensor).
-    pub fn msg_inputs(&self) -> MsgInputs {
+    /// A second handle on every tensor of this batch (no copy), for an encoder on another
+    /// thread (`ShapeEncoderNet::sharing_parameters`).
+    pub fn sharing(&self) -> Self {
+        let share = |t: &Option<Tensor>| t.as_ref().map(Tensor::shallow_clone);
         let (indices, weights, k) = &self.msg_interpolation;
-        MsgInputs {
+        Self {
             xyz: self.xyz.shallow_clone(),
-            centroids: self.msg_centroids.shallow_clone(),
-            neighbors: self.msg_neighbors.iter().map(Tensor::shallow_clone).collect(),
-            interpolation: (indices.shallow_clone(), weights.shallow_clone(), *k),
+            msg_centroids: self.msg_centroids.shallow_clone(),
+            msg_neighbors: self.msg_neighbors.iter().map(Tensor::shallow_clone).collect(),
+            msg_interpolation: (indices.shallow_clone(), weights.shallow_clone(), *k),
+            levels: self.levels.iter().map(|(c, n, r)| (share(c), share(n), share(r))).collect(),
+            propagation: self
+                .propagation
+                .iter()
+                .map(|p| p.as_ref().map(|(i, w, k)| (i.shallow_clone(), w.shallow_clone(), *k)))
+                .collect(),
+            batch: self.batch,
             points: self.points,
         }
     }
@@ -155,7 +153,7 @@ pub struct PriorOutput {
 /// The MSG encoder and its propagation back to every point: the prior's first encoder,
 /// whose features the part descriptor averages.
 #[derive(Debug)]
-pub struct MsgEncoder {
+struct MsgEncoder {
     abstraction: SetAbstraction,
     propagation: FeaturePropagation,
 }
@@ -163,22 +161,16 @@ pub struct MsgEncoder {
 impl MsgEncoder {
     /// `[B, C, N]` per-point features; `mask` `[B, 1, N]` is the encoder's feature channel
     /// when it sees the indicator.
-    pub fn forward_t(&self, inputs: &MsgInputs, mask: Option<&Tensor>, train: bool) -> Tensor {
-        let coarse = self.abstraction.forward_t(&inputs.xyz, mask, &inputs.centroids, &inputs.neighbors, train);
-        let (indices, weights, k) = &inputs.interpolation;
+    fn forward_t(&self, plans: &PlanBatch, mask: Option<&Tensor>, train: bool) -> Tensor {
+        let coarse = self.abstraction.forward_t(&plans.xyz, mask, &plans.msg_centroids, &plans.msg_neighbors, train);
+        let (indices, weights, k) = &plans.msg_interpolation;
         self.propagation.forward_t(
             &coarse,
             Interpolation::Weighted { indices, weights, k: *k },
-            inputs.points,
+            plans.points,
             None,
             train,
         )
-    }
-
-    /// A second handle on this encoder's parameters and batch-norm statistics, to train it
-    /// on another thread (`SharedMlp::sharing_parameters`).
-    pub fn sharing_parameters(&self) -> Self {
-        Self { abstraction: self.abstraction.sharing_parameters(), propagation: self.propagation.sharing_parameters() }
     }
 
     fn fold_batch_norm(&mut self) {
@@ -315,6 +307,31 @@ impl ShapeEncoderNet {
         Ok(self.shape_out.forward_t(&coarse.unsqueeze(-1), train).squeeze_dim(-1))
     }
 
+    /// A second handle on this encoder's parameters and batch-norm statistics, to train it
+    /// on another thread (`SharedMlp::sharing_parameters`).
+    pub fn sharing_parameters(&self) -> Self {
+        let levels = self
+            .levels
+            .iter()
+            .map(|level| match level {
+                LevelBlock::Sa { recursive, raw } => LevelBlock::Sa {
+                    recursive: recursive.sharing_parameters(),
+                    raw: raw.as_ref().map(SetAbstraction::sharing_parameters),
+                },
+                LevelBlock::All { recursive, raw } => LevelBlock::All {
+                    recursive: recursive.sharing_parameters(),
+                    raw: raw.as_ref().map(GroupAll::sharing_parameters),
+                },
+            })
+            .collect();
+        Self {
+            levels,
+            fps: self.fps.iter().map(FeaturePropagation::sharing_parameters).collect(),
+            shape_out: self.shape_out.sharing_parameters(),
+            out: self.out,
+        }
+    }
+
     /// Folds every batch norm into its convolution for eval-mode forwards
     /// (`SharedMlp::fold_batch_norm`).
     pub fn fold_batch_norm(&mut self) {
@@ -384,13 +401,14 @@ impl PartPrior {
     /// The MSG encoder and its propagation back to every point; `mask` `[B, 1, N]` is its
     /// feature channel when it sees the indicator.
     fn msg_features(&self, plans: &PlanBatch, mask: Option<&Tensor>, train: bool) -> Tensor {
-        self.msg.forward_t(&plans.msg_inputs(), mask, train)
+        self.msg.forward_t(plans, mask, train)
     }
 
-    /// The MSG encoder, when it sees the shape alone (`[msg] indicator = false`): training
-    /// then runs it on each batch's distinct shapes apart from the rest of the network.
-    pub fn shape_msg_encoder(&self) -> Option<&MsgEncoder> {
-        (!self.msg_sees_indicator).then_some(&self.msg)
+    /// The whole-shape encoder, when the MSG encoder too sees the shape alone (`[msg]
+    /// indicator = false`): training then runs the two on each batch's distinct shapes apart
+    /// from the head (`side_by_side`).
+    pub fn shape_encoder_apart(&self) -> Option<&ShapeEncoderNet> {
+        (!self.msg_sees_indicator).then_some(&self.shape)
     }
 
     /// `indicator`: `[B, N]` in [0, 1] (soft or binary).

@@ -2,9 +2,11 @@
 //! MSG encoder and the whole-shape encoder both see a batch's distinct shapes alone and share
 //! no variable, so a step runs them as graphs of their own: both forwards, the head's
 //! forward and backward down to the two encoders' outputs, then both encoders' backwards from
-//! the gradients that reached those outputs. The MSG encoder's half runs on the training
-//! thread or, where a job has a worker with nothing to do in its stage, on a second thread
-//! (issue 15: a category's prior trained on one core while the other waited).
+//! the gradients that reached those outputs. The whole-shape encoder's half runs on the
+//! training thread or, where a job has a worker with nothing to do in its stage, on a second
+//! thread (issue 15: a category's prior trained on one core while the other waited). That
+//! half is the larger: on the PSB chairs with prior-fast the MSG encoder took 32% of a step's
+//! CPU time, so a second thread running it alone could cut a step to 0.68 at best.
 //!
 //! Either way each encoder computes the same operations on tensors of the same values, and
 //! the head's gradients at the encoders' outputs are what the one graph gave them, so a
@@ -16,45 +18,45 @@ use std::thread::JoinHandle;
 use coseg_nn::tch::{Kind, Tensor};
 
 use crate::PriorError;
-use crate::network::{MsgEncoder, MsgInputs, PartPrior, PriorOutput};
+use crate::network::{PartPrior, PlanBatch, PriorOutput, ShapeEncoderNet};
 use crate::train::TrainingBatch;
 
-/// What the MSG encoder's half of a step is asked to do.
+/// What the whole-shape encoder's half of a step is asked to do.
 enum Request {
-    Forward(MsgInputs),
+    Forward(PlanBatch),
     Backward(Tensor),
 }
 
-/// The MSG encoder's half of every training step: here, or on a second thread that holds a
-/// second handle on the encoder's variables (`MsgEncoder::sharing_parameters`).
-pub(crate) struct MsgBranch<'a> {
-    encoder: &'a MsgEncoder,
+/// The whole-shape encoder's half of every training step: here, or on a second thread that
+/// holds a second handle on the encoder's variables (`ShapeEncoderNet::sharing_parameters`).
+pub(crate) struct ShapeBranch<'a> {
+    encoder: &'a ShapeEncoderNet,
     helper: Option<Helper>,
     /// The last forward's output, with its graph, until its backward (here only).
     pending: Option<Tensor>,
     /// The last forward's output without its graph, until the step takes it (here only).
-    features: Option<Tensor>,
+    features: Option<Result<Tensor, PriorError>>,
 }
 
 struct Helper {
     requests: mpsc::Sender<Request>,
-    replies: mpsc::Receiver<Tensor>,
+    replies: mpsc::Receiver<Result<Tensor, String>>,
     thread: Option<JoinHandle<()>>,
 }
 
-impl<'a> MsgBranch<'a> {
+impl<'a> ShapeBranch<'a> {
     /// `second_thread`: run the encoder's half on a thread of its own, with `threads` libtorch
     /// threads (the training thread's own count).
-    pub(crate) fn new(encoder: &'a MsgEncoder, second_thread: bool, threads: usize) -> Result<Self, PriorError> {
+    pub(crate) fn new(encoder: &'a ShapeEncoderNet, second_thread: bool, threads: usize) -> Result<Self, PriorError> {
         let helper = second_thread.then(|| Helper::spawn(encoder.sharing_parameters(), threads)).transpose()?;
         Ok(Self { encoder, helper, pending: None, features: None })
     }
 
-    fn start_forward(&mut self, inputs: MsgInputs) -> Result<(), PriorError> {
+    fn start_forward(&mut self, plans: PlanBatch) -> Result<(), PriorError> {
         match &mut self.helper {
-            Some(helper) => helper.send(Request::Forward(inputs)),
+            Some(helper) => helper.send(Request::Forward(plans)),
             None => {
-                self.features = Some(forward(self.encoder, &inputs, &mut self.pending));
+                self.features = Some(forward(self.encoder, &plans, &mut self.pending));
                 Ok(())
             }
         }
@@ -63,8 +65,8 @@ impl<'a> MsgBranch<'a> {
     /// The features of the forward started last, without their graph.
     fn features(&mut self) -> Result<Tensor, PriorError> {
         match &mut self.helper {
-            Some(helper) => helper.reply(),
-            None => self.features.take().ok_or_else(|| PriorError::Internal("no MSG forward to take".into())),
+            Some(helper) => helper.reply()?.map_err(PriorError::Internal),
+            None => self.features.take().unwrap_or_else(|| Err(PriorError::Internal("no forward to take".into()))),
         }
     }
 
@@ -80,27 +82,27 @@ impl<'a> MsgBranch<'a> {
 
     fn finish_backward(&mut self) -> Result<(), PriorError> {
         match &mut self.helper {
-            Some(helper) => helper.reply().map(drop),
+            Some(helper) => helper.reply()?.map(drop).map_err(PriorError::Internal),
             None => Ok(()),
         }
     }
 }
 
 impl Helper {
-    fn spawn(encoder: MsgEncoder, threads: usize) -> Result<Self, PriorError> {
+    fn spawn(encoder: ShapeEncoderNet, threads: usize) -> Result<Self, PriorError> {
         let (requests, inbox) = mpsc::channel::<Request>();
-        let (outbox, replies) = mpsc::channel::<Tensor>();
+        let (outbox, replies) = mpsc::channel::<Result<Tensor, String>>();
         let thread = std::thread::Builder::new()
-            .name("prior-msg-encoder".into())
+            .name("prior-shape-encoder".into())
             .spawn(move || {
                 coseg_nn::Runtime::cpu(threads);
                 let mut pending = None;
                 for request in inbox {
                     let reply = match request {
-                        Request::Forward(inputs) => forward(&encoder, &inputs, &mut pending),
+                        Request::Forward(plans) => forward(&encoder, &plans, &mut pending).map_err(|e| e.to_string()),
                         Request::Backward(grad) => {
                             backward(&mut pending, &grad);
-                            Tensor::new()
+                            Ok(Tensor::new())
                         }
                     };
                     if outbox.send(reply).is_err() {
@@ -108,7 +110,7 @@ impl Helper {
                     }
                 }
             })
-            .map_err(|e| PriorError::Internal(format!("cannot start the MSG encoder's thread: {e}")))?;
+            .map_err(|e| PriorError::Internal(format!("cannot start the whole-shape encoder's thread: {e}")))?;
         Ok(Self { requests, replies, thread: Some(thread) })
     }
 
@@ -116,7 +118,7 @@ impl Helper {
         self.requests.send(request).map_err(|_| self.stopped())
     }
 
-    fn reply(&mut self) -> Result<Tensor, PriorError> {
+    fn reply(&mut self) -> Result<Result<Tensor, String>, PriorError> {
         self.replies.recv().map_err(|_| self.stopped())
     }
 
@@ -130,17 +132,17 @@ impl Helper {
                 .unwrap_or_else(|| "it panicked".into()),
             _ => "it ended".into(),
         };
-        PriorError::Internal(format!("the MSG encoder's training thread stopped: {why}"))
+        PriorError::Internal(format!("the whole-shape encoder's training thread stopped: {why}"))
     }
 }
 
 /// The encoder's training forward; keeps the output with its graph in `pending` and gives
 /// it back without.
-fn forward(encoder: &MsgEncoder, inputs: &MsgInputs, pending: &mut Option<Tensor>) -> Tensor {
-    let features = encoder.forward_t(inputs, None, true);
+fn forward(encoder: &ShapeEncoderNet, plans: &PlanBatch, pending: &mut Option<Tensor>) -> Result<Tensor, PriorError> {
+    let features = encoder.forward_t(plans, true)?;
     let detached = features.detach();
     *pending = Some(features);
-    detached
+    Ok(detached)
 }
 
 /// The backward of `pending`'s graph from `grad`, the gradient at its output.
@@ -157,43 +159,45 @@ fn backward_from(output: &Tensor, grad: &Tensor) {
     (output * grad).sum(Kind::Float).backward();
 }
 
-/// A step's encoders after the forward: their outputs with their graphs (the MSG encoder's
-/// in its branch) and the leaves the head saw in their place.
+/// A step's encoders after the forward: the MSG encoder's output with its graph (the
+/// whole-shape encoder's is in its branch) and the leaves the head saw in their place.
 pub(crate) struct EncodersApart {
-    shape: Tensor,
-    shape_leaf: Tensor,
+    msg: Tensor,
     msg_leaf: Tensor,
+    shape_leaf: Tensor,
 }
 
 impl TrainingBatch {
     /// `forward(network, true)` with the two encoders apart (see the module's docs): the
     /// network's output, and what `EncodersApart::backward` needs once the loss's backward
-    /// has run.
+    /// has run. The branch is `network`'s (`PartPrior::shape_encoder_apart`).
     pub(crate) fn forward_apart(
         &self,
         network: &PartPrior,
-        branch: &mut MsgBranch<'_>,
+        branch: &mut ShapeBranch<'_>,
     ) -> Result<(PriorOutput, EncodersApart), PriorError> {
-        branch.start_forward(self.shapes.msg_inputs())?;
-        let shape = network.shape_features(&self.shapes, true)?;
-        let shape_leaf = shape.detach().set_requires_grad(true);
-        let msg_leaf = branch.features()?.set_requires_grad(true);
+        branch.start_forward(self.shapes.sharing())?;
+        let msg = network.shape_msg_features(&self.shapes, true).ok_or_else(|| {
+            PriorError::Internal("encoders apart, but the MSG encoder's features depend on the indicator".into())
+        })?;
+        let msg_leaf = msg.detach().set_requires_grad(true);
+        let shape_leaf = branch.features()?.set_requires_grad(true);
         let output = network.forward_with_features(
             &self.indicator,
             &shape_leaf.index_select(0, &self.shape_rows),
             msg_leaf.index_select(0, &self.shape_rows),
             true,
         );
-        Ok((output, EncodersApart { shape, shape_leaf, msg_leaf }))
+        Ok((output, EncodersApart { msg, msg_leaf, shape_leaf }))
     }
 }
 
 impl EncodersApart {
     /// Both encoders' backwards from the gradients the loss's backward left at their
     /// outputs, side by side when the branch has a thread of its own.
-    pub(crate) fn backward(self, branch: &mut MsgBranch<'_>) -> Result<(), PriorError> {
-        branch.start_backward(self.msg_leaf.grad())?;
-        backward_from(&self.shape, &self.shape_leaf.grad());
+    pub(crate) fn backward(self, branch: &mut ShapeBranch<'_>) -> Result<(), PriorError> {
+        branch.start_backward(self.shape_leaf.grad())?;
+        backward_from(&self.msg, &self.msg_leaf.grad());
         branch.finish_backward()
     }
 }
@@ -259,8 +263,8 @@ mod tests {
         coseg_nn::seeded_init(&vs, 3);
         network.seed_dropout(11);
         let mut adam = coseg_nn::Adam::new(&vs, 1e-2);
-        let encoder = network.shape_msg_encoder().unwrap();
-        let mut branch = MsgBranch::new(encoder, way == Way::Apart { second_thread: true }, 1).unwrap();
+        let encoder = network.shape_encoder_apart().unwrap();
+        let mut branch = ShapeBranch::new(encoder, way == Way::Apart { second_thread: true }, 1).unwrap();
         for _ in 0..2 {
             let (out, apart) = match way {
                 Way::OneGraph => (batch.forward(&network, true).unwrap(), None),
@@ -290,6 +294,7 @@ mod tests {
     fn encoders_trained_apart_here_or_on_a_second_thread_give_the_one_graphs_bits() {
         let one_graph = after_two_steps(Way::OneGraph);
         assert!(one_graph.iter().any(|(name, _)| name.starts_with("msg") && name.ends_with(".grad")));
+        assert!(one_graph.iter().any(|(name, _)| name.starts_with("shape_sa0") && name.ends_with(".grad")));
         assert!(one_graph.iter().any(|(name, _)| name.ends_with("running_mean")));
         for way in [Way::Apart { second_thread: false }, Way::Apart { second_thread: true }] {
             let apart = after_two_steps(way);

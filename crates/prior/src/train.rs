@@ -12,7 +12,7 @@ use coseg_store::{Dataset, Location};
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint, TrainingMetadata};
 use crate::noise::corrupt;
-use crate::side_by_side::MsgBranch;
+use crate::side_by_side::ShapeBranch;
 use crate::{GroupingPlan, PartPrior, PlanBatch, PriorConfig, PriorError, TrainingSet, grouping_plans};
 
 #[derive(Debug, Clone)]
@@ -22,9 +22,9 @@ pub struct TrainOptions {
     pub holdout: f64,
     /// Overrides the preset's epoch count.
     pub epochs: Option<usize>,
-    /// Runs the MSG encoder's half of each step on a second thread, beside the whole-shape
-    /// encoder's (presets whose MSG encoder does not see the indicator; others train on one
-    /// thread). The prior is the same to the bit either way (`side_by_side`): a job gives a
+    /// Runs the whole-shape encoder's half of each step on a second thread, beside the MSG
+    /// encoder's and the head's (presets whose MSG encoder does not see the indicator; others
+    /// train on one thread). The prior is the same to the bit either way (`side_by_side`): a job gives a
     /// task the second thread when a worker of its process has nothing to do in the stage.
     pub second_thread: bool,
 }
@@ -230,9 +230,9 @@ pub fn train(
     on_event(&TrainEvent::Start { epoch: resumed_from, epochs, steps, samples: set.samples.len() });
     let class_weights = Tensor::from_slice(&t.class_weights.map(|w| w as f32)).to_device(device);
     let threads = tch::get_num_threads().max(1) as usize;
-    let mut msg_branch = network
-        .shape_msg_encoder()
-        .map(|encoder| MsgBranch::new(encoder, options.second_thread, threads))
+    let mut apart = network
+        .shape_encoder_apart()
+        .map(|encoder| ShapeBranch::new(encoder, options.second_thread, threads))
         .transpose()?;
 
     for epoch in resumed_from..epochs {
@@ -255,7 +255,7 @@ pub fn train(
             let noisy: Vec<Vec<f32>> =
                 chunk.iter().map(|&i| corrupt(&set.samples[i].indicator, &t.noise, &mut rng)).collect();
             let batch = TrainingBatch::new(&set, epoch_shapes, epoch_plans, chunk, &noisy, device);
-            let (out, encoders) = match &mut msg_branch {
+            let (out, encoders) = match &mut apart {
                 Some(branch) => batch.forward_apart(&network, branch).map(|(out, apart)| (out, Some(apart)))?,
                 None => (batch.forward(&network, true)?, None),
             };
@@ -271,7 +271,7 @@ pub fn train(
             }
             adam.zero_grad();
             loss.backward();
-            if let (Some(branch), Some(encoders)) = (&mut msg_branch, encoders) {
+            if let (Some(branch), Some(encoders)) = (&mut apart, encoders) {
                 encoders.backward(branch)?;
             }
             adam.step();

@@ -41,7 +41,7 @@ struct TrainArgs {
     /// libtorch threads (default: every core).
     #[arg(long)]
     threads: Option<usize>,
-    /// Train the MSG encoder on a second thread beside the whole-shape encoder, each with
+    /// Train the whole-shape encoder on a second thread beside the MSG encoder, each with
     /// `--threads` libtorch threads (presets whose MSG encoder does not see the indicator):
     /// the same prior to the bit.
     #[arg(long)]
@@ -87,7 +87,7 @@ fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     let config = PriorConfig::from_toml_str(&preset_text, &args.config.display().to_string())?;
     if args.side_by_side && config.msg.indicator {
         anyhow::bail!(
-            "{}: --side-by-side trains an MSG encoder of the points alone beside the whole-shape encoder, \
+            "{}: --side-by-side trains the whole-shape encoder beside an MSG encoder of the points alone, \
              and this preset's MSG encoder sees the indicator (set `[msg] indicator = false`, or drop the flag)",
             args.config.display()
         );
