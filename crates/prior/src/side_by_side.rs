@@ -40,7 +40,7 @@ pub(crate) struct ShapeBranch<'a> {
 
 struct Helper {
     requests: mpsc::Sender<Request>,
-    replies: mpsc::Receiver<Result<Tensor, String>>,
+    replies: mpsc::Receiver<Result<Tensor, PriorError>>,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -65,7 +65,7 @@ impl<'a> ShapeBranch<'a> {
     /// The features of the forward started last, without their graph.
     fn features(&mut self) -> Result<Tensor, PriorError> {
         match &mut self.helper {
-            Some(helper) => helper.reply()?.map_err(PriorError::Internal),
+            Some(helper) => helper.reply()?,
             None => self.features.take().unwrap_or_else(|| Err(PriorError::Internal("no forward to take".into()))),
         }
     }
@@ -82,7 +82,7 @@ impl<'a> ShapeBranch<'a> {
 
     fn finish_backward(&mut self) -> Result<(), PriorError> {
         match &mut self.helper {
-            Some(helper) => helper.reply()?.map(drop).map_err(PriorError::Internal),
+            Some(helper) => helper.reply()?.map(drop),
             None => Ok(()),
         }
     }
@@ -91,7 +91,7 @@ impl<'a> ShapeBranch<'a> {
 impl Helper {
     fn spawn(encoder: ShapeEncoderNet, threads: usize) -> Result<Self, PriorError> {
         let (requests, inbox) = mpsc::channel::<Request>();
-        let (outbox, replies) = mpsc::channel::<Result<Tensor, String>>();
+        let (outbox, replies) = mpsc::channel::<Result<Tensor, PriorError>>();
         let thread = std::thread::Builder::new()
             .name("prior-shape-encoder".into())
             .spawn(move || {
@@ -99,7 +99,7 @@ impl Helper {
                 let mut pending = None;
                 for request in inbox {
                     let reply = match request {
-                        Request::Forward(plans) => forward(&encoder, &plans, &mut pending).map_err(|e| e.to_string()),
+                        Request::Forward(plans) => forward(&encoder, &plans, &mut pending),
                         Request::Backward(grad) => {
                             backward(&mut pending, &grad);
                             Ok(Tensor::new())
@@ -118,7 +118,7 @@ impl Helper {
         self.requests.send(request).map_err(|_| self.stopped())
     }
 
-    fn reply(&mut self) -> Result<Result<Tensor, String>, PriorError> {
+    fn reply(&mut self) -> Result<Result<Tensor, PriorError>, PriorError> {
         self.replies.recv().map_err(|_| self.stopped())
     }
 
@@ -133,6 +133,17 @@ impl Helper {
             _ => "it ended".into(),
         };
         PriorError::Internal(format!("the whole-shape encoder's training thread stopped: {why}"))
+    }
+}
+
+impl Drop for Helper {
+    /// Closes the requests, so the thread's loop ends, and waits for it: its handles on the
+    /// encoder's variables are gone when training returns.
+    fn drop(&mut self) {
+        self.requests = mpsc::channel().0;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
     }
 }
 
@@ -218,7 +229,7 @@ mod tests {
         PriorConfig::from_toml_str(&text, "prior-tiny-points-alone.toml").unwrap()
     }
 
-    /// Two shapes, three rows (parts) of the first and one of the second.
+    /// Two shapes, three rows (parts) of the first and one of the second, grouped for `config`.
     fn batch(config: &PriorConfig) -> TrainingBatch {
         let mut rng = SeededRng::new(7);
         let shapes: Vec<Vec<[f32; 3]>> = (0..2)
@@ -304,6 +315,28 @@ mod tests {
                 let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
                 assert!(same, "{way:?}: {name} differs from the one graph's");
             }
+        }
+    }
+
+    #[test]
+    fn an_encoder_failing_on_the_second_thread_is_an_error_of_the_step_not_a_hang() {
+        coseg_nn::Runtime::cpu(1);
+        let config = preset();
+        // Plans of a preset whose whole-shape encoder groups all points at its first level,
+        // where this network's samples centroids.
+        let mut other = config.clone();
+        other.shape_encoder = crate::ShapeEncoder::Ssg {
+            levels: vec![crate::SaLevel { centroids: None, radius: 0.0, samples: 0, mlp: vec![64], raw_mlp: None }],
+            propagation: vec![vec![32]],
+            out: 32,
+        };
+        let batch = batch(&other);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let network = PartPrior::new(&vs.root(), &config);
+        for second_thread in [false, true] {
+            let mut branch = ShapeBranch::new(network.shape_encoder_apart().unwrap(), second_thread, 1).unwrap();
+            let err = batch.forward_apart(&network, &mut branch).err().unwrap().to_string();
+            assert!(err.contains("its grouping plan has none"), "second thread {second_thread}: {err}");
         }
     }
 }
