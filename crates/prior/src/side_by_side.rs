@@ -4,9 +4,11 @@
 //! forward and backward down to the two encoders' outputs, then both encoders' backwards from
 //! the gradients that reached those outputs. The whole-shape encoder's half runs on the
 //! training thread or, where a job has a worker with nothing to do in its stage, on a second
-//! thread (issue 15: a category's prior trained on one core while the other waited). That
-//! half is the larger: on the PSB chairs with prior-fast the MSG encoder took 32% of a step's
-//! CPU time, so a second thread running it alone could cut a step to 0.68 at best.
+//! thread (issue 15: a category's prior trained on one core while the other waited). On the
+//! PSB chairs with prior-fast either encoder is about 30% of a step's CPU time (the head, on
+//! every row, is the largest part and needs both), so a step takes at best about 0.7 of its
+//! time on one thread; which encoder goes to the second thread made no difference beyond
+//! noise (`bench/README.md`).
 //!
 //! Either way each encoder computes the same operations on tensors of the same values, and
 //! the head's gradients at the encoders' outputs are what the one graph gave them, so a
