@@ -141,6 +141,22 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     assert_eq!(voted(&out), voted(&by_hand));
     assert!(!pred.join("stitch.json").exists());
 
+    // `--add` goes to every seed: each seed's run takes the added chairs in new batches, its
+    // old ones reused, and the vote is made again over all of them.
+    let add_dir = common::synth_chairs_from(d, 10, 14);
+    let added = common::ok(&["run", file.to_str().unwrap(), "--add", add_dir.to_str().unwrap()]);
+    assert!(added.contains("| chair | 14 |"), "{added}");
+    for run in &runs {
+        let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
+        let chair = &own.categories[0];
+        assert_eq!((chair.shapes, chair.batches, chair.batches_reused), (14, 5, 3), "{run}: {chair:?}");
+    }
+    let after = voted(&out);
+    assert_eq!(after.len(), 14, "the vote labels the added chairs too");
+    let by_hand_after = d.join("by-hand-after");
+    common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand_after.to_str().unwrap()]);
+    assert_eq!(after, voted(&by_hand_after));
+
     // Two workers run two seeds side by side, one worker each; one worker runs them one after
     // the other: the same labels.
     let alone = d.join("one-worker");
