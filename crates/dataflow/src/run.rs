@@ -402,14 +402,6 @@ fn spread(
     tasks
 }
 
-fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
-    panic
-        .downcast_ref::<String>()
-        .cloned()
-        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-        .unwrap_or_else(|| "unknown panic".into())
-}
-
 /// The summary of a finished job, from its outcomes.
 fn summary(out: String, outcomes: &[Outcome]) -> JobSummary {
     // A category's finished summary (over the model's labels too) replaces its stitch's.
@@ -477,7 +469,7 @@ fn work(
                                 let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                                     perform(&mut stages.borrow_mut(), &task).map_err(|e| e.to_string())
                                 }))
-                                .unwrap_or_else(|panic| Err(format!("panicked: {}", panic_message(&panic))));
+                                .unwrap_or_else(|panic| Err(format!("panicked: {}", coseg_nn::panic_message(&*panic))));
                                 if let Err(message) = &result {
                                     tracing::error!(worker = index, task = task.describe(), message, "failed");
                                 }

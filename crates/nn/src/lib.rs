@@ -33,6 +33,16 @@ pub use tikv_jemallocator::Jemalloc as TensorAllocator;
 
 pub use tch;
 
+/// The text of a caught panic: tch reports a libtorch error by panicking (its calls without
+/// `f_`), so a thread or task that runs libtorch ends with one of these.
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
     #[error("libtorch: {0}")]
@@ -105,5 +115,16 @@ mod tests {
     fn libtorch_computes_with_the_requested_threads() {
         let report = Runtime::cpu(2).self_check().unwrap();
         assert_eq!(report.threads, 2);
+    }
+
+    #[test]
+    #[allow(clippy::panic)]
+    fn a_caught_panic_gives_its_text() {
+        let formatted = std::panic::catch_unwind(|| panic!("shape {} of {}", 3, 4)).unwrap_err();
+        assert_eq!(panic_message(&*formatted), "shape 3 of 4");
+        let literal = std::panic::catch_unwind(|| panic!("static text")).unwrap_err();
+        assert_eq!(panic_message(&*literal), "static text");
+        let other = std::panic::catch_unwind(|| std::panic::panic_any(7u8)).unwrap_err();
+        assert_eq!(panic_message(&*other), "unknown panic");
     }
 }

@@ -127,11 +127,7 @@ impl Helper {
     /// The error of a helper whose thread ended (it panicked: libtorch's errors do).
     fn stopped(&mut self) -> PriorError {
         let why = match self.thread.take().map(JoinHandle::join) {
-            Some(Err(panic)) => panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| (*s).to_string()))
-                .unwrap_or_else(|| "it panicked".into()),
+            Some(Err(panic)) => coseg_nn::panic_message(&*panic),
             _ => "it ended".into(),
         };
         PriorError::Internal(format!("the whole-shape encoder's training thread stopped: {why}"))
