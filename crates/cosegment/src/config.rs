@@ -95,6 +95,22 @@ pub struct LossConfig {
     /// whole part, and takes points from the labels that do. None: no scaling.
     #[serde(default)]
     pub presence: Option<f64>,
+    /// How a label's part descriptor in a shape pools the point features under its map
+    /// (`"max"`, the default and the paper's, in every shipped preset; `"mean"` measured in
+    /// bench/README.md, "Part descriptors pooled by the mean").
+    #[serde(default)]
+    pub pooling: Pooling,
+}
+
+/// How a part descriptor `M_i`'s row (one shape, one label) pools its points' features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Pooling {
+    /// The max over points of the part-weighted features (paper and code).
+    #[default]
+    Max,
+    /// The part-weighted mean of the features.
+    Mean,
 }
 
 /// The pairs of labels the contrastive term compares.
@@ -261,5 +277,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert_eq!(err, "x.toml: loss.presence must be in (0, 1]");
+        assert_eq!((fast.loss.pooling, authors.loss.pooling), (Pooling::Max, Pooling::Max));
+        let mean = text.replace("presence = 0.05", "presence = 0.05\npooling = \"mean\"");
+        assert_eq!(CosegConfig::from_toml_str(&mean, "x.toml").unwrap().loss.pooling, Pooling::Mean);
+        let err = CosegConfig::from_toml_str(
+            &text.replace("presence = 0.05", "presence = 0.05\npooling = \"median\""),
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.starts_with("x.toml") && err.contains("median"), "{err}");
     }
 }

@@ -6,7 +6,7 @@ use coseg_nn::pointnet::SharedMlp;
 use coseg_nn::tch::{Kind, Tensor, nn};
 use coseg_prior::{PartPrior, PlanBatch, PriorConfig, ShapeEncoderNet};
 
-use crate::config::{LabelPairs, USED_LABEL_SHARE};
+use crate::config::{LabelPairs, Pooling, USED_LABEL_SHARE};
 use crate::{CosegConfig, Descriptor, Rank, Recompose};
 
 /// The K-way classifier: the prior preset's whole-shape encoder as backbone (so it reuses the
@@ -184,13 +184,11 @@ pub fn refine_and_score(
             odds.log().softmax(1, Kind::Float)
         }
     };
-    // Part descriptors: per shape and label, the max over points of the part-weighted features.
     let features = match config.ablation.descriptor {
         Descriptor::Msg => out.msg_features,
         Descriptor::Shape => shape_features,
     };
-    let c = features.size()[1];
-    let descriptors = (features.view([b, k, c, n]) * parts.unsqueeze(2)).amax(&[3i64][..], false); // [B, K, C]
+    let descriptors = part_descriptors(&features, &parts, config.loss.pooling);
     let labels: Vec<Tensor> = (0..k).map(|i| descriptors.select(1, i)).collect(); // each [B, C]
     let ranks: Vec<Tensor> = labels.iter().map(|m| rank_of(m, config.loss.rank)).collect();
     let max_rank = Tensor::stack(&ranks, 0).max();
@@ -219,6 +217,25 @@ pub fn refine_and_score(
         completeness: value(&completeness),
     };
     Forward { loss, terms, parts }
+}
+
+/// Part descriptors `[B, K, C]`: per shape and label, the point features `[B·K, C, N]` pooled
+/// under the label's recomposed map `parts` (`[B, K, N]`), by the max of the part-weighted
+/// features (the paper's) or their part-weighted mean. A max over a label's points grows toward
+/// every channel's maximum as the label takes in more kinds of surface, so a label that is a
+/// union of unlike pieces (a chair's legs with the lower half of its back) has rows alike
+/// across shapes, that is, low rank; a mean moves with what the label holds.
+fn part_descriptors(features: &Tensor, parts: &Tensor, pooling: Pooling) -> Tensor {
+    let (b, k, n) = (parts.size()[0], parts.size()[1], parts.size()[2]);
+    let c = features.size()[1];
+    let weighted = features.view([b, k, c, n]) * parts.unsqueeze(2);
+    match pooling {
+        Pooling::Max => weighted.amax(&[3i64][..], false),
+        Pooling::Mean => {
+            weighted.sum_dim_intlist(&[3i64][..], false, Kind::Float)
+                / (parts.sum_dim_intlist(&[2i64][..], true, Kind::Float) + 1e-6)
+        }
+    }
 }
 
 /// `refined` (`[B, K, N]`) with each shape's label k scaled by `min(1, m / share)`, m the
@@ -308,6 +325,41 @@ mod tests {
         // An absent label (an all-zero one-hot map) gets nothing.
         let absent = scaled_by_presence(&refined, &proposals.zeros_like(), 0.05);
         assert_eq!(absent.abs().sum(Kind::Float).double_value(&[]), 0.0);
+    }
+
+    #[test]
+    fn a_union_of_unlike_pieces_is_low_rank_under_max_pooling_and_not_under_the_mean() {
+        // Three shapes of 10 points, K = 2, two channels: points 0..5 are "bars" (feature
+        // (1, 0)), points 5..10 "panels" (0, 1). Label 0 holds all the bars and as many panel
+        // points as the shape's number (1, 2, 3): a union of unlike pieces in other
+        // proportions per shape; label 1 the rest.
+        let (b, k, n) = (3i64, 2i64, 10i64);
+        let mut f = vec![0.0f32; (b * k * 2 * n) as usize];
+        let mut parts = vec![0.0f32; (b * k * n) as usize];
+        for shape in 0..b {
+            for label in 0..k {
+                for point in 0..n {
+                    let channel = if point < 5 { 0 } else { 1 };
+                    f[(((shape * k + label) * 2 + channel) * n + point) as usize] = 1.0;
+                    let in_zero = point < 5 + shape + 1;
+                    let on = if label == 0 { in_zero } else { !in_zero };
+                    parts[((shape * k + label) * n + point) as usize] = if on { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        let features = Tensor::from_slice(&f).view([b * k, 2, n]);
+        let parts = Tensor::from_slice(&parts).view([b, k, n]);
+        let max = part_descriptors(&features, &parts, Pooling::Max);
+        let mean = part_descriptors(&features, &parts, Pooling::Mean);
+        // Max: every shape's label 0 is (1, 1), rank 0. Mean: (5, s + 1) / (6 + s), unlike rows.
+        let label0 = |d: &Tensor| rank_of(&d.select(1, 0), Rank::Ratio).double_value(&[]);
+        assert!(label0(&max) < 1e-5, "{}", label0(&max));
+        assert!(label0(&mean) > 0.05, "{}", label0(&mean));
+        let row: Vec<f32> = Vec::try_from(mean.select(0, 1).select(0, 0)).unwrap();
+        assert!((row[0] - 5.0 / 7.0).abs() < 1e-5 && (row[1] - 2.0 / 7.0).abs() < 1e-5, "{row:?}");
+        // The max keeps the part-weighted features' max, as before the option existed.
+        let weighted = features.view([b, k, 2, n]) * parts.unsqueeze(2);
+        assert_eq!(max, weighted.amax(&[3i64][..], false));
     }
 
     #[test]
