@@ -301,8 +301,8 @@ fn group_loss(
     permuted: &[String],
 ) -> anyhow::Result<()> {
     let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
-    let prior = coseg_prior::TrainedPrior::load(&Location::parse(prior)?, runtime.device)?;
-    let dataset = coseg_store::Dataset::open(&Location::parse(data)?)?;
+    let prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
+    let dataset = coseg_store::Dataset::open(&Location::existing(data)?)?;
     let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
     let mut labellings = specs.iter().map(|s| read_labelling(s, category)).collect::<anyhow::Result<Vec<_>>>()?;
     for name in permuted {

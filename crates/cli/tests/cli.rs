@@ -176,6 +176,15 @@ fn unknown_category_and_missing_input_are_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/psb: not a folder"));
     let out = coseg(&["synth", "--out", raw.to_str().unwrap(), "--categories", "sofa"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown category 'sofa'"));
+    // A mistyped path to read is named, and no folder is left behind it.
+    let typo = dir.path().join("finl");
+    let out = coseg(&["eval", "--pred", typo.to_str().unwrap(), "--truth", dir.path().to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains(&format!("{}: not a usable location: no such folder", typo.display())),
+        "{stderr}"
+    );
+    assert!(!typo.exists());
 }
 
 #[test]

@@ -473,7 +473,7 @@ impl Dataset {
             Some((url, id)) => (url, Some(id)),
             None => (spec, None),
         };
-        Self::open(&Location::parse(url)?)?.read_labelling(category, segmentation)
+        Self::open(&Location::existing(url)?)?.read_labelling(category, segmentation)
     }
 
     /// One labelling of a category: per shape, the point labels of its segmentation

@@ -90,6 +90,23 @@ impl Location {
         }
     }
 
+    /// As [`Location::parse`], for a location that is read, not written: a local folder
+    /// must exist, and none is created (`coseg eval --pred` of a mistyped path used to leave
+    /// an empty folder behind it and then say that no dataset was there).
+    pub fn existing(text: &str) -> Result<Self, StoreError> {
+        let local = match text.strip_prefix("file://") {
+            Some(_) => Url::parse(text).ok().and_then(|url| url.to_file_path().ok()),
+            None => (!text.contains("://")).then(|| std::path::PathBuf::from(text)),
+        };
+        if let Some(path) = local
+            && !path.is_dir()
+        {
+            let reason = if path.exists() { "not a folder" } else { "no such folder" };
+            return Err(StoreError::Url { url: text.to_string(), reason: reason.into() });
+        }
+        Self::parse(text)
+    }
+
     fn local(path: &std::path::Path, text: &str) -> Result<Self, StoreError> {
         let bad = |reason: String| StoreError::Url { url: text.to_string(), reason };
         std::fs::create_dir_all(path).map_err(|e| bad(format!("cannot create folder: {e}")))?;
@@ -230,6 +247,25 @@ mod tests {
     /// rustls is built without a provider of its own (see Cargo.toml), and reqwest panics
     /// when it builds a client without one: parsing an s3 URL builds the client, so this
     /// fails the moment the provider is not installed first. No request is sent.
+    #[test]
+    fn a_location_to_read_must_exist_and_is_not_created() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("typo");
+        let text = missing.display().to_string();
+        let err = Location::existing(&text).unwrap_err().to_string();
+        assert_eq!(err, format!("{text}: not a usable location: no such folder"));
+        assert!(!missing.exists());
+        let err = Location::existing(&format!("file://{text}")).unwrap_err().to_string();
+        assert!(err.ends_with("no such folder") && !missing.exists(), "{err}");
+        std::fs::write(&missing, b"x").unwrap();
+        assert!(Location::existing(&text).unwrap_err().to_string().ends_with("not a folder"));
+        assert!(Location::existing(&dir.path().display().to_string()).is_ok());
+        assert!(Location::existing("memory://existing-test/any").is_ok());
+        // A location to write is created, as before.
+        let out = dir.path().join("out");
+        assert!(Location::parse(&out.display().to_string()).is_ok() && out.is_dir());
+    }
+
     #[test]
     fn an_s3_url_builds_its_https_client() {
         let location = Location::parse("s3://a-bucket/some/prefix");

@@ -61,12 +61,12 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
     let config_text = std::fs::read_to_string(&args.config)
         .with_context(|| format!("{}: cannot read the preset", args.config.display()))?;
     let config = CosegConfig::from_toml_str(&config_text, &args.config.display().to_string())?;
-    let mut prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
+    let mut prior = TrainedPrior::load(&Location::existing(&args.prior)?, runtime.device)?;
     if args.cross_category {
         tracing::info!("a prior of '{}' co-segments '{}'", prior.metadata.category, args.category);
         prior.metadata.category.clone_from(&args.category);
     }
-    let dataset = Dataset::open(&Location::parse(&args.data)?)?;
+    let dataset = Dataset::open(&Location::existing(&args.data)?)?;
     let out = Location::parse(&args.out)?;
     let options = CosegOptions {
         category: args.category.clone(),
@@ -74,7 +74,7 @@ pub fn run(args: CosegmentArgs, progress: &crate::progress::Progress) -> anyhow:
         k: args.k,
         epochs: args.epochs,
         learning_rate: args.learning_rate,
-        init: args.init.as_deref().map(Location::parse).transpose()?,
+        init: args.init.as_deref().map(Location::existing).transpose()?,
         start_labels: match &args.start_labels {
             Some(spec) => Dataset::read_labelling_at(spec, &args.category)?,
             None => Vec::new(),

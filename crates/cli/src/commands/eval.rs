@@ -33,7 +33,7 @@ pub struct EvalArgs {
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(humans) = &args.humans {
-        let report = coseg_eval::human_agreement(&Dataset::open(&Location::parse(humans)?)?)?;
+        let report = coseg_eval::human_agreement(&Dataset::open(&Location::existing(humans)?)?)?;
         if args.json {
             println!("{}", serde_json::to_string(&report)?);
             return Ok(());
@@ -50,8 +50,8 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.area_weighted && args.on != Elements::Faces {
         anyhow::bail!("--area-weighted weighs faces: use it with --on faces");
     }
-    let pred = Dataset::open(&Location::parse(pred)?)?;
-    let truth = Dataset::open(&Location::parse(truth)?)?;
+    let pred = Dataset::open(&Location::existing(pred)?)?;
+    let truth = Dataset::open(&Location::existing(truth)?)?;
     let options = EvalOptions {
         segmentation: args.segmentation.clone(),
         elements: args.on,

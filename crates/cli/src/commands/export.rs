@@ -34,7 +34,7 @@ pub struct ExportArgs {
 
 /// The datasets of a result: the folder itself, or each `final/<category>` of a job's output.
 pub(crate) fn datasets(result: &str) -> anyhow::Result<Vec<Location>> {
-    let at = Location::parse(result)?;
+    let at = Location::existing(result)?;
     if at.exists("_manifest.json")? {
         return Ok(vec![at]);
     }

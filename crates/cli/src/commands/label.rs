@@ -27,8 +27,8 @@ pub struct LabelArgs {
 pub fn run(args: LabelArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let started = Instant::now();
     Runtime::cpu_or_all_cores(args.threads);
-    let model = CategoryModel::load(&Location::parse(&args.model)?)?;
-    let dataset = Dataset::open(&Location::parse(&args.data)?)?;
+    let model = CategoryModel::load(&Location::existing(&args.model)?)?;
+    let dataset = Dataset::open(&Location::existing(&args.data)?)?;
     let category = dataset.category(&args.category)?.clone();
     model.check_category(&args.model, &category.name)?;
     if category.points != model.points() {

@@ -92,7 +92,7 @@ fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             args.config.display()
         );
     }
-    let dataset = Dataset::open(&Location::parse(&args.data)?)?;
+    let dataset = Dataset::open(&Location::existing(&args.data)?)?;
     let out = Location::parse(&args.out)?;
     let options = TrainOptions {
         category: args.category.clone(),
@@ -140,8 +140,8 @@ fn train(args: TrainArgs, progress: &crate::progress::Progress) -> anyhow::Resul
 
 fn eval(args: EvalArgs, progress: &crate::progress::Progress) -> anyhow::Result<()> {
     let runtime = Runtime::cpu_or_all_cores(args.threads);
-    let prior = TrainedPrior::load(&Location::parse(&args.prior)?, runtime.device)?;
-    let dataset = Dataset::open(&Location::parse(&args.data)?)?;
+    let prior = TrainedPrior::load(&Location::existing(&args.prior)?, runtime.device)?;
+    let dataset = Dataset::open(&Location::existing(&args.data)?)?;
     let options =
         EvalOptions { seed: args.seed, training_shapes: args.training_shapes, ..EvalOptions::for_prior(&prior) };
     let bar = progress.bar(0, "eval");

@@ -89,7 +89,9 @@ impl Stages {
     pub(super) fn prior_at(&self, category: &str) -> Result<Location, JobError> {
         let key_name = CategoryKey::of(category);
         Ok(match &self.job.prior.source {
-            PriorSource::Given { path } => Location::parse(&self.job.expand(path, &self.out_dir, key_name.as_str()))?,
+            PriorSource::Given { path } => {
+                Location::existing(&self.job.expand(path, &self.out_dir, key_name.as_str()))?
+            }
             PriorSource::Train { .. } => self.layout.prior(&key_name),
         })
     }
