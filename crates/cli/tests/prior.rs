@@ -48,9 +48,13 @@ fn train_then_eval_a_prior_from_synthetic_components() {
     let out = coseg(&["prior", "eval", "--prior", &p("prior"), "--data", &p("data"), "--category", "table"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("trained on category 'chair', the shapes are 'table'"), "{err}");
+    let out = coseg(&["prior", "eval", "--prior", &p("synth2"), "--data", &p("data"), "--category", "chair"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("synth2/prior.safetensors: no prior checkpoint there"), "{err}");
     let out = coseg(&["prior", "eval", "--prior", &p("nowhere"), "--data", &p("data"), "--category", "chair"]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("nowhere/prior.safetensors: no prior checkpoint there"), "{err}");
+    assert!(err.contains("nowhere: not a usable location: no such folder"), "{err}");
+    assert!(!dir.path().join("nowhere").exists(), "reading a prior created its folder");
 }
 
 #[test]
