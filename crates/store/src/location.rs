@@ -22,6 +22,15 @@ pub struct Location {
     local_dir: Option<std::path::PathBuf>,
 }
 
+/// What parsing a local path does when its folder is not there.
+#[derive(Debug, Clone, Copy)]
+enum Missing {
+    /// Create it: a location written to ([`Location::parse`]).
+    Create,
+    /// Refuse it: a location read from ([`Location::existing`]).
+    Refuse,
+}
+
 /// The I/O runtime. coseg's compute is synchronous (rayon, libtorch); object stores are
 /// async, so every call blocks on one shared runtime owned here.
 fn runtime() -> Result<&'static tokio::runtime::Runtime, StoreError> {
@@ -50,15 +59,26 @@ impl Location {
     /// from the usual `AWS_*` variables, e.g. `AWS_ENDPOINT`, `AWS_ALLOW_HTTP`) or
     /// `memory://name/prefix`. A local folder is created if missing.
     pub fn parse(text: &str) -> Result<Self, StoreError> {
+        Self::parse_as(text, Missing::Create)
+    }
+
+    /// As [`Location::parse`], for a location that is read, not written: a local folder
+    /// must exist, and none is created (`coseg eval --pred` of a mistyped path used to leave
+    /// an empty folder behind it and then say that no dataset was there).
+    pub fn existing(text: &str) -> Result<Self, StoreError> {
+        Self::parse_as(text, Missing::Refuse)
+    }
+
+    fn parse_as(text: &str, missing: Missing) -> Result<Self, StoreError> {
         let bad = |reason: String| StoreError::Url { url: text.to_string(), reason };
         if !text.contains("://") {
-            return Self::local(std::path::Path::new(text), text);
+            return Self::local(std::path::Path::new(text), text, missing);
         }
         let url = Url::parse(text).map_err(|e| bad(e.to_string()))?;
         match url.scheme() {
             "file" => {
                 let path = url.to_file_path().map_err(|()| bad("not a local file path".into()))?;
-                Self::local(&path, text)
+                Self::local(&path, text, missing)
             }
             "memory" => {
                 let name = url.host_str().unwrap_or("default").to_string();
@@ -90,26 +110,17 @@ impl Location {
         }
     }
 
-    /// As [`Location::parse`], for a location that is read, not written: a local folder
-    /// must exist, and none is created (`coseg eval --pred` of a mistyped path used to leave
-    /// an empty folder behind it and then say that no dataset was there).
-    pub fn existing(text: &str) -> Result<Self, StoreError> {
-        let local = match text.strip_prefix("file://") {
-            Some(_) => Url::parse(text).ok().and_then(|url| url.to_file_path().ok()),
-            None => (!text.contains("://")).then(|| std::path::PathBuf::from(text)),
-        };
-        if let Some(path) = local
-            && !path.is_dir()
-        {
-            let reason = if path.exists() { "not a folder" } else { "no such folder" };
-            return Err(StoreError::Url { url: text.to_string(), reason: reason.into() });
-        }
-        Self::parse(text)
-    }
-
-    fn local(path: &std::path::Path, text: &str) -> Result<Self, StoreError> {
+    fn local(path: &std::path::Path, text: &str, missing: Missing) -> Result<Self, StoreError> {
         let bad = |reason: String| StoreError::Url { url: text.to_string(), reason };
-        std::fs::create_dir_all(path).map_err(|e| bad(format!("cannot create folder: {e}")))?;
+        match missing {
+            Missing::Create => {
+                std::fs::create_dir_all(path).map_err(|e| bad(format!("cannot create folder: {e}")))?;
+            }
+            Missing::Refuse if !path.is_dir() => {
+                return Err(bad(if path.exists() { "not a folder" } else { "no such folder" }.into()));
+            }
+            Missing::Refuse => {}
+        }
         let absolute = std::fs::canonicalize(path).map_err(|e| bad(e.to_string()))?;
         let store = object_store::local::LocalFileSystem::new_with_prefix(&absolute)
             .map_err(|source| StoreError::ObjectStore { url: text.to_string(), source })?;
@@ -244,9 +255,6 @@ fn remove_empty_folders(folder: &std::path::Path) {
 mod tests {
     use super::*;
 
-    /// rustls is built without a provider of its own (see Cargo.toml), and reqwest panics
-    /// when it builds a client without one: parsing an s3 URL builds the client, so this
-    /// fails the moment the provider is not installed first. No request is sent.
     #[test]
     fn a_location_to_read_must_exist_and_is_not_created() {
         let dir = tempfile::tempdir().unwrap();
@@ -266,6 +274,9 @@ mod tests {
         assert!(Location::parse(&out.display().to_string()).is_ok() && out.is_dir());
     }
 
+    /// rustls is built without a provider of its own (see Cargo.toml), and reqwest panics
+    /// when it builds a client without one: parsing an s3 URL builds the client, so this
+    /// fails the moment the provider is not installed first. No request is sent.
     #[test]
     fn an_s3_url_builds_its_https_client() {
         let location = Location::parse("s3://a-bucket/some/prefix");
