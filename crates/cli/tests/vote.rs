@@ -102,7 +102,7 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let file = d.join("voted.toml");
     std::fs::write(&file, text).unwrap();
     let printed = common::ok(&["run", file.to_str().unwrap()]);
-    assert!(printed.contains("vote chair: seeds 3, 5, 7 voted per point in seed "), "{printed}");
+    assert!(printed.contains("vote chair: the runs of seed 3, seed 5, seed 7 voted per point in seed "), "{printed}");
 
     // Each seed is a whole run of its own; the job's final labels are their vote, as
     // `coseg vote` of the three runs gives it.
@@ -114,8 +114,9 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
     let chair = &summary.categories[0];
     let vote = chair.vote.as_ref().unwrap();
-    assert_eq!(vote.seeds, vec![3, 5, 7]);
-    assert!(vote.seeds.contains(&vote.medoid_seed) && vote.agreement.len() == 3, "{vote:?}");
+    let seeds: Vec<(u64, Option<coseg_cosegment::Pooling>)> = vote.runs.iter().map(|r| (r.seed, r.pooling)).collect();
+    assert_eq!(seeds, vec![(3, None), (5, None), (7, None)]);
+    assert!(vote.runs.contains(&vote.medoid) && vote.agreement.len() == 3, "{vote:?}");
     for (run, ri_error) in runs.iter().zip(&vote.ri_errors) {
         let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
         assert_eq!(own.categories[0].ri_error, *ri_error, "each run's own score, as its summary has it");
@@ -129,7 +130,7 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let report = d.join("report");
     common::ok(&["report", out.to_str().unwrap(), "--out", report.to_str().unwrap()]);
     let page = std::fs::read_to_string(report.join("index.html")).unwrap();
-    assert!(page.contains("Voted: the job ran once per seed") && page.contains("seed 5 "), "{page}");
+    assert!(page.contains("Voted: the job ran once per seed") && page.contains("; seed 5 "), "{page}");
     // The medoid's run's curves: its batches' losses and its prior's training.
     assert!(page.contains("batch 2") && page.contains("prior training loss per epoch"), "{page}");
 
@@ -176,4 +177,75 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     ]);
     let err = String::from_utf8_lossy(&bench.stderr);
     assert!(!bench.status.success() && err.contains("voted.toml") && err.contains("[vote] seeds"), "{err}");
+}
+
+#[test]
+fn a_vote_over_poolings_co_segments_with_each_seed_s_prior_again_and_votes_every_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("bench/run");
+    let tiny = common::tiny_job_text(&out, 10, "");
+    let job = |poolings: &str| {
+        let file = d.join(format!("voted-{}.toml", poolings.len()));
+        std::fs::write(&file, format!("{tiny}[vote]\nseeds = [3, 5, 7]\npoolings = {poolings}\n")).unwrap();
+        file
+    };
+    // The preset's own pooling is every seed's own run: refused by name, before anything runs.
+    let own = common::coseg(&["run", job("[\"max\"]").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&own.stderr);
+    assert!(!own.status.success() && err.contains("[vote] poolings: 'max'"), "{err}");
+    assert!(!out.join("seeds").exists(), "nothing ran for a refused vote");
+
+    let file = job("[\"mean\"]");
+    let printed = common::ok(&["run", file.to_str().unwrap()]);
+    assert!(
+        printed.contains("the runs of seed 3, seed 5, seed 7, seed 3 (mean pooling), seed 5 (mean pooling)"),
+        "{printed}"
+    );
+    let folders = ["3", "5", "7", "3-mean", "5-mean", "7-mean"];
+    let runs: Vec<String> = folders.iter().map(|f| out.join(format!("seeds/{f}")).display().to_string()).collect();
+    let batch_keys = |run: &str| -> Vec<String> {
+        let mut keys: Vec<String> = std::fs::read_dir(Path::new(run).join("batches/chair"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        keys.sort();
+        keys
+    };
+    for (own, other) in runs[..3].iter().zip(&runs[3..]) {
+        // The seed's prior, not one of its own; and other batches, the pooling in their key.
+        assert!(Path::new(own).join("priors/chair").exists() && !Path::new(other).join("priors").exists(), "{other}");
+        assert_eq!(batch_keys(own).len(), batch_keys(other).len());
+        assert!(batch_keys(own).iter().all(|k| !batch_keys(other).contains(k)), "{own} / {other}");
+    }
+    // The final labels are the six runs' vote, as `coseg vote` gives it.
+    let by_hand = d.join("by-hand");
+    let mut args = vec!["vote"];
+    args.extend(runs.iter().map(String::as_str));
+    args.extend(["--out", by_hand.to_str().unwrap()]);
+    common::ok(&args);
+    assert_eq!(voted(&out), voted(&by_hand));
+    let layout = coseg_store::RunLayout::parse(out.to_str().unwrap()).unwrap();
+    let summary = coseg_dataflow::JobSummary::read(&layout).unwrap().unwrap();
+    let vote = summary.categories[0].vote.as_ref().unwrap();
+    let names: Vec<String> = vote.runs.iter().map(coseg_dataflow::VoteRun::folder).collect();
+    assert_eq!(names, folders, "{vote:?}");
+    assert!(vote.runs.contains(&vote.medoid) && vote.agreement.len() == 6 && vote.ri_errors.len() == 6, "{vote:?}");
+
+    // A rerun reuses every run's batches, the poolings' runs too.
+    let again = common::ok(&["run", file.to_str().unwrap()]);
+    assert!(again.contains("| chair | 10 | 3 (3) |"), "{again}");
+    assert_eq!(voted(&out), voted(&by_hand));
+
+    // The benchmark of the job (its run reused) scores each of the six runs as it scores
+    // the vote: their seed spread beside it.
+    common::ok(&["benchmark", file.to_str().unwrap(), "--out", d.join("bench").to_str().unwrap()]);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("bench/benchmark.json")).unwrap()).unwrap();
+    let scored = json["categories"]["chair"]["vote_runs"].as_array().unwrap().clone();
+    let each: Vec<Option<f64>> = scored.iter().map(|r| r["ri_error"].as_f64()).collect();
+    assert_eq!(each, vote.ri_errors, "each run scored on points, as its own summary scores it");
+    assert_eq!(scored[3]["run"], serde_json::json!({"seed": 3, "pooling": "mean"}));
+    let md = std::fs::read_to_string(d.join("bench/benchmark.md")).unwrap();
+    assert!(md.contains("chair, the 6 runs voted") && md.contains("| seed 7 (mean pooling) | 0."), "{md}");
 }

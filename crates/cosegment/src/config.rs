@@ -1,5 +1,5 @@
 //! Co-segmentation presets (`configs/coseg-*.toml`).
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::CosegError;
 
@@ -103,7 +103,7 @@ pub struct LossConfig {
 }
 
 /// How a part descriptor `M_i`'s row (one shape, one label) pools its points' features.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Pooling {
     /// The max over points of the part-weighted features (paper and code).
@@ -111,6 +111,16 @@ pub enum Pooling {
     Max,
     /// The part-weighted mean of the features.
     Mean,
+}
+
+impl Pooling {
+    /// As a preset spells it (`[loss] pooling`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Max => "max",
+            Self::Mean => "mean",
+        }
+    }
 }
 
 /// The pairs of labels the contrastive term compares.
@@ -278,6 +288,9 @@ mod tests {
             .to_string();
         assert_eq!(err, "x.toml: loss.presence must be in (0, 1]");
         assert_eq!((fast.loss.pooling, authors.loss.pooling), (Pooling::Max, Pooling::Max));
+        for pooling in [Pooling::Max, Pooling::Mean] {
+            assert_eq!(serde_json::to_string(&pooling).unwrap(), format!("\"{}\"", pooling.name()));
+        }
         let mean = text.replace("presence = 0.05", "presence = 0.05\npooling = \"mean\"");
         assert_eq!(CosegConfig::from_toml_str(&mean, "x.toml").unwrap().loss.pooling, Pooling::Mean);
         let err = CosegConfig::from_toml_str(

@@ -23,7 +23,7 @@ mod model;
 mod run;
 
 pub use config::{
-    Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LabelSource, LossConfig, Rank, Recompose,
+    Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LabelSource, LossConfig, Pooling, Rank, Recompose,
     RestartChoice, Schedule, Sharpen, USED_LABEL_SHARE,
 };
 pub use kmeans::{Baseline, baseline, kmeans};

@@ -10,7 +10,7 @@ use coseg_eval::{Elements, EvalOptions, EvalReport, PublishedTable, published_ke
 use coseg_store::{CategoryKey, Dataset, RunLayout};
 use serde::Serialize;
 
-use crate::{Job, JobError, JobEvent, RunOptions, run};
+use crate::{Job, JobError, JobEvent, RunOptions, VoteRun, run};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkCategory {
@@ -37,6 +37,17 @@ pub struct BenchmarkCategory {
     /// The job's warnings for the category (a collapse into one part, single-part shapes).
     pub warnings: Vec<String>,
     pub published: BTreeMap<String, f64>,
+    /// With `[vote]`: every run the vote is of, scored as the vote is (its seed spread).
+    pub vote_runs: Vec<VoteRunScore>,
+}
+
+/// One run of a job's `[vote]`, scored as the benchmark scores the vote.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VoteRunScore {
+    pub run: VoteRun,
+    pub ri_error: f64,
+    /// 1 − RI on each of `[evaluate] also`'s elements, in its order.
+    pub also: Vec<f64>,
 }
 
 /// A category's score on other elements than the benchmark's main ones (`[evaluate] also`).
@@ -139,6 +150,18 @@ pub fn run_benchmark(
             }
         }
         let Some((name, score)) = report.categories.into_iter().next() else { continue };
+        let mut vote_runs = Vec::new();
+        for &run in c.vote.iter().flat_map(|v| &v.runs) {
+            let run_layout = RunLayout::new(layout.seed_run(&run.folder()));
+            let pred = Dataset::open(&run_layout.final_labels(&CategoryKey::of(&c.category)))?;
+            let (report, also_reports) = scored(job, &pred, &truth)?;
+            let ri_error = |r: &EvalReport| r.categories.values().next().map_or(f64::NAN, |s| s.ri_error);
+            vote_runs.push(VoteRunScore {
+                run,
+                ri_error: ri_error(&report),
+                also: also_reports.iter().map(ri_error).collect(),
+            });
+        }
         let key = published_key(&name);
         let published = tables
             .iter()
@@ -165,6 +188,7 @@ pub fn run_benchmark(
                 job_seconds,
                 warnings: c.warnings.clone(),
                 published,
+                vote_runs,
             },
         );
     }
@@ -447,6 +471,29 @@ impl BenchmarkReport {
                 let _ = writeln!(md, "\n**WARNING {name}: {warning}**\n");
             }
         }
+        for (name, c) in self.categories.iter().filter(|(_, c)| !c.vote_runs.is_empty()) {
+            let _ = writeln!(
+                md,
+                "\n{name}, the {} runs voted (`[vote]`), each scored as the vote is:\n",
+                c.vote_runs.len()
+            );
+            let also: Vec<String> =
+                self.also.iter().map(|a| a.elements.describe(a.area_weighted).to_string()).collect();
+            let _ = writeln!(md, "| run | 1 − RI | {} |", also.iter().map(|a| format!("on {a} |")).collect::<String>());
+            let _ = writeln!(md, "|---|---|{}", "---|".repeat(also.len()));
+            for r in &c.vote_runs {
+                let cells: String = r.also.iter().map(|v| format!(" {v:.4} |")).collect();
+                let _ = writeln!(md, "| {} | {:.4} |{cells}", r.run, r.ri_error);
+            }
+            let each: Vec<f64> = c.vote_runs.iter().map(|r| r.ri_error).collect();
+            if let Some(spread) = Spread::of(&each) {
+                let _ = writeln!(
+                    md,
+                    "\nThe runs' mean {:.4} (range {:.4}–{:.4}); their vote {:.4}.",
+                    spread.mean, spread.min, spread.max, c.ri_error
+                );
+            }
+        }
         for scored in &self.also {
             let on = scored.elements.describe(scored.area_weighted);
             let _ = writeln!(md, "\nAlso scored on {on}:\n");
@@ -510,6 +557,7 @@ mod tests {
             job_seconds: 10.0,
             warnings,
             published: BTreeMap::new(),
+            vote_runs: Vec::new(),
         };
         (scored, AlsoScore { ri_error: faces, accuracy: None, miou: None, parts_per_shape: 3.0 })
     }
@@ -528,6 +576,23 @@ mod tests {
             }],
             tables,
         }
+    }
+
+    #[test]
+    fn a_voted_job_s_report_scores_each_of_its_runs_beside_the_vote() {
+        let (mut chairs, faces) = category(0.1, 0.18, Vec::new());
+        let run =
+            |pooling, ri_error, face| VoteRunScore { run: VoteRun { seed: 0, pooling }, ri_error, also: vec![face] };
+        chairs.vote_runs = vec![run(None, 0.2, 0.25), run(Some(coseg_cosegment::Pooling::Mean), 0.15, 0.2)];
+        let md = report((chairs, faces), Vec::new()).markdown();
+        assert!(
+            md.contains("chairs, the 2 runs voted (`[vote]`)") && md.contains("| run | 1 − RI | on mesh faces |"),
+            "{md}"
+        );
+        assert!(md.contains("| seed 0 | 0.2000 | 0.2500 |\n| seed 0 (mean pooling) | 0.1500 | 0.2000 |"), "{md}");
+        assert!(md.contains("The runs' mean 0.1750 (range 0.1500–0.2000); their vote 0.1000."), "{md}");
+        let plain = report(category(0.1, 0.18, Vec::new()), Vec::new()).markdown();
+        assert!(!plain.contains("runs voted"), "{plain}");
     }
 
     #[test]

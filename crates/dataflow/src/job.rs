@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use coseg_stitch::Strategy;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::JobError;
 
@@ -42,6 +42,69 @@ pub struct Job {
 pub struct VoteStage {
     /// At least three, distinct: the medoid of two runs is the first, and so is their vote.
     pub seeds: Vec<u64>,
+    /// Each seed's prior also co-segments with these poolings (`[loss] pooling`), one more
+    /// run per seed and pooling under `OUT/seeds/<seed>-<pooling>`, all of them voted. The
+    /// two poolings fail on different sets (the max unites unlike pieces, the mean splits
+    /// like ones): six runs of three seeds voted gave 0.090 over six benchmark sets against
+    /// 0.128 for the max's three and 0.106 for the mean's (bench/README.md, session 26).
+    #[serde(default)]
+    pub poolings: Vec<coseg_cosegment::Pooling>,
+}
+
+/// One run of a `[vote]`: a seed, and the pooling it co-segments with when not its preset's
+/// (`[vote] poolings`). Read from a bare seed too, as summaries before poolings wrote it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "VoteRunFile")]
+pub struct VoteRun {
+    pub seed: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pooling: Option<coseg_cosegment::Pooling>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum VoteRunFile {
+    Seed(u64),
+    Run { seed: u64, pooling: Option<coseg_cosegment::Pooling> },
+}
+
+impl From<VoteRunFile> for VoteRun {
+    fn from(file: VoteRunFile) -> Self {
+        match file {
+            VoteRunFile::Seed(seed) => Self { seed, pooling: None },
+            VoteRunFile::Run { seed, pooling } => Self { seed, pooling },
+        }
+    }
+}
+
+impl VoteRun {
+    /// Its folder under `OUT/seeds` (`coseg_store::RunLayout::seed_run`): the seed, then the
+    /// pooling when it is not the preset's.
+    pub fn folder(&self) -> String {
+        match self.pooling {
+            None => self.seed.to_string(),
+            Some(pooling) => format!("{}-{}", self.seed, pooling.name()),
+        }
+    }
+}
+
+impl std::fmt::Display for VoteRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.pooling {
+            None => write!(f, "seed {}", self.seed),
+            Some(pooling) => write!(f, "seed {} ({} pooling)", self.seed, pooling.name()),
+        }
+    }
+}
+
+impl VoteStage {
+    /// Every run the vote makes: each seed's own, then each seed again per extra pooling.
+    pub fn runs(&self) -> Vec<VoteRun> {
+        let own = self.seeds.iter().map(|&seed| VoteRun { seed, pooling: None });
+        let extra =
+            self.poolings.iter().flat_map(|&p| self.seeds.iter().map(move |&seed| VoteRun { seed, pooling: Some(p) }));
+        own.chain(extra).collect()
+    }
 }
 
 impl Job {
@@ -216,6 +279,9 @@ pub struct CosegStage {
     pub epochs: Option<usize>,
     /// The co-segmentation's seed instead of its preset's (`[schedule] seed`).
     pub seed: Option<u64>,
+    /// How part descriptors pool a label's points instead of the preset's (`[loss] pooling`):
+    /// what `[vote] poolings` varies.
+    pub pooling: Option<coseg_cosegment::Pooling>,
     /// Co-segment each category's batch 0 first and start every other batch from its
     /// trained classifier, so that all batches start in one label space (the stitch then
     /// confirms the labels instead of reconciling independent ones).
@@ -328,6 +394,18 @@ impl Job {
                     ),
                 });
             }
+            let mut poolings = vote.poolings.clone();
+            poolings.sort_unstable_by_key(|p| p.name());
+            poolings.dedup();
+            if poolings.len() != vote.poolings.len() {
+                return Err(JobError::Job {
+                    file,
+                    message: format!(
+                        "[vote] poolings = {:?}: give each pooling once",
+                        vote.poolings.iter().map(|p| p.name()).collect::<Vec<_>>()
+                    ),
+                });
+            }
         }
         Ok(job)
     }
@@ -426,5 +504,52 @@ mod tests {
                 "{err}"
             );
         }
+    }
+
+    #[test]
+    fn every_shipped_job_file_parses() {
+        let pipelines = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines");
+        let mut files = Vec::new();
+        for dir in [pipelines.clone(), pipelines.join("benchmarks")] {
+            for entry in std::fs::read_dir(&dir).unwrap() {
+                let path = entry.unwrap().path();
+                if path.extension().is_some_and(|e| e == "toml") {
+                    files.push(path);
+                }
+            }
+        }
+        assert!(files.len() >= 10, "{files:?}");
+        for file in files {
+            let parsed = Job::from_file(&file);
+            assert!(parsed.is_ok(), "{}: {:?}", file.display(), parsed.err());
+        }
+    }
+
+    #[test]
+    fn a_vote_over_poolings_runs_each_seed_again_per_pooling_after_the_seeds_own_runs() {
+        use coseg_cosegment::Pooling;
+        let text = format!("{}[vote]\nseeds = [4, 0, 9]\n", job_text("given = \"g\"", "coseg"));
+        let plain = parse(&text).unwrap();
+        let folders = |job: &Job| job.vote.as_ref().unwrap().runs().iter().map(VoteRun::folder).collect::<Vec<_>>();
+        assert_eq!(folders(&plain), ["4", "0", "9"]);
+        let pooled = parse(&format!("{text}poolings = [\"mean\"]\n")).unwrap();
+        assert_eq!(folders(&pooled), ["4", "0", "9", "4-mean", "0-mean", "9-mean"]);
+        let runs = pooled.vote.as_ref().unwrap().runs();
+        assert_eq!((runs[3].to_string(), runs[0].to_string()), ("seed 4 (mean pooling)".into(), "seed 4".into()));
+        let twice = parse(&format!("{text}poolings = [\"mean\", \"mean\"]\n")).unwrap_err().to_string();
+        assert!(twice.contains("job.toml") && twice.contains("each pooling once"), "{twice}");
+        let unknown = parse(&format!("{text}poolings = [\"median\"]\n")).unwrap_err().to_string();
+        assert!(unknown.contains("job.toml") && unknown.contains("median"), "{unknown}");
+        // A run is written with its pooling and read back; a summary's bare seed (before
+        // poolings) reads as the seed's own run.
+        let json = serde_json::to_string(&runs[3..4]).unwrap();
+        assert_eq!(json, r#"[{"seed":4,"pooling":"mean"}]"#);
+        assert_eq!(serde_json::from_str::<Vec<VoteRun>>(&json).unwrap(), &runs[3..4]);
+        let bare: Vec<VoteRun> = serde_json::from_str("[4, {\"seed\": 0}]").unwrap();
+        assert_eq!(bare, [VoteRun { seed: 4, pooling: None }, VoteRun { seed: 0, pooling: None }]);
+        assert_eq!(runs[3].pooling, Some(Pooling::Mean));
+        let old = r#"{"seeds": [3, 5, 7], "medoid_seed": 5, "agreement": [1, 1, 1], "ri_errors": [null, null, null]}"#;
+        let old: crate::VoteSummary = serde_json::from_str(old).unwrap();
+        assert_eq!((old.runs.len(), old.medoid), (3, VoteRun { seed: 5, pooling: None }));
     }
 }

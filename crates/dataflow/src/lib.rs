@@ -36,15 +36,15 @@ mod stages;
 mod vote;
 
 pub use benchmark::{
-    AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, CategorySpread, SeededBenchmark, Spread, VotedScore,
-    run_benchmark,
+    AlsoScore, AlsoScored, BenchmarkCategory, BenchmarkReport, CategorySpread, SeededBenchmark, Spread, VoteRunScore,
+    VotedScore, run_benchmark,
 };
 pub use cluster::Cluster;
 pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
     BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, ModelStage, PriorSource, PriorStage,
-    ShapeOrder, SynthStage, VoteStage,
+    ShapeOrder, SynthStage, VoteRun, VoteStage,
 };
 pub use run::{JobEvent, RunOptions, run};
 pub use stages::{CategorySummary, ModelSummary, VoteSummary};

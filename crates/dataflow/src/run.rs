@@ -520,14 +520,14 @@ fn work(
 }
 
 /// Runs `job` as this process's part of a (possibly one-process) timely cluster; a job with a
-/// `[vote]` runs once per seed, and its runs are voted (`crate::vote::run_voted`).
+/// `[vote]` runs once per seed (and pooling), and its runs are voted (`crate::vote::run_voted`).
 pub fn run(
     job: &Job,
     options: &RunOptions,
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
     match &job.vote {
-        Some(vote) => crate::vote::run_voted(job, &vote.seeds, options, on_event),
+        Some(vote) => crate::vote::run_voted(job, vote, options, on_event),
         None => run_once(job, options, on_event),
     }
 }

@@ -12,8 +12,8 @@ use coseg_store::{
 };
 
 use crate::run::run_once;
-use crate::stages::{VoteSummary, summarised, to_json};
-use crate::{Job, JobError, JobEvent, JobSummary, RunOptions, StageOutcome};
+use crate::stages::{Presets, VoteSummary, summarised, to_json};
+use crate::{Job, JobError, JobEvent, JobSummary, PriorSource, RunOptions, StageOutcome, VoteRun, VoteStage};
 
 /// What a vote of one category did.
 #[derive(Debug, Clone, PartialEq)]
@@ -151,45 +151,72 @@ pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Res
 }
 
 /// A job with `[vote]`: the job run once per seed, each a whole run under `OUT/seeds/<seed>`
-/// (keyed, resumed and reused as any run), then every category's final labels voted into
-/// `OUT/final/<category>`, the first seed's dataset copied to `OUT/dataset` and the summary
-/// written to `OUT/summary.json`, so that `eval`, `export` and `report` read the vote as they
-/// read a run. The vote is made again on every run from the runs' labels (it takes under a
-/// second on 22 chairs), so it is never older than they are. Process 0 votes; the others
-/// return a summary without categories.
+/// (keyed, resumed and reused as any run), and once more per seed and `[vote] poolings`
+/// under `OUT/seeds/<seed>-<pooling>` with the seed's own run's prior; then every category's
+/// final labels voted into `OUT/final/<category>`, the first seed's dataset copied to
+/// `OUT/dataset` and the summary written to `OUT/summary.json`, so that `eval`, `export` and
+/// `report` read the vote as they read a run. The vote is made again on every run from the
+/// runs' labels (it takes under a second on 22 chairs), so it is never older than they are.
+/// Process 0 votes; the others return a summary without categories.
 pub(crate) fn run_voted(
     job: &Job,
-    seeds: &[u64],
+    vote: &VoteStage,
     options: &RunOptions,
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
     let layout = RunLayout::parse(&options.out.clone().unwrap_or_else(|| job.out.clone()))?;
-    let run_seed = |seed: u64, workers: usize| -> Result<JobSummary, JobError> {
+    let own_pooling = job.cosegment.pooling.unwrap_or(Presets::read(job)?.coseg.loss.pooling);
+    if vote.poolings.contains(&own_pooling) {
+        return Err(refused(
+            &job.name,
+            format!(
+                "[vote] poolings: '{}' is the pooling every seed's own run co-segments with already ({})",
+                own_pooling.name(),
+                job.cosegment.config.display()
+            ),
+        ));
+    }
+    let run_job = |run: VoteRun| -> Job {
+        let mut seeded = job.with_seed(run.seed);
+        if let Some(pooling) = run.pooling {
+            seeded.cosegment.pooling = Some(pooling);
+            // The seed's own run's prior: the runs of a seed differ in co-segmentation only.
+            let own = VoteRun { seed: run.seed, pooling: None };
+            seeded.prior.source =
+                PriorSource::Given { path: RunLayout::new(layout.seed_run(&own.folder())).priors_given() };
+            seeded.prior.seed = None;
+        }
+        seeded
+    };
+    let run_one = |run: VoteRun, workers: usize| -> Result<JobSummary, JobError> {
         let mut cluster = options.cluster.clone();
         cluster.threads = workers;
-        let seed_options =
-            RunOptions { out: Some(layout.seed_run(seed).url().to_string()), cluster, ..options.clone() };
-        run_once(&job.with_seed(seed), &seed_options, seed_events(seed, &on_event))
+        let run_options =
+            RunOptions { out: Some(layout.seed_run(&run.folder()).url().to_string()), cluster, ..options.clone() };
+        run_once(&run_job(run), &run_options, run_events(run, &on_event))
     };
-    // In one process, the seeds run side by side, the workers split between them: a
+    // In one process, the runs go side by side, the workers split between them: a
     // category's prior trains on one worker while the others wait for its batches (80% of a
-    // COSEG chairs run), so one seed at a time leaves cores idle. Labels do not depend on the
+    // COSEG chairs run), so one run at a time leaves cores idle. Labels do not depend on the
     // workers a run has ([compute] threads_per_task); processes of a cluster share one
-    // hostfile's ports, so there the seeds run one after the other.
+    // hostfile's ports, so there the runs go one after the other. The runs of other poolings
+    // follow the seeds' own, whose priors they take.
     let workers = options.cluster.threads.max(1);
-    // Sized here for all the workers, not by the first seed's run with its share of them.
+    // Sized here for all the workers, not by the first run with its share of them.
     crate::run::size_rayon_pool(job, workers);
     let side_by_side = if options.cluster.processes > 1 { 1 } else { workers };
-    let mut runs = Vec::with_capacity(seeds.len());
-    for wave in seeds.chunks(side_by_side) {
+    let all_runs = vote.runs();
+    let (own_runs, other_runs) = all_runs.split_at(vote.seeds.len());
+    let mut runs = Vec::with_capacity(all_runs.len());
+    for wave in own_runs.chunks(side_by_side).chain(other_runs.chunks(side_by_side)) {
         let each = (workers / wave.len()).max(1);
         let results: Vec<Result<JobSummary, String>> = std::thread::scope(|scope| {
             let handles: Vec<_> =
-                wave.iter().map(|&seed| scope.spawn(move || run_seed(seed, each).map_err(|e| e.to_string()))).collect();
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a seed's run panicked".to_string()))).collect()
+                wave.iter().map(|&run| scope.spawn(move || run_one(run, each).map_err(|e| e.to_string()))).collect();
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err("a run panicked".to_string()))).collect()
         });
-        for (seed, result) in wave.iter().zip(results) {
-            runs.push(result.map_err(|e| JobError::Failed(format!("seed {seed}'s run: {e}")))?);
+        for (run, result) in wave.iter().zip(results) {
+            runs.push(result.map_err(|e| JobError::Failed(format!("{run}'s run: {e}")))?);
         }
     }
     let root = layout.root().url().to_string();
@@ -201,7 +228,7 @@ pub(crate) fn run_voted(
     // vote's would describe final labels this one is replacing.
     layout.root().delete(RunLayout::SUMMARY)?;
     let copied = Dataset::open(&run_layouts[0].dataset())?.copy_to(&layout.dataset())?;
-    let outcome = if copied { StageOutcome::Computed(format!("seed {}'s", seeds[0])) } else { StageOutcome::Reused };
+    let outcome = if copied { StageOutcome::Computed(format!("{}'s", all_runs[0])) } else { StageOutcome::Reused };
     on_event(&JobEvent::Stage { stage: "vote: dataset".into(), outcome });
     let dataset = Dataset::open(&layout.dataset())?;
     let mut categories = Vec::with_capacity(runs[0].categories.len());
@@ -212,7 +239,7 @@ pub(crate) fn run_voted(
             runs.iter()
                 .map(|r| {
                     r.categories.iter().find(|c| c.category == name).ok_or_else(|| {
-                        refused(&r.out, format!("no category '{name}', which seed {}'s run has", seeds[0]))
+                        refused(&r.out, format!("no category '{name}', which {}'s run has", all_runs[0]))
                     })
                 })
                 .collect::<Result<Vec<_>, _>>()?;
@@ -235,14 +262,14 @@ pub(crate) fn run_voted(
             low_overlaps: medoid.low_overlaps,
             model: medoid.model.clone(),
             vote: Some(VoteSummary {
-                seeds: seeds.to_vec(),
-                medoid_seed: seeds[voted.medoid],
+                runs: all_runs.clone(),
+                medoid: all_runs[voted.medoid],
                 agreement: voted.agreement.clone(),
                 ri_errors: per_run.iter().map(|c| c.ri_error).collect(),
             }),
             ..summarised(name, &final_at, &dataset, &written)?
         };
-        let outcome = StageOutcome::Computed(format!("seed {}'s labels, {} runs", seeds[voted.medoid], runs.len()));
+        let outcome = StageOutcome::Computed(format!("{}'s labels, {} runs", all_runs[voted.medoid], runs.len()));
         on_event(&JobEvent::Stage { stage: format!("vote {name}"), outcome });
         categories.push(summary);
     }
@@ -251,16 +278,16 @@ pub(crate) fn run_voted(
     Ok(summary)
 }
 
-/// A seed's run's events, named by its seed (runs side by side interleave theirs).
-fn seed_events(seed: u64, on_event: &Arc<dyn Fn(&JobEvent) + Send + Sync>) -> Arc<dyn Fn(&JobEvent) + Send + Sync> {
+/// A run's events, named by its seed and pooling (runs side by side interleave theirs).
+fn run_events(run: VoteRun, on_event: &Arc<dyn Fn(&JobEvent) + Send + Sync>) -> Arc<dyn Fn(&JobEvent) + Send + Sync> {
     let events = on_event.clone();
     Arc::new(move |event: &JobEvent| {
         events(&match event {
             JobEvent::Stage { stage, outcome } => {
-                JobEvent::Stage { stage: format!("seed {seed}: {stage}"), outcome: outcome.clone() }
+                JobEvent::Stage { stage: format!("{run}: {stage}"), outcome: outcome.clone() }
             }
             JobEvent::Batch { category, batch, batches, skipped } => JobEvent::Batch {
-                category: format!("{category} (seed {seed})"),
+                category: format!("{category} ({run})"),
                 batch: *batch,
                 batches: *batches,
                 skipped: *skipped,

@@ -202,9 +202,10 @@ struct CategoryPage {
 /// How the seeds' runs were voted (`[vote]`), as the page shows it.
 #[derive(Debug, Serialize)]
 struct VotePage {
-    /// Per seed: the seed, its run's agreement with the vote, its own 1 − RI.
-    runs: Vec<(u64, String, String)>,
-    medoid_seed: u64,
+    /// Per run: its name (seed, and pooling when not the preset's), its agreement with the
+    /// vote, its own 1 − RI.
+    runs: Vec<(String, String, String)>,
+    medoid: String,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -308,7 +309,7 @@ fn category_page(
     // A voted category's batches, prior and model are its medoid seed's run's (the run whose
     // labels the vote is in); the job's own folder holds none of them.
     let made_by = match &c.vote {
-        Some(vote) => RunLayout::new(layout.seed_run(vote.medoid_seed)),
+        Some(vote) => RunLayout::new(layout.seed_run(&vote.medoid.folder())),
         None => layout.clone(),
     };
     let stitch = StitchFile::read(&made_by.final_labels(&key))?;
@@ -367,13 +368,13 @@ fn category_page(
         model,
         vote: c.vote.as_ref().map(|v| VotePage {
             runs: v
-                .seeds
+                .runs
                 .iter()
                 .zip(&v.agreement)
                 .zip(&v.ri_errors)
-                .map(|((&seed, &agreement), &ri_error)| (seed, number(Some(agreement)), number(ri_error)))
+                .map(|((run, &agreement), &ri_error)| (run.to_string(), number(Some(agreement)), number(ri_error)))
                 .collect(),
-            medoid_seed: v.medoid_seed,
+            medoid: v.medoid.to_string(),
         }),
     })
 }
@@ -444,7 +445,10 @@ mod markup_tests {
                 least_confident: vec![("a<b".into(), number(Some(0.5)))],
                 refined: 3,
             }),
-            vote: Some(VotePage { runs: vec![(4, number(Some(0.9)), number(None))], medoid_seed: 4 }),
+            vote: Some(VotePage {
+                runs: vec![("seed 4".into(), number(Some(0.9)), number(None))],
+                medoid: "seed 4 (mean pooling)".into(),
+            }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
@@ -457,6 +461,9 @@ mod markup_tests {
                 && html.contains("least confident: a&lt;b (0.5000)"),
             "{html}"
         );
-        assert!(html.contains("in the labels of seed 4's run") && html.contains("seed 4 0.9000 / –."), "{html}");
+        assert!(
+            html.contains("in the labels of seed 4 (mean pooling)'s run") && html.contains("seed 4 0.9000 / –."),
+            "{html}"
+        );
     }
 }

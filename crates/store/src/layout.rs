@@ -15,11 +15,16 @@
 //! OUT/summary.json                  the job's summary
 //! OUT/seeds/<seed>/                 with [vote]: the job run under one seed, a whole run;
 //!                                   OUT/dataset is the first seed's, OUT/final the vote
+//! OUT/seeds/<seed>-<pooling>/       with [vote] poolings: the seed's prior co-segmenting
+//!                                   with another pooling (a whole run, prior given)
 //! ```
 //!
 //! An input stage's folder (`raw`, `dataset`, `prior-data/<category>`, `priors/<category>`)
 //! also holds [`RunLayout::STAGE_RECORD`], the inputs it was made from.
 use crate::{CategoryKey, Location, StoreError};
+
+/// The folder of the trained priors, one per category.
+const PRIORS: &str = "priors";
 
 /// The paths of one job's output.
 #[derive(Debug, Clone)]
@@ -88,7 +93,13 @@ impl RunLayout {
     }
 
     pub fn prior(&self, category: &CategoryKey) -> Location {
-        self.root.child(&format!("priors/{category}"))
+        self.root.child(&format!("{PRIORS}/{category}"))
+    }
+
+    /// Every category's [`RunLayout::prior`] as a job's `[prior] given` spells it: the job
+    /// puts each category's key for `{category}`.
+    pub fn priors_given(&self) -> String {
+        self.root.child(&format!("{PRIORS}/{{category}}")).url().to_string()
     }
 
     /// The plan file, relative to the root.
@@ -109,9 +120,10 @@ impl RunLayout {
         self.root.child(&format!("final/{category}/model"))
     }
 
-    /// With `[vote]`: the whole run of the job under `seed`.
-    pub fn seed_run(&self, seed: u64) -> Location {
-        self.root.child(&format!("seeds/{seed}"))
+    /// With `[vote]`: one whole run of the job, by its folder's name (its seed, and its
+    /// pooling when not the preset's: `coseg_dataflow::VoteRun::folder`).
+    pub fn seed_run(&self, run: &str) -> Location {
+        self.root.child(&format!("seeds/{run}"))
     }
 
     /// The labels a model (of key `key`) gave the category's shapes outside its batches.

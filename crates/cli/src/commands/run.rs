@@ -106,15 +106,15 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     }
     for c in &summary.categories {
         if let Some(v) = &c.vote {
-            let seeds: Vec<String> = v.seeds.iter().map(u64::to_string).collect();
+            let runs: Vec<String> = v.runs.iter().map(ToString::to_string).collect();
             let agreement: Vec<String> = v.agreement.iter().map(|a| format!("{a:.3}")).collect();
             let scores: Vec<String> =
                 v.ri_errors.iter().map(|r| r.map_or("–".to_string(), |r| format!("{r:.4}"))).collect();
             println!(
-                "vote {}: seeds {} voted per point in seed {}'s label space; each run agrees with the vote on {} of the points{}",
+                "vote {}: the runs of {} voted per point in {}'s label space; each run agrees with the vote on {} of the points{}",
                 c.category,
-                seeds.join(", "),
-                v.medoid_seed,
+                runs.join(", "),
+                v.medoid,
                 agreement.join(" / "),
                 if v.ri_errors.iter().any(Option::is_some) {
                     format!("; the runs' own 1 − RI {}", scores.join(" / "))

@@ -74,16 +74,20 @@ pub struct CategorySummary {
     pub vote: Option<VoteSummary>,
 }
 
-/// A category's vote (`[vote]`): which seed's run named the labels, and how far each agrees.
+/// A category's vote (`[vote]`): which run named the labels, and how far each agrees.
+/// (Summaries from before `[vote] poolings` named the runs `seeds` and the medoid
+/// `medoid_seed`, bare seeds: they read as runs of the preset's pooling.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoteSummary {
-    pub seeds: Vec<u64>,
-    /// The seed whose run the others agree with most (its labels, consistency and batches
-    /// are the category's).
-    pub medoid_seed: u64,
-    /// Per seed, the share of points where its run (its labels matched) gives the vote's label.
+    #[serde(alias = "seeds")]
+    pub runs: Vec<crate::VoteRun>,
+    /// The run the others agree with most (its labels, consistency and batches are the
+    /// category's).
+    #[serde(alias = "medoid_seed")]
+    pub medoid: crate::VoteRun,
+    /// Per run, the share of points where it (its labels matched) gives the vote's label.
     pub agreement: Vec<f64>,
-    /// Per seed, its run's own 1 − RI, where the dataset has ground truth.
+    /// Per run, its own 1 − RI, where the dataset has ground truth.
     pub ri_errors: Vec<Option<f64>>,
 }
 
@@ -99,23 +103,42 @@ pub(crate) fn to_json<T: Serialize>(stage: &str, value: &T) -> Result<Vec<u8>, J
     serde_json::to_vec_pretty(value).map_err(|e| stage_error(stage, e.to_string()))
 }
 
-/// A preset's text with `[table] seed` set to the job's `seed` (the text as it is without
-/// one). The text is what the stage keys hold and what a prior's checkpoint records, so the
-/// seed a stage ran with is in both, and a resumed prior finds its own preset again.
-fn with_seed(text: String, table: &str, seed: Option<u64>, file: &Path) -> Result<String, JobError> {
-    let Some(seed) = seed else { return Ok(text) };
+/// A preset's text with the job's settings written into it (`(table, key, value)`, e.g. the
+/// job's `[schedule] seed`); the text as it is without any. The text is what the stage keys
+/// hold and what a prior's checkpoint records, so what a stage ran with is in both, and a
+/// resumed prior finds its own preset again.
+fn with_settings(text: String, settings: &[(&str, &str, toml::Value)], file: &Path) -> Result<String, JobError> {
+    if settings.is_empty() {
+        return Ok(text);
+    }
     let bad = |message: String| JobError::Job { file: file.display().to_string(), message };
     let mut preset: toml::Table = text.parse().map_err(|e: toml::de::Error| bad(e.to_string()))?;
-    let seed_value = i64::try_from(seed).map_err(|_| bad(format!("seed {seed} is too large")))?;
-    match preset.entry(table).or_insert_with(|| toml::Value::Table(toml::Table::new())) {
-        toml::Value::Table(t) => {
-            t.insert("seed".into(), toml::Value::Integer(seed_value));
+    // Not the preset's path: a key holds what a stage computes with, not where it was read.
+    let mut header = String::new();
+    for (table, key, value) in settings {
+        match preset.entry(*table).or_insert_with(|| toml::Value::Table(toml::Table::new())) {
+            toml::Value::Table(t) => {
+                t.insert((*key).into(), value.clone());
+            }
+            _ => return Err(bad(format!("`{table}` is not a table"))),
         }
-        _ => return Err(bad(format!("`{table}` is not a table"))),
+        header.push_str(&format!("# [{table}] {key} = {value}, set by the job\n"));
     }
     let body = toml::to_string(&preset).map_err(|e| bad(e.to_string()))?;
-    // Not the preset's path: a key holds what a stage computes with, not where it was read.
-    Ok(format!("# [{table}] seed = {seed}, set by the job\n{body}"))
+    Ok(format!("{header}{body}"))
+}
+
+/// A job's seed as a preset setting (`[table] seed`).
+fn seed_setting(
+    seed: u64,
+    table: &'static str,
+    file: &Path,
+) -> Result<(&'static str, &'static str, toml::Value), JobError> {
+    let value = i64::try_from(seed).map_err(|_| JobError::Job {
+        file: file.display().to_string(),
+        message: format!("seed {seed} is too large"),
+    })?;
+    Ok((table, "seed", toml::Value::Integer(value)))
 }
 
 /// The presets a job runs with, read once before any worker starts.
@@ -132,10 +155,17 @@ pub(crate) struct Presets {
 
 impl Presets {
     pub fn read(job: &Job) -> Result<Self, JobError> {
-        let prior_text = with_seed(read_text(&job.prior.config)?, "training", job.prior.seed, &job.prior.config)?;
-        let prior = PriorConfig::from_toml_str(&prior_text, &job.prior.config.display().to_string())?;
-        let coseg_text =
-            with_seed(read_text(&job.cosegment.config)?, "schedule", job.cosegment.seed, &job.cosegment.config)?;
+        let prior_file = &job.prior.config;
+        let prior_settings = job.prior.seed.map(|s| seed_setting(s, "training", prior_file)).transpose()?;
+        let prior_text = with_settings(read_text(prior_file)?, prior_settings.as_slice(), prior_file)?;
+        let prior = PriorConfig::from_toml_str(&prior_text, &prior_file.display().to_string())?;
+        let coseg_file = &job.cosegment.config;
+        let mut coseg_settings: Vec<_> =
+            job.cosegment.seed.map(|s| seed_setting(s, "schedule", coseg_file)).transpose()?.into_iter().collect();
+        if let Some(pooling) = job.cosegment.pooling {
+            coseg_settings.push(("loss", "pooling", toml::Value::String(pooling.name().into())));
+        }
+        let coseg_text = with_settings(read_text(coseg_file)?, &coseg_settings, coseg_file)?;
         let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
         let k = job.cosegment.k.unwrap_or(coseg.k);
         let model = match &job.model {
@@ -221,23 +251,34 @@ impl Stages {
 
 #[cfg(test)]
 mod tests {
+    use coseg_cosegment::Pooling;
+
     use super::*;
 
     #[test]
-    fn a_job_seed_is_written_into_the_preset_text_that_keys_and_checkpoints_hold() {
+    fn a_job_s_seed_and_pooling_are_written_into_the_preset_text_that_keys_and_checkpoints_hold() {
         let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         for (file, table) in [("configs/coseg-fast.toml", "schedule"), ("configs/prior-paper-fast.toml", "training")] {
             let path = repo.join(file);
             let text = read_text(&path).unwrap();
-            assert_eq!(with_seed(text.clone(), table, None, &path).unwrap(), text);
-            let seeded = with_seed(text.clone(), table, Some(7), &path).unwrap();
-            assert_ne!(seeded, text);
+            assert_eq!(with_settings(text.clone(), &[], &path).unwrap(), text);
+            let seeded = with_settings(text.clone(), &[seed_setting(7, table, &path).unwrap()], &path).unwrap();
+            // The header of a seeded preset is what it was before other settings existed:
+            // the keys of runs made then still match.
+            assert!(seeded.starts_with(&format!("# [{table}] seed = 7, set by the job\n")), "{seeded}");
             if table == "schedule" {
                 let plain = CosegConfig::from_toml_str(&text, file).unwrap();
                 let mut back = CosegConfig::from_toml_str(&seeded, file).unwrap();
                 assert_eq!(back.schedule.seed, 7);
                 back.schedule.seed = plain.schedule.seed;
                 assert_eq!(back, plain);
+                let pooling = ("loss", "pooling", toml::Value::String(Pooling::Mean.name().into()));
+                let both = [seed_setting(7, table, &path).unwrap(), pooling];
+                let mut back =
+                    CosegConfig::from_toml_str(&with_settings(text.clone(), &both, &path).unwrap(), file).unwrap();
+                assert_eq!((back.schedule.seed, back.loss.pooling), (7, Pooling::Mean));
+                (back.schedule.seed, back.loss.pooling) = (plain.schedule.seed, plain.loss.pooling);
+                assert_eq!(back, plain, "only the two settings change");
             } else {
                 let plain = PriorConfig::from_toml_str(&text, file).unwrap();
                 let mut back = PriorConfig::from_toml_str(&seeded, file).unwrap();
@@ -246,7 +287,8 @@ mod tests {
                 assert_eq!(back, plain);
             }
         }
-        let bad = with_seed("schedule = 3\n".into(), "schedule", Some(1), Path::new("c.toml")).unwrap_err();
+        let c = Path::new("c.toml");
+        let bad = with_settings("schedule = 3\n".into(), &[seed_setting(1, "schedule", c).unwrap()], c).unwrap_err();
         assert!(bad.to_string().contains("c.toml") && bad.to_string().contains("not a table"), "{bad}");
     }
 }
