@@ -479,7 +479,7 @@ impl BenchmarkReport {
             );
             let also: Vec<String> =
                 self.also.iter().map(|a| a.elements.describe(a.area_weighted).to_string()).collect();
-            let _ = writeln!(md, "| run | 1 − RI | {} |", also.iter().map(|a| format!("on {a} |")).collect::<String>());
+            let _ = writeln!(md, "| run | 1 − RI |{}", also.iter().map(|a| format!(" on {a} |")).collect::<String>());
             let _ = writeln!(md, "|---|---|{}", "---|".repeat(also.len()));
             for r in &c.vote_runs {
                 let cells: String = r.also.iter().map(|v| format!(" {v:.4} |")).collect();
@@ -586,7 +586,8 @@ mod tests {
         chairs.vote_runs = vec![run(None, 0.2, 0.25), run(Some(coseg_cosegment::Pooling::Mean), 0.15, 0.2)];
         let md = report((chairs, faces), Vec::new()).markdown();
         assert!(
-            md.contains("chairs, the 2 runs voted (`[vote]`)") && md.contains("| run | 1 − RI | on mesh faces |"),
+            md.contains("chairs, the 2 runs voted (`[vote]`)")
+                && md.contains("| run | 1 − RI | on mesh faces |\n|---|---|---|\n"),
             "{md}"
         );
         assert!(md.contains("| seed 0 | 0.2000 | 0.2500 |\n| seed 0 (mean pooling) | 0.1500 | 0.2000 |"), "{md}");
