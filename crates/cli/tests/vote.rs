@@ -215,8 +215,9 @@ fn a_vote_over_poolings_co_segments_with_each_seed_s_prior_again_and_votes_every
     for (own, other) in runs[..3].iter().zip(&runs[3..]) {
         // The seed's prior, not one of its own; and other batches, the pooling in their key.
         assert!(Path::new(own).join("priors/chair").exists() && !Path::new(other).join("priors").exists(), "{other}");
-        assert_eq!(batch_keys(own).len(), batch_keys(other).len());
-        assert!(batch_keys(own).iter().all(|k| !batch_keys(other).contains(k)), "{own} / {other}");
+        let (own_keys, other_keys) = (batch_keys(own), batch_keys(other));
+        assert_eq!(own_keys.len(), other_keys.len());
+        assert!(own_keys.iter().all(|k| !other_keys.contains(k)), "{own} / {other}");
     }
     // The final labels are the six runs' vote, as `coseg vote` gives it.
     let by_hand = d.join("by-hand");

@@ -103,7 +103,7 @@ pub struct LossConfig {
 }
 
 /// How a part descriptor `M_i`'s row (one shape, one label) pools its points' features.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Pooling {
     /// The max over points of the part-weighted features (paper and code).

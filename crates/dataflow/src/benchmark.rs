@@ -136,7 +136,8 @@ pub fn run_benchmark(
         .map(|&elements| AlsoScored { elements, area_weighted: weighted(elements), categories: BTreeMap::new() })
         .collect();
     for c in &summary.categories {
-        let pred = Dataset::open(&layout.final_labels(&CategoryKey::of(&c.category)))?;
+        let category_key = CategoryKey::of(&c.category);
+        let pred = Dataset::open(&layout.final_labels(&category_key))?;
         let (report, also_reports) = scored(job, &pred, &truth)?;
         for (scored, also_report) in also.iter_mut().zip(also_reports) {
             for (name, s) in also_report.categories {
@@ -153,13 +154,19 @@ pub fn run_benchmark(
         let mut vote_runs = Vec::new();
         for &run in c.vote.iter().flat_map(|v| &v.runs) {
             let run_layout = RunLayout::new(layout.seed_run(&run.folder()));
-            let pred = Dataset::open(&run_layout.final_labels(&CategoryKey::of(&c.category)))?;
+            let pred = Dataset::open(&run_layout.final_labels(&category_key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
-            let ri_error = |r: &EvalReport| r.categories.values().next().map_or(f64::NAN, |s| s.ri_error);
+            let ri_error = |r: &EvalReport| {
+                r.categories
+                    .values()
+                    .next()
+                    .map(|s| s.ri_error)
+                    .ok_or_else(|| JobError::Failed(format!("{run}'s run: no labels of '{}' to score", c.category)))
+            };
             vote_runs.push(VoteRunScore {
                 run,
-                ri_error: ri_error(&report),
-                also: also_reports.iter().map(ri_error).collect(),
+                ri_error: ri_error(&report)?,
+                also: also_reports.iter().map(ri_error).collect::<Result<_, _>>()?,
             });
         }
         let key = published_key(&name);

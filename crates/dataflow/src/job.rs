@@ -382,10 +382,7 @@ impl Job {
             return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });
         }
         if let Some(vote) = &job.vote {
-            let mut distinct = vote.seeds.clone();
-            distinct.sort_unstable();
-            distinct.dedup();
-            if distinct.len() < 3 || distinct.len() != vote.seeds.len() {
+            if vote.seeds.len() < 3 || !all_distinct(&vote.seeds) {
                 return Err(JobError::Job {
                     file,
                     message: format!(
@@ -394,10 +391,7 @@ impl Job {
                     ),
                 });
             }
-            let mut poolings = vote.poolings.clone();
-            poolings.sort_unstable_by_key(|p| p.name());
-            poolings.dedup();
-            if poolings.len() != vote.poolings.len() {
+            if !all_distinct(&vote.poolings) {
                 return Err(JobError::Job {
                     file,
                     message: format!(
@@ -413,6 +407,13 @@ impl Job {
     pub(crate) fn expand(&self, template: &str, out: &str, category: &str) -> String {
         template.replace("{out}", out).replace("{category}", category)
     }
+}
+
+/// No value twice (`[vote]`'s seeds and poolings).
+fn all_distinct<T: Ord + Clone>(values: &[T]) -> bool {
+    let mut sorted = values.to_vec();
+    sorted.sort_unstable();
+    sorted.windows(2).all(|w| w[0] != w[1])
 }
 
 #[cfg(test)]

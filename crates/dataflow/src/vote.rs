@@ -12,7 +12,7 @@ use coseg_store::{
 };
 
 use crate::run::run_once;
-use crate::stages::{Presets, VoteSummary, summarised, to_json};
+use crate::stages::{VoteSummary, summarised, to_json};
 use crate::{Job, JobError, JobEvent, JobSummary, PriorSource, RunOptions, StageOutcome, VoteRun, VoteStage};
 
 /// What a vote of one category did.
@@ -165,7 +165,10 @@ pub(crate) fn run_voted(
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
     let layout = RunLayout::parse(&options.out.clone().unwrap_or_else(|| job.out.clone()))?;
-    let own_pooling = job.cosegment.pooling.unwrap_or(Presets::read(job)?.coseg.loss.pooling);
+    let own_pooling = match job.cosegment.pooling {
+        Some(pooling) => pooling,
+        None => coseg_cosegment::CosegConfig::from_file(&job.cosegment.config)?.loss.pooling,
+    };
     if vote.poolings.contains(&own_pooling) {
         return Err(refused(
             &job.name,
@@ -206,7 +209,7 @@ pub(crate) fn run_voted(
     crate::run::size_rayon_pool(job, workers);
     let side_by_side = if options.cluster.processes > 1 { 1 } else { workers };
     let all_runs = vote.runs();
-    let (own_runs, other_runs) = all_runs.split_at(vote.seeds.len());
+    let (own_runs, other_runs): (Vec<VoteRun>, Vec<VoteRun>) = all_runs.iter().partition(|r| r.pooling.is_none());
     let mut runs = Vec::with_capacity(all_runs.len());
     for wave in own_runs.chunks(side_by_side).chain(other_runs.chunks(side_by_side)) {
         let each = (workers / wave.len()).max(1);
