@@ -100,7 +100,7 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let out = d.join("job");
     let text = format!("{}[vote]\nseeds = [3, 5, 7]\n", common::tiny_job_text(&out, 10, ""));
     let file = d.join("voted.toml");
-    std::fs::write(&file, text).unwrap();
+    std::fs::write(&file, &text).unwrap();
     let printed = common::ok(&["run", file.to_str().unwrap()]);
     assert!(printed.contains("vote chair: the runs of seed 3, seed 5, seed 7 voted per point in seed "), "{printed}");
 
@@ -117,6 +117,7 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let seeds: Vec<(u64, Option<coseg_cosegment::Pooling>)> = vote.runs.iter().map(|r| (r.seed, r.pooling)).collect();
     assert_eq!(seeds, vec![(3, None), (5, None), (7, None)]);
     assert!(vote.runs.contains(&vote.medoid) && vote.agreement.len() == 3, "{vote:?}");
+    assert_eq!(vote.method, coseg_dataflow::VoteMethod::DawidSkene, "the default");
     for (run, ri_error) in runs.iter().zip(&vote.ri_errors) {
         let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
         assert_eq!(own.categories[0].ri_error, *ri_error, "each run's own score, as its summary has it");
@@ -157,6 +158,18 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let by_hand_after = d.join("by-hand-after");
     common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand_after.to_str().unwrap()]);
     assert_eq!(after, voted(&by_hand_after));
+
+    // `[vote] method = "majority"` votes the same runs (reused: their keys do not hold how
+    // they are voted) as `coseg vote --method majority` does, and the summary says so.
+    let by_majority_file = d.join("majority.toml");
+    std::fs::write(&by_majority_file, format!("{text}method = \"majority\"\n")).unwrap();
+    let reran = common::ok(&["run", by_majority_file.to_str().unwrap()]);
+    assert!(reran.contains("| chair | 14 | 5 (5) |"), "{reran}");
+    let by_majority = d.join("by-majority");
+    common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_majority.to_str().unwrap(), "--method", "majority"]);
+    assert_eq!(voted(&out), voted(&by_majority));
+    let summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
+    assert_eq!(summary.categories[0].vote.as_ref().unwrap().method, coseg_dataflow::VoteMethod::Majority);
 
     // Two workers run two seeds side by side, one worker each; one worker runs them one after
     // the other: the same labels.

@@ -441,9 +441,12 @@ pub fn labeling_loss(
 }
 
 /// The restarts' labellings as one, in the first's (the lowest loss's) label space
-/// (`coseg_stitch::ensemble::vote`). They label one set, so a mismatch is a bug here.
+/// (`coseg_stitch::ensemble::vote`). They label one set, so a mismatch is a bug here. By the
+/// majority, as measured in session 14: Dawid and Skene's estimate was measured on votes of
+/// whole runs (bench/README.md), not of restarts.
 fn vote(labellings: &[&[Vec<i32>]], k: usize) -> Result<Vec<Vec<i32>>, CosegError> {
-    coseg_stitch::ensemble::vote(labellings, k).map_err(|e| CosegError::Internal(format!("voting the restarts: {e}")))
+    coseg_stitch::ensemble::vote(labellings, k, coseg_stitch::ensemble::VoteMethod::Majority)
+        .map_err(|e| CosegError::Internal(format!("voting the restarts: {e}")))
 }
 
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.

@@ -10,7 +10,7 @@ use coseg_eval::{Elements, EvalOptions, EvalReport, PublishedTable, published_ke
 use coseg_store::{CategoryKey, Dataset, RunLayout};
 use serde::Serialize;
 
-use crate::{Job, JobError, JobEvent, RunOptions, VoteRun, run};
+use crate::{Job, JobError, JobEvent, RunOptions, VoteMethod, VoteRun, run};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkCategory {
@@ -333,7 +333,7 @@ impl SeededBenchmark {
         for category in self.categories.keys() {
             let key = CategoryKey::of(category);
             let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
-            let voted = crate::vote_results(&finals, category, &into.final_labels(&key))?;
+            let voted = crate::vote_results(&finals, category, &into.final_labels(&key), VoteMethod::default())?;
             let pred = Dataset::open(&into.final_labels(&key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };

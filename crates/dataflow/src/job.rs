@@ -49,6 +49,12 @@ pub struct VoteStage {
     /// 0.128 for the max's three and 0.106 for the mean's (bench/README.md, session 26).
     #[serde(default)]
     pub poolings: Vec<coseg_cosegment::Pooling>,
+    /// How each point's label is made of the runs' matched labels: Dawid and Skene's
+    /// estimate (the default) or the majority. Over the six benchmark sets' six-run votes the
+    /// estimate averaged 0.169 against the majority's 0.187: better by 0.008–0.063 on three
+    /// sets, within 0.002 on the other three (bench/README.md, "Dawid and Skene's vote").
+    #[serde(default)]
+    pub method: coseg_stitch::ensemble::VoteMethod,
 }
 
 /// One run of a `[vote]`: a seed, and the pooling it co-segments with when not its preset's
@@ -552,5 +558,14 @@ mod tests {
         let old = r#"{"seeds": [3, 5, 7], "medoid_seed": 5, "agreement": [1, 1, 1], "ri_errors": [null, null, null]}"#;
         let old: crate::VoteSummary = serde_json::from_str(old).unwrap();
         assert_eq!((old.runs.len(), old.medoid), (3, VoteRun { seed: 5, pooling: None }));
+        // Summaries before the method was named were voted by the majority; a job votes by
+        // Dawid and Skene's estimate unless it says otherwise.
+        use crate::VoteMethod;
+        assert_eq!(old.method, VoteMethod::Majority);
+        assert_eq!(plain.vote.as_ref().unwrap().method, VoteMethod::DawidSkene);
+        let majority = parse(&format!("{text}method = \"majority\"\n")).unwrap();
+        assert_eq!(majority.vote.unwrap().method, VoteMethod::Majority);
+        let unknown = parse(&format!("{text}method = \"mode\"\n")).unwrap_err().to_string();
+        assert!(unknown.contains("job.toml") && unknown.contains("mode"), "{unknown}");
     }
 }

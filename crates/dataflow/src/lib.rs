@@ -40,6 +40,7 @@ pub use benchmark::{
     VotedScore, run_benchmark,
 };
 pub use cluster::Cluster;
+pub use coseg_stitch::ensemble::VoteMethod;
 pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{

@@ -6,6 +6,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
+use coseg_stitch::ensemble::VoteMethod;
 use coseg_store::{
     CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
     ShapeRecord,
@@ -101,8 +102,13 @@ fn read_run(at: &Location, category: &str, order: Option<&[String]>) -> Result<R
 
 /// Votes the labels of `category` in `results` (datasets of predicted labels over the same
 /// shapes and points, such as a job's `final/<category>`) into a dataset at `out`: the medoid's
-/// shapes and records, each point's label the vote's, in the medoid's label space.
-pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Result<Voted, JobError> {
+/// shapes and records, each point's label the vote's by `method`, in the medoid's label space.
+pub fn vote_results(
+    results: &[Location],
+    category: &str,
+    out: &Location,
+    method: VoteMethod,
+) -> Result<Voted, JobError> {
     let Some((first, rest)) = results.split_first() else {
         return Err(refused(out.url(), "a vote needs results".into()));
     };
@@ -127,7 +133,7 @@ pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Res
     let medoid = coseg_stitch::ensemble::medoid(&labellings, k)?;
     let mut ordered = vec![labellings[medoid]];
     ordered.extend(labellings.iter().enumerate().filter(|&(i, _)| i != medoid).map(|(_, l)| *l));
-    let voted = coseg_stitch::ensemble::vote(&ordered, k)?;
+    let voted = coseg_stitch::ensemble::vote(&ordered, k, method)?;
     let points: usize = voted.iter().map(Vec::len).sum();
     let agreement = labellings
         .iter()
@@ -135,7 +141,7 @@ pub fn vote_results(results: &[Location], category: &str, out: &Location) -> Res
         .map(|(i, l)| Ok(coseg_stitch::ensemble::matching(&voted, l, k, i)?.1 as f64 / points.max(1) as f64))
         .collect::<Result<Vec<f64>, JobError>>()?;
     let urls: Vec<&str> = runs.iter().map(|r| r.url.as_str()).collect();
-    let provenance = serde_json::json!({"stage": "vote", "results": urls, "medoid": urls[medoid]});
+    let provenance = serde_json::json!({"stage": "vote", "method": method, "results": urls, "medoid": urls[medoid]});
     let medoid_run = runs.swap_remove(medoid);
     let mut writer = DatasetWriter::create(out)?;
     for ((shape, mut record), labels) in medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted) {
@@ -251,7 +257,7 @@ pub(crate) fn run_voted(
         // A stitch record here is an earlier run's without [vote] into the same folder: it
         // describes no batch of the vote.
         final_at.delete(RunLayout::STITCH)?;
-        let voted = vote_results(&finals, name, &final_at)?;
+        let voted = vote_results(&finals, name, &final_at, vote.method)?;
         let written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
             .read_segmentations(name)?
             .into_iter()
@@ -265,6 +271,7 @@ pub(crate) fn run_voted(
             low_overlaps: medoid.low_overlaps,
             model: medoid.model.clone(),
             vote: Some(VoteSummary {
+                method: vote.method,
                 runs: all_runs.clone(),
                 medoid: all_runs[voted.medoid],
                 agreement: voted.agreement.clone(),

@@ -206,6 +206,8 @@ struct VotePage {
     /// vote, its own 1 − RI.
     runs: Vec<(String, String, String)>,
     medoid: String,
+    /// How each point's label was made of the runs' (`[vote] method`), in words.
+    method: &'static str,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -375,6 +377,13 @@ fn category_page(
                 .map(|((run, &agreement), &ri_error)| (run.to_string(), number(Some(agreement)), number(ri_error)))
                 .collect(),
             medoid: v.medoid.to_string(),
+            method: match v.method {
+                coseg_dataflow::VoteMethod::Majority => "the label most runs gave it",
+                coseg_dataflow::VoteMethod::DawidSkene => {
+                    "its most likely part given every run's label (Dawid and Skene's estimate, which learns from \
+                     all points how each run names each part)"
+                }
+            },
         }),
     })
 }
@@ -448,6 +457,7 @@ mod markup_tests {
             vote: Some(VotePage {
                 runs: vec![("seed 4".into(), number(Some(0.9)), number(None))],
                 medoid: "seed 4 (mean pooling)".into(),
+                method: "the label most runs gave it",
             }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
@@ -462,7 +472,8 @@ mod markup_tests {
             "{html}"
         );
         assert!(
-            html.contains("in the labels of seed 4 (mean pooling)'s run") && html.contains("seed 4 0.9000 / –."),
+            html.contains("each point took the label most runs gave it, in the labels of seed 4 (mean pooling)'s run")
+                && html.contains("seed 4 0.9000 / –."),
             "{html}"
         );
     }

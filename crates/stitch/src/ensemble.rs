@@ -6,7 +6,41 @@
 //! the others). Each labelling is matched to the reference alone, not to the others as the
 //! stitch's batches are, so that one collapsed labelling cannot pull the others' matchings onto
 //! its one label.
+//!
+//! Per point, the matched labellings' labels are then made one by a [`VoteMethod`]: the
+//! majority, or Dawid and Skene's estimate (1979), which learns from all points together how
+//! each labelling tends to name each part (its confusion matrix against the consensus) and
+//! gives a point the part that best explains the labels it got. A run that always merges two
+//! parts then tells nothing about which of the two a point is, where the majority lets it
+//! outvote the runs that tell them apart.
+use std::collections::HashMap;
+
 use crate::{PointVotes, StitchError, best_assignment};
+
+/// How a vote makes one label of each point's matched labels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum VoteMethod {
+    /// The label most labellings give the point, ties to the first's.
+    Majority,
+    /// Dawid and Skene's estimate: each labelling's confusion matrix against the consensus
+    /// and the parts' shares, fitted by expectation-maximisation from the majority over every
+    /// point of the set, then each point's most likely part. Over the six benchmark sets'
+    /// six-run votes it averaged 0.169 against the majority's 0.187 (bench/README.md, "Dawid
+    /// and Skene's vote").
+    #[default]
+    DawidSkene,
+}
+
+impl VoteMethod {
+    /// Its name in job files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Majority => "majority",
+            Self::DawidSkene => "dawid-skene",
+        }
+    }
+}
 
 /// Per labelling, per shape, a label in 0..k per point.
 pub type Labelling = [Vec<i32>];
@@ -48,9 +82,10 @@ pub fn medoid(labellings: &[&Labelling], k: usize) -> Result<usize, StitchError>
 }
 
 /// The vote of `labellings`, in the first one's label space: each matched to the first, then
-/// per point the label most of them give it, ties to the first.
-pub fn vote(labellings: &[&Labelling], k: usize) -> Result<Vec<Vec<i32>>, StitchError> {
+/// per point one label by `method` (the majority's ties go to the first).
+pub fn vote(labellings: &[&Labelling], k: usize, method: VoteMethod) -> Result<Vec<Vec<i32>>, StitchError> {
     let Some(first) = labellings.first() else { return Ok(Vec::new()) };
+    let mut maps = Vec::with_capacity(labellings.len());
     let mut votes = PointVotes::new(k, first.len());
     for (r, other) in labellings.iter().enumerate() {
         let map = if r == 0 {
@@ -62,8 +97,113 @@ pub fn vote(labellings: &[&Labelling], k: usize) -> Result<Vec<Vec<i32>>, Stitch
         for (shape, labels) in other.iter().enumerate() {
             votes.add(shape, labels, &map)?;
         }
+        maps.push(map);
     }
-    Ok(votes.winners())
+    let majority = votes.winners();
+    match method {
+        VoteMethod::Majority => Ok(majority),
+        VoteMethod::DawidSkene => Ok(dawid_skene(labellings, &maps, &majority, k)),
+    }
+}
+
+/// Iterations of the estimate at most; it stops earlier once no part's share of any point
+/// moves by more than [`DAWID_SKENE_TOLERANCE`]. On the benchmark sets it settles within
+/// 10–50 iterations.
+const DAWID_SKENE_ITERATIONS: usize = 200;
+const DAWID_SKENE_TOLERANCE: f64 = 1e-7;
+/// Pseudo-counts added to every cell of a confusion matrix, as a share of the points per
+/// part: a label a labelling never gives for a part would otherwise have probability 0 and
+/// veto that part wherever the labelling gives it. 1e-4, 1e-3 and 1e-2 gave votes within 0.005
+/// of 1 − RI of each other on each of the six benchmark sets.
+const DAWID_SKENE_SMOOTHING: f64 = 1e-3;
+
+/// Dawid and Skene's estimate of each point's part from the labellings (matched by `maps`),
+/// started from `majority`. A point's part depends only on the tuple of labels it got, so the
+/// estimate runs over the distinct tuples, weighted by how many points have each. Ties go to
+/// the first labelling's label, then to the lowest.
+fn dawid_skene(labellings: &[&Labelling], maps: &[Vec<usize>], majority: &[Vec<i32>], k: usize) -> Vec<Vec<i32>> {
+    let runs = labellings.len();
+    // The distinct tuples, in order of first appearance (so the estimate is deterministic).
+    let mut index: HashMap<Vec<u16>, usize> = HashMap::new();
+    let mut tuples: Vec<Vec<u16>> = Vec::new();
+    let mut counts: Vec<f64> = Vec::new();
+    let mut start: Vec<usize> = Vec::new();
+    let mut point_tuple: Vec<Vec<usize>> = Vec::with_capacity(majority.len());
+    for (shape, winners) in majority.iter().enumerate() {
+        let mut of_shape = Vec::with_capacity(winners.len());
+        for (point, &winner) in winners.iter().enumerate() {
+            // Labels and maps are in 0..k: checked by `vote`'s matching.
+            let tuple: Vec<u16> = (0..runs).map(|r| maps[r][labellings[r][shape][point] as usize] as u16).collect();
+            let t = *index.entry(tuple.clone()).or_insert_with(|| {
+                tuples.push(tuple);
+                counts.push(0.0);
+                start.push(winner as usize);
+                tuples.len() - 1
+            });
+            counts[t] += 1.0;
+            of_shape.push(t);
+        }
+        point_tuple.push(of_shape);
+    }
+    let points: f64 = counts.iter().sum();
+    let smoothing = DAWID_SKENE_SMOOTHING * points / k as f64;
+    // posterior[t * k + l]: the share of part l in the points of tuple t.
+    let mut posterior = vec![0.0f64; tuples.len() * k];
+    for (t, &l) in start.iter().enumerate() {
+        posterior[t * k + l] = 1.0;
+    }
+    for _ in 0..DAWID_SKENE_ITERATIONS {
+        // M step: the parts' shares and each labelling's confusion[r][part][label].
+        let mut share = vec![1e-12f64; k];
+        let mut confusion = vec![smoothing; runs * k * k];
+        for (t, tuple) in tuples.iter().enumerate() {
+            for l in 0..k {
+                let mass = counts[t] * posterior[t * k + l];
+                share[l] += mass;
+                for (r, &g) in tuple.iter().enumerate() {
+                    confusion[(r * k + l) * k + g as usize] += mass;
+                }
+            }
+        }
+        let total: f64 = share.iter().sum();
+        let log_share: Vec<f64> = share.iter().map(|s| (s / total).ln()).collect();
+        for row in confusion.chunks_mut(k) {
+            let sum: f64 = row.iter().sum();
+            for c in row.iter_mut() {
+                *c = (*c / sum).ln();
+            }
+        }
+        // E step: each tuple's parts given its labels.
+        let mut moved = 0.0f64;
+        let mut log_p = vec![0.0f64; k];
+        for (t, tuple) in tuples.iter().enumerate() {
+            for (l, lp) in log_p.iter_mut().enumerate() {
+                *lp = log_share[l]
+                    + tuple.iter().enumerate().map(|(r, &g)| confusion[(r * k + l) * k + g as usize]).sum::<f64>();
+            }
+            let max = log_p.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let norm: f64 = log_p.iter().map(|lp| (lp - max).exp()).sum();
+            for (l, lp) in log_p.iter().enumerate() {
+                let p = (lp - max).exp() / norm;
+                moved = moved.max((p - posterior[t * k + l]).abs());
+                posterior[t * k + l] = p;
+            }
+        }
+        if moved < DAWID_SKENE_TOLERANCE {
+            break;
+        }
+    }
+    let part: Vec<i32> = tuples
+        .iter()
+        .enumerate()
+        .map(|(t, tuple)| {
+            let p = &posterior[t * k..(t + 1) * k];
+            let first = tuple[0] as usize;
+            let best = (0..k).fold(first, |best, l| if p[l] > p[best] { l } else { best });
+            best as i32
+        })
+        .collect();
+    point_tuple.iter().map(|of_shape| of_shape.iter().map(|&t| part[t]).collect()).collect()
 }
 
 /// `other` labels the shapes and points `reference` does, with labels in 0..k.
@@ -104,9 +244,40 @@ mod tests {
         let m = medoid(&runs, 3).unwrap();
         assert_eq!(m, 1, "run 0 (second here) agrees with run 2 on every point");
         let ordered: Vec<&Labelling> = vec![runs[m], runs[0], runs[2]];
-        assert_eq!(vote(&ordered, 3).unwrap(), run0);
+        assert_eq!(vote(&ordered, 3, VoteMethod::Majority).unwrap(), run0);
         // With the merging run as the reference, the two that agree outvote it.
-        assert_eq!(vote(&[&run1, &run0, &run2], 3).unwrap(), run0);
+        assert_eq!(vote(&[&run1, &run0, &run2], 3, VoteMethod::Majority).unwrap(), run0);
+    }
+
+    #[test]
+    fn dawid_skene_trusts_the_labellings_that_agree_with_the_consensus_where_noisy_ones_outvote_them() {
+        // Three shapes of 300 points, parts in blocks of 100. Runs 0 and 1 give every point its
+        // part; runs 2, 3 and 4 each give a third of the points (drawn independently) another
+        // label, so here and there all three agree on a wrong one and outvote the two.
+        let truth: Vec<Vec<i32>> = (0..3).map(|_| (0..300).map(|p| p / 100).collect()).collect();
+        let mut state = 12345u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 33) as usize
+        };
+        let mut noisy = || -> Vec<Vec<i32>> {
+            truth
+                .iter()
+                .map(|shape| {
+                    shape
+                        .iter()
+                        .map(|&l| if next() % 3 == 0 { ((l as usize + 1 + next() % 2) % 3) as i32 } else { l })
+                        .collect()
+                })
+                .collect()
+        };
+        let (run2, run3, run4) = (noisy(), noisy(), noisy());
+        let runs: Vec<&Labelling> = vec![&truth, &truth, &run2, &run3, &run4];
+        let wrong =
+            |labels: &[Vec<i32>]| labels.iter().flatten().zip(truth.iter().flatten()).filter(|(a, b)| a != b).count();
+        let majority = vote(&runs, 3, VoteMethod::Majority).unwrap();
+        assert!(wrong(&majority) > 0, "the noisy runs outvote the exact ones somewhere");
+        assert_eq!(wrong(&vote(&runs, 3, VoteMethod::DawidSkene).unwrap()), 0);
     }
 
     #[test]
@@ -120,7 +291,7 @@ mod tests {
             (&shorter, "labelling 1: labels 3 points of shape 1, the first 4"),
             (&outside, "labelling 1: has label 3 on shape 0, outside 0..2"),
         ] {
-            let err = vote(&[&a, bad], 2).unwrap_err().to_string();
+            let err = vote(&[&a, bad], 2, VoteMethod::DawidSkene).unwrap_err().to_string();
             assert_eq!(err, expected);
         }
         assert!(medoid(&[&a, &outside], 2).is_err());

@@ -10,6 +10,9 @@ pub struct VoteArgs {
     /// eval --pred` and `coseg export` read as they read a job's.
     #[arg(long)]
     out: String,
+    /// How each point's label is made of the results' matched labels.
+    #[arg(long, value_enum, default_value_t)]
+    method: coseg_dataflow::VoteMethod,
 }
 
 /// The folder name of a `final/<category>` location.
@@ -34,7 +37,8 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
                 .ok_or_else(|| anyhow::anyhow!("{}: no final/{name}, which the first result has", args.results[r]))?;
             locations.push(at.clone());
         }
-        let voted = coseg_dataflow::vote_results(&locations, &category, &out.child(&format!("final/{name}")))?;
+        let voted =
+            coseg_dataflow::vote_results(&locations, &category, &out.child(&format!("final/{name}")), args.method)?;
         let agreement: Vec<String> = voted.agreement.iter().map(|a| format!("{a:.3}")).collect();
         println!(
             "| {category} | {} | {} | {} | {} |",

@@ -24,6 +24,7 @@ use coseg_geometry::global_descriptor;
 use coseg_ingest::{IngestOptions, ingest};
 use coseg_model::ShapeLabels;
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
+use coseg_stitch::ensemble::VoteMethod;
 use coseg_stitch::{BatchLabels, OverlapPlan, similarity_order, stitch_with_fixed};
 use coseg_store::{
     CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
@@ -79,6 +80,10 @@ pub struct CategorySummary {
 /// `medoid_seed`, bare seeds: they read as runs of the preset's pooling.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoteSummary {
+    /// How each point's label was made of the runs' (summaries before the method was named
+    /// were voted by the majority).
+    #[serde(default = "majority")]
+    pub method: VoteMethod,
     #[serde(alias = "seeds")]
     pub runs: Vec<crate::VoteRun>,
     /// The run the others agree with most (its labels, consistency and batches are the
@@ -89,6 +94,10 @@ pub struct VoteSummary {
     pub agreement: Vec<f64>,
     /// Per run, its own 1 − RI, where the dataset has ground truth.
     pub ri_errors: Vec<Option<f64>>,
+}
+
+fn majority() -> VoteMethod {
+    VoteMethod::Majority
 }
 
 pub(crate) fn stage_error(stage: &str, message: impl Into<String>) -> JobError {
