@@ -61,6 +61,16 @@ fn results_are_voted_in_the_label_space_of_the_one_the_others_agree_with() {
     let printed = common::ok(&["vote", &merged, &three, &renamed, "--out", out.to_str().unwrap()]);
     assert!(printed.contains(&format!("| chair | 2 | 3 | {three} |")), "{printed}");
     assert_eq!(voted(&out), vec![("a".to_string(), vec![0, 0, 1, 2]), ("b".to_string(), vec![0, 1, 1, 2])]);
+    // Per shape, how far the runs agree with the vote: the merging run misses one point of
+    // each chair's four, the other two none (11 of 12 labels).
+    let records = Dataset::open(&Location::parse(out.join("final/chair").to_str().unwrap()).unwrap())
+        .unwrap()
+        .read_segmentations("chair")
+        .unwrap();
+    for record in &records {
+        assert_eq!(record.vote_agreement(), Some(11.0 / 12.0), "{}", record.shape_id);
+    }
+    assert!(printed.contains("| a (0.917), b (0.917) |"), "{printed}");
     // The vote is a result like a job's: eval scores it.
     let truth = d.join("truth");
     dataset(&truth, &[("a", [5, 5, 6, 7]), ("b", [5, 6, 6, 7])], 0.0, SegmentationKind::GroundTruth);
@@ -117,6 +127,9 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let seeds: Vec<(u64, Option<coseg_cosegment::Pooling>)> = vote.runs.iter().map(|r| (r.seed, r.pooling)).collect();
     assert_eq!(seeds, vec![(3, None), (5, None), (7, None)]);
     assert!(vote.runs.contains(&vote.medoid) && vote.agreement.len() == 3, "{vote:?}");
+    assert_eq!(vote.least_agreed.len(), 5, "the five shapes the runs agree on least: {vote:?}");
+    assert!(vote.least_agreed.windows(2).all(|w| w[0].1 <= w[1].1), "lowest first: {vote:?}");
+    assert!(printed.contains("; they agree least on "), "{printed}");
     assert_eq!(vote.method, coseg_dataflow::VoteMethod::DawidSkene, "the default");
     for (run, ri_error) in runs.iter().zip(&vote.ri_errors) {
         let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
@@ -132,6 +145,7 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     common::ok(&["report", out.to_str().unwrap(), "--out", report.to_str().unwrap()]);
     let page = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(page.contains("Voted: the job ran once per seed") && page.contains("; seed 5 "), "{page}");
+    assert!(page.contains("The runs agree least on "), "{page}");
     // The medoid's run's curves: its batches' losses and its prior's training.
     assert!(page.contains("batch 2") && page.contains("prior training loss per epoch"), "{page}");
 

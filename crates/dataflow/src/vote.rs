@@ -25,6 +25,11 @@ pub struct Voted {
     pub medoid: usize,
     /// Per result, the share of points where it agrees with the vote (its labels matched).
     pub agreement: Vec<f64>,
+    /// Per shape (the medoid's order), the share of all results' point labels, matched, that
+    /// are the vote's: where the runs disagree, the shapes to check first (over the six
+    /// benchmark sets' six-run votes its rank correlation with a shape's 1 − RI was 0.49–0.71
+    /// on five, none on the five COSEG tele-aliens).
+    pub shape_agreement: Vec<(String, f64)>,
 }
 
 /// One result's labels of one category, in the order of the first result's shapes.
@@ -135,25 +140,39 @@ pub fn vote_results(
     ordered.extend(labellings.iter().enumerate().filter(|&(i, _)| i != medoid).map(|(_, l)| *l));
     let voted = coseg_stitch::ensemble::vote(&ordered, k, method)?;
     let points: usize = voted.iter().map(Vec::len).sum();
-    let agreement = labellings
+    let mut agreement = Vec::with_capacity(labellings.len());
+    let mut agreeing_per_shape = vec![0usize; voted.len()];
+    for (i, l) in labellings.iter().enumerate() {
+        let (map, agreeing) = coseg_stitch::ensemble::matching(&voted, l, k, i)?;
+        agreement.push(agreeing as f64 / points.max(1) as f64);
+        for ((count, theirs), ours) in agreeing_per_shape.iter_mut().zip(l.iter()).zip(&voted) {
+            // Labels in 0..k: checked by the matching.
+            *count += theirs.iter().zip(ours).filter(|&(&t, &o)| map[t as usize] as i32 == o).count();
+        }
+    }
+    let shape_agreement: Vec<(String, f64)> = order
         .iter()
-        .enumerate()
-        .map(|(i, l)| Ok(coseg_stitch::ensemble::matching(&voted, l, k, i)?.1 as f64 / points.max(1) as f64))
-        .collect::<Result<Vec<f64>, JobError>>()?;
-    let urls: Vec<&str> = runs.iter().map(|r| r.url.as_str()).collect();
-    let provenance = serde_json::json!({"stage": "vote", "method": method, "results": urls, "medoid": urls[medoid]});
+        .zip(&agreeing_per_shape)
+        .zip(&voted)
+        .map(|((id, &count), labels)| (id.clone(), count as f64 / (labels.len() * labellings.len()).max(1) as f64))
+        .collect();
+    let urls: Vec<String> = runs.iter().map(|r| r.url.clone()).collect();
+    let urls: Vec<&str> = urls.iter().map(String::as_str).collect();
     let medoid_run = runs.swap_remove(medoid);
     let mut writer = DatasetWriter::create(out)?;
-    for ((shape, mut record), labels) in medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted) {
+    for (((shape, mut record), labels), (_, agreed)) in
+        medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted).zip(&shape_agreement)
+    {
         record.point_labels = labels;
         // Face labels are carried from the points again by whoever reads them.
         record.element_labels = None;
-        record.provenance = Some(provenance.to_string());
+        record.provenance = Some(SegmentationRecord::vote_provenance(method.name(), &urls, urls[medoid], *agreed));
         writer.add_segmentation(record)?;
         writer.add_shape(shape)?;
     }
+    let provenance = serde_json::json!({"stage": "vote", "method": method, "results": urls, "medoid": urls[medoid]});
     writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
-    Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement })
+    Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement, shape_agreement })
 }
 
 /// A job with `[vote]`: the job run once per seed, each a whole run under `OUT/seeds/<seed>`
@@ -276,6 +295,7 @@ pub(crate) fn run_voted(
                 medoid: all_runs[voted.medoid],
                 agreement: voted.agreement.clone(),
                 ri_errors: per_run.iter().map(|c| c.ri_error).collect(),
+                least_agreed: coseg_model::least_confident(voted.shape_agreement.clone()),
             }),
             ..summarised(name, &final_at, &dataset, &written)?
         };

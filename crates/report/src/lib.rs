@@ -208,6 +208,9 @@ struct VotePage {
     medoid: String,
     /// How each point's label was made of the runs' (`[vote] method`), in words.
     method: &'static str,
+    /// The shapes the runs agree on least, lowest first, with the share of their labels that
+    /// are the vote's.
+    least_agreed: Vec<(String, String)>,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -384,6 +387,7 @@ fn category_page(
                      all points how each run names each part)"
                 }
             },
+            least_agreed: v.least_agreed.iter().map(|(id, a)| (id.clone(), number(Some(*a)))).collect(),
         }),
     })
 }
@@ -458,6 +462,7 @@ mod markup_tests {
                 runs: vec![("seed 4".into(), number(Some(0.9)), number(None))],
                 medoid: "seed 4 (mean pooling)".into(),
                 method: "the label most runs gave it",
+                least_agreed: vec![("c&d".into(), number(Some(0.6)))],
             }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
@@ -473,7 +478,8 @@ mod markup_tests {
         );
         assert!(
             html.contains("each point took the label most runs gave it, in the labels of seed 4 (mean pooling)'s run")
-                && html.contains("seed 4 0.9000 / –."),
+                && html.contains("seed 4 0.9000 / –.")
+                && html.contains("The runs agree least on c&amp;d (0.6000)"),
             "{html}"
         );
     }

@@ -117,6 +117,21 @@ impl SegmentationRecord {
         serde_json::json!({"labelled_by": "model", "confidence": confidence}).to_string()
     }
 
+    /// The provenance of labels a vote of several results gave (`coseg vote`, `[vote]`): how,
+    /// of which results, in whose label space, and `agreement`, the share of the results'
+    /// point labels of this shape (matched into the vote's) that are the vote's.
+    pub fn vote_provenance(method: &str, results: &[&str], medoid: &str, agreement: f64) -> String {
+        serde_json::json!({"stage": "vote", "method": method, "results": results, "medoid": medoid, "agreement": agreement})
+            .to_string()
+    }
+
+    /// How far the voted results agreed on these labels (`None`: no vote made them).
+    pub fn vote_agreement(&self) -> Option<f64> {
+        let provenance: serde_json::Value = serde_json::from_str(self.provenance.as_deref()?).ok()?;
+        (provenance.get("stage")?.as_str()? == "vote").then_some(())?;
+        provenance.get("agreement")?.as_f64()
+    }
+
     /// The confidence of the category model that gave these labels (`None`: no model did).
     pub fn model_confidence(&self) -> Option<f64> {
         let provenance: serde_json::Value = serde_json::from_str(self.provenance.as_deref()?).ok()?;

@@ -111,7 +111,7 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             let scores: Vec<String> =
                 v.ri_errors.iter().map(|r| r.map_or("–".to_string(), |r| format!("{r:.4}"))).collect();
             println!(
-                "vote {}: the runs of {} voted per point in {}'s label space; each run agrees with the vote on {} of the points{}",
+                "vote {}: the runs of {} voted per point in {}'s label space; each run agrees with the vote on {} of the points{}{}",
                 c.category,
                 runs.join(", "),
                 v.medoid,
@@ -120,6 +120,11 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
                     format!("; the runs' own 1 − RI {}", scores.join(" / "))
                 } else {
                     String::new()
+                },
+                if v.least_agreed.is_empty() {
+                    String::new()
+                } else {
+                    format!("; they agree least on {}", coseg_model::describe_confidences(&v.least_agreed))
                 }
             );
         }

@@ -24,7 +24,9 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
     let results: Vec<Vec<Location>> =
         args.results.iter().map(|r| super::export::datasets(r)).collect::<anyhow::Result<_>>()?;
     let out = Location::parse(&args.out)?;
-    println!("| category | shapes | results | medoid | agreement with the vote, per result |\n|---|---|---|---|---|");
+    println!(
+        "| category | shapes | results | medoid | agreement with the vote, per result | shapes they agree on least |\n|---|---|---|---|---|---|"
+    );
     for first in &results[0] {
         let name = folder(first);
         let category = Dataset::open(first)?.categories().into_iter().next().unwrap_or_else(|| name.clone());
@@ -41,11 +43,12 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
             coseg_dataflow::vote_results(&locations, &category, &out.child(&format!("final/{name}")), args.method)?;
         let agreement: Vec<String> = voted.agreement.iter().map(|a| format!("{a:.3}")).collect();
         println!(
-            "| {category} | {} | {} | {} | {} |",
+            "| {category} | {} | {} | {} | {} | {} |",
             voted.shapes,
             locations.len(),
             args.results[voted.medoid],
-            agreement.join(" / ")
+            agreement.join(" / "),
+            coseg_model::describe_confidences(&coseg_model::least_confident(voted.shape_agreement))
         );
     }
     println!("written under {}", out.url());

@@ -94,6 +94,10 @@ pub struct VoteSummary {
     pub agreement: Vec<f64>,
     /// Per run, its own 1 − RI, where the dataset has ground truth.
     pub ri_errors: Vec<Option<f64>>,
+    /// The shapes the runs agree on least (the share of their point labels that are the
+    /// vote's), lowest first: the ones to check first.
+    #[serde(default)]
+    pub least_agreed: Vec<(String, f64)>,
 }
 
 fn majority() -> VoteMethod {
