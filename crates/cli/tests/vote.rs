@@ -146,6 +146,16 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let page = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(page.contains("Voted: the job ran once per seed") && page.contains("; seed 5 "), "{page}");
     assert!(page.contains("The runs agree least on "), "{page}");
+    // The export lists every voted shape's agreement, the summary's least agreed among them.
+    let exported = d.join("export");
+    common::ok(&["export", out.to_str().unwrap(), "--out", exported.to_str().unwrap()]);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(exported.join("chair/labels.json")).unwrap()).unwrap();
+    let agreement = index["vote_agreement"].as_object().unwrap();
+    assert_eq!(agreement.len(), 10, "{index}");
+    for (shape, least) in &vote.least_agreed {
+        assert_eq!(agreement[shape].as_f64(), Some(*least), "{shape}");
+    }
     // The medoid's run's curves: its batches' losses and its prior's training.
     assert!(page.contains("batch 2") && page.contains("prior training loss per epoch"), "{page}");
 

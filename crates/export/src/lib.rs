@@ -132,6 +132,9 @@ pub struct ExportedCategory {
     pub labels: Vec<ExportedLabel>,
     /// Shapes whose labels a category model gave (not a batch), with its confidence in them.
     pub labelled_by_model: BTreeMap<String, f64>,
+    /// Shapes whose labels a vote of several runs gave, with the share of the runs' labels
+    /// that are the vote's (lower: the runs disagree; the shapes to check first).
+    pub vote_agreement: BTreeMap<String, f64>,
 }
 
 /// Writes every predicted shape of `data` (all categories) under `out/<category key>/` (`coseg_store::CategoryKey`).
@@ -151,12 +154,16 @@ fn export_category(
 ) -> Result<ExportedCategory, ExportError> {
     let mut found: BTreeMap<String, Vec<Vec<i32>>> = BTreeMap::new();
     let mut labelled_by_model = BTreeMap::new();
+    let mut vote_agreement = BTreeMap::new();
     for s in data.read_segmentations(category)? {
         if s.kind == SegmentationKind::Predicted
             && options.segmentation.as_ref().is_none_or(|id| *id == s.segmentation_id)
         {
             if let Some(confidence) = s.model_confidence() {
                 labelled_by_model.insert(s.shape_id.clone(), confidence);
+            }
+            if let Some(agreement) = s.vote_agreement() {
+                vote_agreement.insert(s.shape_id.clone(), agreement);
             }
             found.entry(s.shape_id).or_default().push(s.point_labels);
         }
@@ -213,7 +220,7 @@ fn export_category(
         })
         .collect();
     let shapes = files.len() / if options.ply { 2 } else { 1 };
-    let summary = ExportedCategory { category: name, shapes, files, labels, labelled_by_model };
+    let summary = ExportedCategory { category: name, shapes, files, labels, labelled_by_model, vote_agreement };
     let json = serde_json::to_vec_pretty(&summary).unwrap_or_default();
     write_atomically(&dir.join("labels.json"), &json)?;
     Ok(summary)
