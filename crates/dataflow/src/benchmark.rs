@@ -399,8 +399,9 @@ impl SeededBenchmark {
         if !self.voted.is_empty() {
             let _ = writeln!(
                 md,
-                "\nThe seeds voted (`vote/final/<category>`): each point takes the label most runs give it, in the \
-                 label space of the run the others agree with most (no ground truth), scored on {on}{}:\n",
+                "\nThe seeds voted (`vote/final/<category>`): each point takes its most likely part given every run's \
+                 label (Dawid and Skene's estimate), in the label space of the run the others agree with most (no \
+                 ground truth), scored on {on}{}:\n",
                 first.also.iter().map(|a| format!(" and {}", a.elements.describe(a.area_weighted))).collect::<String>()
             );
             let _ = writeln!(md, "| category | 1 − RI | also | accuracy | parts per shape | medoid seed |");

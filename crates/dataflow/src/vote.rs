@@ -1,8 +1,9 @@
 //! Several results over the same shapes voted into one labelling (`coseg vote`, and the vote
 //! of `coseg benchmark --seeds`): the runs of a job under other seeds, each with a prior of its
 //! own, find the same category's parts with different luck; their medoid (the run the others
-//! agree with most, chosen without ground truth) names the labels and every point takes the
-//! label most runs give it (`coseg_stitch::ensemble`).
+//! agree with most, chosen without ground truth) names the labels and every point takes its
+//! most likely part given every run's label, or the label most runs give it
+//! (`coseg_stitch::ensemble::VoteMethod`).
 use std::collections::HashMap;
 use std::sync::Arc;
 
