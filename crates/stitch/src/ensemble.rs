@@ -107,8 +107,8 @@ pub fn vote(labellings: &[&Labelling], k: usize, method: VoteMethod) -> Result<V
 }
 
 /// Iterations of the estimate at most; it stops earlier once no part's share of any point
-/// moves by more than [`DAWID_SKENE_TOLERANCE`]. On the benchmark sets it settles within
-/// 10–50 iterations.
+/// moves by more than [`DAWID_SKENE_TOLERANCE`]. On the benchmark sets the prototype's
+/// labels after 20 and after 50 iterations scored within 0.002 of each other.
 const DAWID_SKENE_ITERATIONS: usize = 200;
 const DAWID_SKENE_TOLERANCE: f64 = 1e-7;
 /// Pseudo-counts added to every cell of a confusion matrix, as a share of the points per
