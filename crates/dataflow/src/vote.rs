@@ -158,7 +158,7 @@ pub fn vote_results(
         .map(|((id, &count), labels)| (id.clone(), count as f64 / (labels.len() * labellings.len()).max(1) as f64))
         .collect();
     let urls: Vec<String> = runs.iter().map(|r| r.url.clone()).collect();
-    let urls: Vec<&str> = urls.iter().map(String::as_str).collect();
+    let provenance = |agreement| SegmentationRecord::vote_provenance(method.name(), &urls, &urls[medoid], agreement);
     let medoid_run = runs.swap_remove(medoid);
     let mut writer = DatasetWriter::create(out)?;
     for (((shape, mut record), labels), (_, agreed)) in
@@ -167,12 +167,11 @@ pub fn vote_results(
         record.point_labels = labels;
         // Face labels are carried from the points again by whoever reads them.
         record.element_labels = None;
-        record.provenance = Some(SegmentationRecord::vote_provenance(method.name(), &urls, urls[medoid], *agreed));
+        record.provenance = Some(provenance(Some(*agreed)).to_string());
         writer.add_segmentation(record)?;
         writer.add_shape(shape)?;
     }
-    let provenance = serde_json::json!({"stage": "vote", "method": method, "results": urls, "medoid": urls[medoid]});
-    writer.commit(Manifest { produced_by: provenance, ..Manifest::default() })?;
+    writer.commit(Manifest { produced_by: provenance(None), ..Manifest::default() })?;
     Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement, shape_agreement })
 }
 

@@ -281,6 +281,13 @@ mod tests {
     }
 
     #[test]
+    fn a_vote_method_s_name_is_how_job_files_spell_it() {
+        for method in [VoteMethod::Majority, VoteMethod::DawidSkene] {
+            assert_eq!(serde_json::to_string(&method).unwrap(), format!("\"{}\"", method.name()));
+        }
+    }
+
+    #[test]
     fn labellings_of_other_shapes_or_points_or_labels_are_refused_by_index() {
         let a = labelling([0, 0, 1, 1], [0, 1, 1, 1]);
         let fewer = vec![vec![0, 0, 1, 1]];

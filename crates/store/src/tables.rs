@@ -117,12 +117,22 @@ impl SegmentationRecord {
         serde_json::json!({"labelled_by": "model", "confidence": confidence}).to_string()
     }
 
-    /// The provenance of labels a vote of several results gave (`coseg vote`, `[vote]`): how,
-    /// of which results, in whose label space, and `agreement`, the share of the results'
-    /// point labels of this shape (matched into the vote's) that are the vote's.
-    pub fn vote_provenance(method: &str, results: &[&str], medoid: &str, agreement: f64) -> String {
-        serde_json::json!({"stage": "vote", "method": method, "results": results, "medoid": medoid, "agreement": agreement})
-            .to_string()
+    /// The provenance of a vote of several results (`coseg vote`, `[vote]`): how, of which
+    /// results, in whose label space, and for one shape's labels `agreement`, the share of the
+    /// results' point labels of the shape (matched into the vote's) that are the vote's (the
+    /// voted dataset's manifest has none).
+    pub fn vote_provenance(
+        method: &str,
+        results: &[String],
+        medoid: &str,
+        agreement: Option<f64>,
+    ) -> serde_json::Value {
+        let mut provenance =
+            serde_json::json!({"stage": "vote", "method": method, "results": results, "medoid": medoid});
+        if let (Some(agreement), Some(fields)) = (agreement, provenance.as_object_mut()) {
+            fields.insert("agreement".into(), agreement.into());
+        }
+        provenance
     }
 
     /// How far the voted results agreed on these labels (`None`: no vote made them).
