@@ -22,9 +22,20 @@ fn result(root: &Path, labels: &[(&str, [i32; 4])], lift: f32) -> String {
 }
 
 fn dataset(root: &Path, labels: &[(&str, [i32; 4])], lift: f32, kind: SegmentationKind) {
+    dataset_labelled_by(root, labels, lift, kind, &vec![None; labels.len()]);
+}
+
+/// `confidences[i]`: shape i's labels came from a category model that was this confident.
+fn dataset_labelled_by(
+    root: &Path,
+    labels: &[(&str, [i32; 4])],
+    lift: f32,
+    kind: SegmentationKind,
+    confidences: &[Option<f64>],
+) {
     let at = Location::parse(root.to_str().unwrap()).unwrap();
     let mut w = DatasetWriter::create(&at).unwrap();
-    for (id, l) in labels {
+    for ((id, l), confidence) in labels.iter().zip(confidences) {
         w.add_shape(shape(id, lift)).unwrap();
         w.add_segmentation(SegmentationRecord {
             category: "chair".into(),
@@ -34,7 +45,7 @@ fn dataset(root: &Path, labels: &[(&str, [i32; 4])], lift: f32, kind: Segmentati
             point_labels: l.to_vec(),
             element_labels: None,
             label_names: None,
-            provenance: None,
+            provenance: confidence.map(SegmentationRecord::model_provenance),
         })
         .unwrap();
     }
@@ -78,6 +89,40 @@ fn results_are_voted_in_the_label_space_of_the_one_the_others_agree_with() {
     let scored = common::ok(&["eval", "--pred", pred.to_str().unwrap(), "--truth", truth.to_str().unwrap(), "--json"]);
     let scored: serde_json::Value = serde_json::from_str(&scored).unwrap();
     assert_eq!(scored["categories"]["chair"]["ri_error"], 0.0, "{scored}");
+}
+
+#[test]
+fn a_shape_every_run_left_to_its_category_model_is_still_the_model_s_after_the_vote() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Shape a was labelled by each run's model (a sampled job's shape outside its batches);
+    // b by the model in one run and co-segmented in a batch in the others.
+    let labels = [("a", [0, 0, 1, 1]), ("b", [0, 1, 1, 1])];
+    let mut runs = Vec::new();
+    for (run, confidence) in [0.6, 0.7, 0.8].into_iter().enumerate() {
+        let root = d.join(format!("s{run}"));
+        let b = (run == 0).then_some(0.9);
+        dataset_labelled_by(
+            &root.join("final/chair"),
+            &labels,
+            0.0,
+            SegmentationKind::Predicted,
+            &[Some(confidence), b],
+        );
+        runs.push(root.display().to_string());
+    }
+    let out = d.join("vote");
+    common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", out.to_str().unwrap()]);
+    let records = Dataset::open(&Location::parse(out.join("final/chair").to_str().unwrap()).unwrap())
+        .unwrap()
+        .read_segmentations("chair")
+        .unwrap();
+    let a = records.iter().find(|r| r.shape_id == "a").unwrap();
+    let b = records.iter().find(|r| r.shape_id == "b").unwrap();
+    assert!((a.model_confidence().unwrap() - 0.7).abs() < 1e-12, "{:?}", a.provenance);
+    assert_eq!(a.vote_agreement(), Some(1.0), "the vote's own provenance stays beside it");
+    // So report and export, which read it there, show it as the model's.
+    assert_eq!(b.model_confidence(), None, "{:?}", b.provenance);
 }
 
 #[test]

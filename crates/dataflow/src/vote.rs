@@ -10,7 +10,7 @@ use std::sync::Arc;
 use coseg_stitch::ensemble::VoteMethod;
 use coseg_store::{
     CategoryKey, Dataset, DatasetWriter, Location, Manifest, RunLayout, SegmentationKind, SegmentationRecord,
-    ShapeRecord,
+    ShapeRecord, VotedShape,
 };
 
 use crate::run::run_once;
@@ -157,17 +157,24 @@ pub fn vote_results(
         .zip(&voted)
         .map(|((id, &count), labels)| (id.clone(), count as f64 / (labels.len() * labellings.len()).max(1) as f64))
         .collect();
+    // A shape every run left to its category model (a sampled job's) keeps saying so.
+    let model_confidences: Vec<Option<f64>> = (0..order.len())
+        .map(|s| {
+            let each: Option<Vec<f64>> = runs.iter().map(|r| r.records[s].model_confidence()).collect();
+            each.map(|c| c.iter().sum::<f64>() / c.len().max(1) as f64)
+        })
+        .collect();
     let urls: Vec<String> = runs.iter().map(|r| r.url.clone()).collect();
-    let provenance = |agreement| SegmentationRecord::vote_provenance(method.name(), &urls, &urls[medoid], agreement);
+    let provenance = |shape| SegmentationRecord::vote_provenance(method.name(), &urls, &urls[medoid], shape);
     let medoid_run = runs.swap_remove(medoid);
     let mut writer = DatasetWriter::create(out)?;
-    for (((shape, mut record), labels), (_, agreed)) in
-        medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted).zip(&shape_agreement)
+    for ((((shape, mut record), labels), (_, agreed)), model_confidence) in
+        medoid_run.shapes.into_iter().zip(medoid_run.records).zip(voted).zip(&shape_agreement).zip(model_confidences)
     {
         record.point_labels = labels;
         // Face labels are carried from the points again by whoever reads them.
         record.element_labels = None;
-        record.provenance = Some(provenance(Some(*agreed)).to_string());
+        record.provenance = Some(provenance(Some(VotedShape { agreement: *agreed, model_confidence })).to_string());
         writer.add_segmentation(record)?;
         writer.add_shape(shape)?;
     }

@@ -40,4 +40,6 @@ pub use error::StoreError;
 pub use faults::Faults;
 pub use layout::RunLayout;
 pub use location::Location;
-pub use tables::{SegmentationKind, SegmentationRecord, ShapeRecord, segmentations_to_batch, shapes_to_batch};
+pub use tables::{
+    SegmentationKind, SegmentationRecord, ShapeRecord, VotedShape, segmentations_to_batch, shapes_to_batch,
+};

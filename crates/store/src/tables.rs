@@ -93,6 +93,16 @@ impl SegmentationKind {
     }
 }
 
+/// What a vote says of one shape's labels (in [`SegmentationRecord::vote_provenance`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VotedShape {
+    /// The share of the results' point labels of the shape, matched, that are the vote's.
+    pub agreement: f64,
+    /// The mean confidence of the models that labelled the shape, where a model did in every
+    /// result (a sampled job's shapes outside its batches).
+    pub model_confidence: Option<f64>,
+}
+
 /// One segmentation of one shape: a row of the `segmentations` table.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SegmentationRecord {
@@ -118,19 +128,25 @@ impl SegmentationRecord {
     }
 
     /// The provenance of a vote of several results (`coseg vote`, `[vote]`): how, of which
-    /// results, in whose label space, and for one shape's labels `agreement`, the share of the
-    /// results' point labels of the shape (matched into the vote's) that are the vote's (the
-    /// voted dataset's manifest has none).
+    /// results, in whose label space; for one shape's labels (`shape`; the voted dataset's
+    /// manifest has none) the share of the results' point labels of the shape (matched into
+    /// the vote's) that are the vote's, and, where every result's labels of the shape came
+    /// from a category model, `"labelled_by": "model"` with their mean confidence, as
+    /// [`SegmentationRecord::model_provenance`] says it of one model's labels.
     pub fn vote_provenance(
         method: &str,
         results: &[String],
         medoid: &str,
-        agreement: Option<f64>,
+        shape: Option<VotedShape>,
     ) -> serde_json::Value {
         let mut provenance =
             serde_json::json!({"stage": "vote", "method": method, "results": results, "medoid": medoid});
-        if let (Some(agreement), Some(fields)) = (agreement, provenance.as_object_mut()) {
-            fields.insert("agreement".into(), agreement.into());
+        if let (Some(shape), Some(fields)) = (shape, provenance.as_object_mut()) {
+            fields.insert("agreement".into(), shape.agreement.into());
+            if let Some(confidence) = shape.model_confidence {
+                fields.insert("labelled_by".into(), "model".into());
+                fields.insert("confidence".into(), confidence.into());
+            }
         }
         provenance
     }
