@@ -494,3 +494,36 @@ fn a_prior_trains_on_geometric_cuts_of_meshes_no_person_segmented() {
     assert_eq!(cuts.len(), 6 * 2);
     assert!(cuts.iter().all(|s| s.kind == coseg_store::SegmentationKind::Geometric));
 }
+
+/// Categories of one job with other part counts: `[cosegment] k` per category gives each
+/// category's batches its own K, and a category the table does not name stops the job
+/// naming it.
+#[test]
+fn each_category_co_segments_with_its_own_k() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let write = |name: &str, k: &str| {
+        let text = common::tiny_job_text(&out, 5, "")
+            .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
+            .replace("k = 3\n", &format!("k = {k}\n"));
+        let file = dir.path().join(name);
+        std::fs::write(&file, text).unwrap();
+        file.to_str().unwrap().to_string()
+    };
+    let missing = coseg(&["run", &write("missing.toml", "{ chair = 3 }")]);
+    let stderr = String::from_utf8_lossy(&missing.stderr);
+    assert!(
+        !missing.status.success() && stderr.contains("[cosegment] k = { chair = 3 } gives no K for category 'table'"),
+        "{stderr}"
+    );
+    ok(&["run", &write("each.toml", "{ Chair = 4, table = 2 }")]);
+    let layout = RunLayout::parse(out.to_str().unwrap()).unwrap();
+    for (category, k) in [("chair", 4), ("table", 2)] {
+        let key = CategoryKey::of(category);
+        let stitched = StitchFile::read(&layout.final_labels(&key)).unwrap().unwrap();
+        for batch_key in &stitched.batch_keys {
+            let batch = BatchResultFile::read(&layout.batch(&key, batch_key)).unwrap().unwrap();
+            assert_eq!((batch.result.k, &batch.provenance["k"]), (k, &serde_json::json!(k)), "{category}");
+        }
+    }
+}

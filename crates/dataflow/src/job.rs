@@ -281,7 +281,8 @@ impl TryFrom<PriorStageFile> for PriorStage {
 #[serde(deny_unknown_fields)]
 pub struct CosegStage {
     pub config: PathBuf,
-    pub k: Option<usize>,
+    /// K, the most parts a shape gets, instead of the preset's.
+    pub k: Option<PartCount>,
     pub epochs: Option<usize>,
     /// The co-segmentation's seed instead of its preset's (`[schedule] seed`).
     pub seed: Option<u64>,
@@ -292,6 +293,50 @@ pub struct CosegStage {
     /// trained classifier, so that all batches start in one label space (the stitch then
     /// confirms the labels instead of reconciling independent ones).
     pub warm_start: Option<WarmStart>,
+}
+
+/// `[cosegment] k`: the most parts a shape gets (an upper bound, not a count to fill), for
+/// every category (`k = 4`) or per category (`k = { chair = 4, table = 3 }`, by the
+/// category's name as the input names it, in any case): a benchmark's K is its category's
+/// number of part names, and categories of one job have different ones.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged, expecting = "a number of parts, or a table of one number of parts per category")]
+pub enum PartCount {
+    Every(usize),
+    PerCategory(std::collections::BTreeMap<String, usize>),
+}
+
+impl PartCount {
+    /// The category's K; `None` when a table of them names no such category.
+    pub fn of(&self, category: &str) -> Option<usize> {
+        match self {
+            Self::Every(k) => Some(*k),
+            Self::PerCategory(ks) => {
+                let wanted = coseg_store::CategoryKey::of(category);
+                ks.iter().find(|(name, _)| coseg_store::CategoryKey::of(name) == wanted).map(|(_, &k)| k)
+            }
+        }
+    }
+
+    fn values(&self) -> Vec<usize> {
+        match self {
+            Self::Every(k) => vec![*k],
+            Self::PerCategory(ks) => ks.values().copied().collect(),
+        }
+    }
+}
+
+/// As a job file writes it.
+impl std::fmt::Display for PartCount {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Every(k) => write!(f, "{k}"),
+            Self::PerCategory(ks) => {
+                let each: Vec<String> = ks.iter().map(|(name, k)| format!("{name} = {k}")).collect();
+                write!(f, "{{ {} }}", each.join(", "))
+            }
+        }
+    }
 }
 
 /// How the batches after a category's first one are trained when they start from its
@@ -386,6 +431,11 @@ impl Job {
         }
         if job.compute.threads_per_task == 0 {
             return Err(JobError::Job { file, message: "[compute] threads_per_task must be at least 1".into() });
+        }
+        if let Some(k) = &job.cosegment.k
+            && k.values().iter().any(|&k| k < 2)
+        {
+            return Err(JobError::Job { file, message: format!("[cosegment] k = {k}: K must be at least 2") });
         }
         if let Some(vote) = &job.vote {
             if vote.seeds.len() < 3 || !all_distinct(&vote.seeds) {
@@ -496,6 +546,21 @@ mod tests {
         assert!(too_small.to_string().contains("at least the batch size"), "{too_small}");
         let unknown = parse(&job_text("given = \"g\"", "obj")).unwrap_err().to_string();
         assert!(unknown.contains("job.toml") && unknown.contains("unknown variant `obj`"), "{unknown}");
+    }
+
+    #[test]
+    fn k_is_one_number_or_one_per_category_each_at_least_two() {
+        let with_k = |k: &str| {
+            parse(&job_text("given = \"g\"", "coseg").replace("[cosegment]\n", &format!("[cosegment]\nk = {k}\n")))
+        };
+        assert_eq!(with_k("4").unwrap().cosegment.k, Some(PartCount::Every(4)));
+        let each = with_k("{ chair = 4, Table = 3 }").unwrap().cosegment.k.unwrap();
+        assert_eq!((each.of("Chair"), each.of("table"), each.of("lamp")), (Some(4), Some(3), None));
+        assert_eq!(each.to_string(), "{ Table = 3, chair = 4 }");
+        let one = with_k("{ chair = 1 }").unwrap_err().to_string();
+        assert!(one.contains("job.toml") && one.contains("k = { chair = 1 }: K must be at least 2"), "{one}");
+        let word = with_k("\"four\"").unwrap_err().to_string();
+        assert!(word.contains("a number of parts, or a table of one number of parts per category"), "{word}");
     }
 
     #[test]

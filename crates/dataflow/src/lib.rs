@@ -44,8 +44,8 @@ pub use coseg_stitch::ensemble::VoteMethod;
 pub use files::{JobSummary, StitchFile};
 pub use inputs::StageOutcome;
 pub use job::{
-    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, ModelStage, PriorSource, PriorStage,
-    ShapeOrder, SynthStage, VoteRun, VoteStage,
+    BatchStage, ComputeStage, CosegStage, EvaluateStage, InputStage, Job, ModelStage, PartCount, PriorSource,
+    PriorStage, ShapeOrder, SynthStage, VoteRun, VoteStage,
 };
 pub use run::{JobEvent, RunOptions, run};
 pub use stages::{CategorySummary, ModelSummary, VoteSummary};

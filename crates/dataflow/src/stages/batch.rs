@@ -24,7 +24,7 @@ impl Stages {
         let epochs = self.job.cosegment.epochs.map(|e| e.to_string()).unwrap_or_default();
         let mut parts = vec![
             self.presets.coseg_text.clone(),
-            self.presets.k.to_string(),
+            self.presets.k(category)?.to_string(),
             epochs,
             prior.key.clone(),
             ids.join(","),
@@ -63,10 +63,11 @@ impl Stages {
         };
         let prior = self.category_prior(category)?;
         let dataset = self.dataset()?;
+        let k = self.presets.k(category)?;
         let options = CosegOptions {
             category: category.to_string(),
             shapes: ids.clone(),
-            k: Some(self.presets.k),
+            k: Some(k),
             epochs,
             learning_rate,
             init,
@@ -77,7 +78,7 @@ impl Stages {
             return Err(stage_error(&format!("cosegment {category} batch {index}"), why.clone()));
         }
         let provenance = serde_json::json!({
-            "stage": "cosegment", "batch": index, "shapes": ids, "k": self.presets.k, "init": result.init,
+            "stage": "cosegment", "batch": index, "shapes": ids, "k": k, "init": result.init,
         });
         write_result(&result, &at, &provenance)?;
         Ok(false)

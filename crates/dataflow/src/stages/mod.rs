@@ -36,7 +36,7 @@ use crate::files::StitchFile;
 use crate::inputs::{
     Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key, remake_unless_current,
 };
-use crate::{Job, JobError, PriorSource, ShapeOrder};
+use crate::{Job, JobError, PartCount, PriorSource, ShapeOrder};
 
 /// One category's result, as `summary.json` and the CLI's table report it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -161,9 +161,11 @@ pub(crate) struct Presets {
     pub prior_text: String,
     pub coseg: CosegConfig,
     pub coseg_text: String,
-    pub k: usize,
-    /// The category model's presets (`[model]`).
-    pub model: Option<coseg_model::ModelPresets>,
+    /// K: the job's (for every category or per category), else the preset's.
+    k: PartCount,
+    /// The category model's presets (`[model]`), with the preset's K (`Presets::model`
+    /// gives a category's).
+    model: Option<coseg_model::ModelPresets>,
 }
 
 impl Presets {
@@ -180,17 +182,32 @@ impl Presets {
         }
         let coseg_text = with_settings(read_text(coseg_file)?, &coseg_settings, coseg_file)?;
         let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
-        let k = job.cosegment.k.unwrap_or(coseg.k);
+        let k = job.cosegment.k.clone().unwrap_or(PartCount::Every(coseg.k));
         let model = match &job.model {
             Some(stage) => {
                 let file = stage.config.as_ref().unwrap_or(&job.cosegment.config);
                 let text = read_text(file)?;
                 let (prior_file, coseg_file) = (job.prior.config.display().to_string(), file.display().to_string());
-                Some(coseg_model::ModelPresets::from_texts(&prior_text, &prior_file, &text, &coseg_file, Some(k))?)
+                Some(coseg_model::ModelPresets::from_texts(&prior_text, &prior_file, &text, &coseg_file, None)?)
             }
             None => None,
         };
         Ok(Self { prior, prior_text, coseg, coseg_text, k, model })
+    }
+
+    /// The category's K.
+    pub fn k(&self, category: &str) -> Result<usize, JobError> {
+        self.k.of(category).ok_or_else(|| {
+            stage_error("cosegment", format!("[cosegment] k = {} gives no K for category '{category}'", self.k))
+        })
+    }
+
+    /// The category model's presets for the category (its K the category's); `None` without
+    /// `[model]`.
+    pub fn model(&self, category: &str) -> Result<Option<coseg_model::ModelPresets>, JobError> {
+        let Some(mut presets) = self.model.clone() else { return Ok(None) };
+        presets.coseg.k = self.k(category)?;
+        Ok(Some(presets))
     }
 }
 

@@ -35,7 +35,7 @@ impl Stages {
         let Some(stage) = self.job.model.clone() else {
             return Err(stage_error("model", "the job has no [model]"));
         };
-        let presets = self.model_presets()?;
+        let presets = self.model_presets(category)?;
         let plan = self.plan(category)?;
         let feeding = stage.batches.unwrap_or(plan.batches.len()).min(plan.batches.len());
         let stitch = StitchFile::read(&self.layout.final_labels(&CategoryKey::of(category)))?
@@ -67,8 +67,8 @@ impl Stages {
         Ok((key(&refs), ids))
     }
 
-    pub(super) fn model_presets(&self) -> Result<coseg_model::ModelPresets, JobError> {
-        self.presets.model.clone().ok_or_else(|| stage_error("model", "the job has no [model]"))
+    pub(super) fn model_presets(&self, category: &str) -> Result<coseg_model::ModelPresets, JobError> {
+        self.presets.model(category)?.ok_or_else(|| stage_error("model", "the job has no [model]"))
     }
 
     /// Distils (or reuses) the category's model; returns how, and the number of shape parts
@@ -107,7 +107,7 @@ impl Stages {
             key: model_key,
             label_names: None,
         };
-        let model = distil(&self.model_presets()?, category, &shapes, &labels, &options)?;
+        let model = distil(&self.model_presets(category)?, category, &shapes, &labels, &options)?;
         model.save(&at)?;
         self.models.remove(category);
         Ok((StageOutcome::Computed(why), parts))
@@ -124,7 +124,7 @@ impl Stages {
         if model.file.key != model_key {
             return Err(stage_error("label", format!("{}: the model is not the one of this job's batches", at.url())));
         }
-        let presets = self.model_presets()?;
+        let presets = self.model_presets(category)?;
         model.check_fits(at.url(), category, presets.k(), &presets.prior.name)?;
         let model = Rc::new(model);
         self.models.insert(category.to_string(), model.clone());
@@ -272,7 +272,7 @@ impl Stages {
         }
         let fixed: Vec<Option<Vec<usize>>> =
             (0..plan.batches.len()).map(|i| stitch.maps.get(i).filter(|_| i < base.batches.len()).cloned()).collect();
-        let stitched = stitch_with_fixed(&plan, &batches, self.presets.k, &fixed)?;
+        let stitched = stitch_with_fixed(&plan, &batches, self.presets.k(category)?, &fixed)?;
         let in_base: std::collections::HashSet<&String> = base.shape_ids.iter().collect();
         Ok(plan
             .shape_ids

@@ -21,7 +21,7 @@ impl Stages {
                 .collect(),
             None => Vec::new(),
         };
-        let k = self.presets.k;
+        let k = self.presets.k(category)?;
         let stitched = stitch_with_fixed(&plan, &batch_labels, k, &fixed)?;
         let record = StitchFile {
             layout_version: RunLayout::VERSION,
