@@ -46,8 +46,8 @@ pub struct BenchmarkCategory {
 pub struct VoteRunScore {
     pub run: VoteRun,
     pub ri_error: f64,
-    /// 1 − RI on each of `[evaluate] also`'s elements, in its order.
-    pub also: Vec<f64>,
+    /// 1 − RI on each of `[evaluate] also`'s elements, in its order (as the vote's).
+    pub also: Vec<(Elements, f64)>,
 }
 
 /// A category's score on other elements than the benchmark's main ones (`[evaluate] also`).
@@ -166,7 +166,13 @@ pub fn run_benchmark(
             vote_runs.push(VoteRunScore {
                 run,
                 ri_error: ri_error(&report)?,
-                also: also_reports.iter().map(ri_error).collect::<Result<_, _>>()?,
+                also: job
+                    .evaluate
+                    .also
+                    .iter()
+                    .zip(&also_reports)
+                    .map(|(&elements, r)| Ok((elements, ri_error(r)?)))
+                    .collect::<Result<_, JobError>>()?,
             });
         }
         let key = published_key(&name);
@@ -490,7 +496,7 @@ impl BenchmarkReport {
             let _ = writeln!(md, "| run | 1 − RI |{}", also.iter().map(|a| format!(" on {a} |")).collect::<String>());
             let _ = writeln!(md, "|---|---|{}", "---|".repeat(also.len()));
             for r in &c.vote_runs {
-                let cells: String = r.also.iter().map(|v| format!(" {v:.4} |")).collect();
+                let cells: String = r.also.iter().map(|(_, v)| format!(" {v:.4} |")).collect();
                 let _ = writeln!(md, "| {} | {:.4} |{cells}", r.run, r.ri_error);
             }
             let each: Vec<f64> = c.vote_runs.iter().map(|r| r.ri_error).collect();
@@ -589,8 +595,11 @@ mod tests {
     #[test]
     fn a_voted_job_s_report_scores_each_of_its_runs_beside_the_vote() {
         let (mut chairs, faces) = category(0.1, 0.18, Vec::new());
-        let run =
-            |pooling, ri_error, face| VoteRunScore { run: VoteRun { seed: 0, pooling }, ri_error, also: vec![face] };
+        let run = |pooling, ri_error, face| VoteRunScore {
+            run: VoteRun { seed: 0, pooling },
+            ri_error,
+            also: vec![(Elements::Faces, face)],
+        };
         chairs.vote_runs = vec![run(None, 0.2, 0.25), run(Some(coseg_cosegment::Pooling::Mean), 0.15, 0.2)];
         let md = report((chairs, faces), Vec::new()).markdown();
         assert!(
