@@ -561,6 +561,10 @@ mod tests {
         assert!(one.contains("job.toml") && one.contains("k = { chair = 1 }: K must be at least 2"), "{one}");
         let word = with_k("\"four\"").unwrap_err().to_string();
         assert!(word.contains("a number of parts, or a table of one number of parts per category"), "{word}");
+        // The demo's categories have other part counts (the generator's part names).
+        let demo = Job::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines/demo.toml")).unwrap();
+        let k = demo.cosegment.k.unwrap();
+        assert_eq!((k.of("chair"), k.of("table")), (Some(4), Some(3)));
     }
 
     #[test]
