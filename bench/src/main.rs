@@ -102,6 +102,9 @@ enum Bench {
         /// the same parts, no longer consistent.
         #[arg(long)]
         permuted: Vec<String>,
+        /// The prior is of another category, as a job's `[prior] category` gives it.
+        #[arg(long)]
+        another_category: bool,
     },
     /// (internal) One co-segmentation run; prints `s_per_step total_s steps peak_kib`.
     CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
@@ -274,8 +277,8 @@ fn main() -> anyhow::Result<()> {
             ingest_once(&input, &out)?;
             println!("{}", peak_rss_kib()?);
         }
-        Bench::GroupLoss { prior, data, category, config, labels, permuted } => {
-            group_loss(&prior, &data, &category, &config, &labels, &permuted)?;
+        Bench::GroupLoss { prior, data, category, config, labels, permuted, another_category } => {
+            group_loss(&prior, &data, &category, &config, &labels, &permuted, another_category)?;
         }
         Bench::JobScale { shapes, processes, prior, coseg, epochs, batch, overlap } => {
             let settings = coseg_bench::JobSettings { prior, coseg, epochs, batch, overlap };
@@ -299,9 +302,14 @@ fn group_loss(
     config: &Path,
     specs: &[String],
     permuted: &[String],
+    another_category: bool,
 ) -> anyhow::Result<()> {
     let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
-    let prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
+    let mut prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
+    if another_category {
+        // What the job does with a cross-category prior: it serves the job's category.
+        prior.metadata.category = category.to_string();
+    }
     let dataset = coseg_store::Dataset::open(&Location::existing(data)?)?;
     let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
     let mut labellings = specs.iter().map(|s| read_labelling(s, category)).collect::<anyhow::Result<Vec<_>>>()?;

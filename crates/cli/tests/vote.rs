@@ -176,6 +176,9 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     assert!(vote.least_agreed.windows(2).all(|w| w[0].1 <= w[1].1), "lowest first: {vote:?}");
     assert!(printed.contains("; they agree least on "), "{printed}");
     assert_eq!(vote.method, coseg_dataflow::VoteMethod::DawidSkene, "the default");
+    // The vote's labels are `coseg vote`'s because the three tiny priors agree on no merge
+    // (`[vote] merge`: every seed's prior must leave fewer points unclaimed).
+    assert!(chair.merges.is_empty(), "{:?}", chair.merges);
     for (run, ri_error) in runs.iter().zip(&vote.ri_errors) {
         let own = coseg_dataflow::JobSummary::read(&layout(Path::new(run))).unwrap().unwrap();
         assert_eq!(own.categories[0].ri_error, *ri_error, "each run's own score, as its summary has it");

@@ -89,6 +89,9 @@ pub struct Forward {
     pub terms: LossTerms,
     /// `[B, K, N]` the final (recomposed) part maps.
     pub parts: Tensor,
+    /// `[B]` per shape, the share of its points no refined part claims (the completeness
+    /// term before its weight): `1 − max_k refined_k`, averaged over the shape's points.
+    pub unclaimed: Tensor,
 }
 
 /// The frozen prior, and the whole-shape features of the shapes (computed once).
@@ -206,6 +209,7 @@ pub fn refine_and_score(
     let confidence = (-p.amax(&[1i64][..], false).mean(Kind::Float)).exp() * config.loss.confidence;
     let unclaimed: Tensor = 1.0 - refined.amax(&[1i64][..], false);
     let completeness = unclaimed.mean(Kind::Float) * config.loss.completeness;
+    let unclaimed = unclaimed.mean_dim(&[1i64][..], false, Kind::Float);
     let loss = &group + &confidence + &completeness;
     let value = |t: &Tensor| t.double_value(&[]);
     let terms = LossTerms {
@@ -216,7 +220,7 @@ pub fn refine_and_score(
         confidence: value(&confidence),
         completeness: value(&completeness),
     };
-    Forward { loss, terms, parts }
+    Forward { loss, terms, parts, unclaimed }
 }
 
 /// Part descriptors `[B, K, C]`: per shape and label, the point features `[B·K, C, N]` pooled

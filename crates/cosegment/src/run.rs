@@ -440,6 +440,137 @@ pub fn labeling_loss(
     score_labels(&set, &labels, config)
 }
 
+/// A category's labels after [`merge_labels`], shape by shape, and the merges made.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergedLabels {
+    pub labels: Vec<(String, Vec<i32>)>,
+    pub merges: Vec<LabelMerge>,
+}
+
+/// Two labels of a category made one by [`merge_labels`]: `from`'s points are `into`'s now.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct LabelMerge {
+    pub into: usize,
+    pub from: usize,
+    /// The share of the category's points no refined part claims, before and after (the mean
+    /// over the priors).
+    pub unclaimed_before: f64,
+    pub unclaimed_after: f64,
+}
+
+/// K is an upper bound, and a co-segmentation given more labels than a category has parts
+/// spends them on pieces of a part (the Labeled PSB airplanes at K = 5: every airplane in
+/// five parts, its body in two). A prior tells: each label's points, as a one-hot map, go
+/// through it, and where two labels are halves of one part it gives neither half back whole,
+/// leaving points no refined part claims, while it gives their union back. One prior's verdict
+/// is noisy where it describes the category poorly (the COSEG tele-aliens' priors, trained on
+/// cuts of their meshes, each chose another pair, and merging each run by its own prior cost
+/// the aliens' vote 0.08), so `priors` are several, trained independently (a vote's seeds),
+/// and two labels are merged only where every one of them leaves fewer points unclaimed with
+/// the two as one: of those pairs, the one of the lowest mean share; again from there, while
+/// more than two labels remain (`from` keeps its number, unused). Nothing is set per category.
+/// On the sets measured (bench/README.md, "Labels the priors say are one part (session 29)")
+/// it merged the Labeled PSB airplanes' two body labels and nothing elsewhere. `labelled` is
+/// the category's labels in `0..config.k`; the result is in the dataset's shape order.
+pub fn merge_labels(
+    priors: &[&TrainedPrior],
+    dataset: &Dataset,
+    config: &CosegConfig,
+    category: &str,
+    labelled: &[(String, Vec<i32>)],
+) -> Result<MergedLabels, CosegError> {
+    let Some(first) = priors.first() else {
+        return Err(CosegError::Internal("merge_labels needs a prior".into()));
+    };
+    let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
+    let (_, shapes) = select_shapes(dataset, first, category, &ids)?;
+    let mut inputs = Vec::with_capacity(priors.len());
+    for prior in priors {
+        select_shapes(dataset, prior, category, &ids)?;
+        let plans = plans(&shapes, prior, dataset)?;
+        let shape_features = prior_shape_features(prior, &shapes, &plans)?;
+        let msg_features = prior_msg_features(prior, &shapes, &plans)?;
+        inputs.push((plans, shape_features, msg_features));
+    }
+    let sets: Vec<SetInputs<'_>> = priors
+        .iter()
+        .zip(&inputs)
+        .map(|(prior, (plans, shape_features, msg_features))| SetInputs {
+            shapes: &shapes,
+            plans,
+            frozen: FrozenPrior { network: &prior.network, shape_features, msg_features: msg_features.as_deref() },
+        })
+        .collect();
+    let labels = labels_in_set_order(&shapes, labelled, config.k)?;
+    let (labels, merges) = merged_while_fewer_unclaimed(labels, |l| {
+        sets.iter().map(|set| unclaimed_share(set, l, config)).collect::<Result<Vec<f64>, _>>()
+    })?;
+    Ok(MergedLabels { labels: shapes.iter().map(|s| s.shape_id.clone()).zip(labels).collect(), merges })
+}
+
+/// [`merge_labels`]' search, `unclaimed` the share of points a labelling leaves unclaimed
+/// under each prior: of the pairs whose merge lowers every prior's share, the one of the
+/// lowest mean, while more than two labels remain.
+fn merged_while_fewer_unclaimed(
+    mut labels: Vec<Vec<i32>>,
+    mut unclaimed: impl FnMut(&[Vec<i32>]) -> Result<Vec<f64>, CosegError>,
+) -> Result<(Vec<Vec<i32>>, Vec<LabelMerge>), CosegError> {
+    let mean = |shares: &[f64]| shares.iter().sum::<f64>() / shares.len().max(1) as f64;
+    let mut merges = Vec::new();
+    let mut current = unclaimed(&labels)?;
+    loop {
+        let mut used: Vec<i32> = labels.iter().flatten().copied().collect();
+        used.sort_unstable();
+        used.dedup();
+        if used.len() <= 2 {
+            break;
+        }
+        // (every prior's share, into, from, the labels merged)
+        type Candidate = (Vec<f64>, i32, i32, Vec<Vec<i32>>);
+        let mut best: Option<Candidate> = None;
+        for (i, &into) in used.iter().enumerate() {
+            for &from in &used[i + 1..] {
+                let merged: Vec<Vec<i32>> =
+                    labels.iter().map(|row| row.iter().map(|&l| if l == from { into } else { l }).collect()).collect();
+                let shares = unclaimed(&merged)?;
+                let every_prior_lower =
+                    shares.len() == current.len() && shares.iter().zip(&current).all(|(s, c)| s < c);
+                if every_prior_lower && best.as_ref().is_none_or(|(b, ..)| mean(&shares) < mean(b)) {
+                    best = Some((shares, into, from, merged));
+                }
+            }
+        }
+        let Some((shares, into, from, merged)) = best else { break };
+        merges.push(LabelMerge {
+            into: into as usize,
+            from: from as usize,
+            unclaimed_before: mean(&current),
+            unclaimed_after: mean(&shares),
+        });
+        labels = merged;
+        current = shares;
+    }
+    Ok((labels, merges))
+}
+
+/// The share of the set's points that no refined part claims when its shapes carry `labels`
+/// (one-hot maps through the frozen prior): each shape's own, so one pass in the set's order,
+/// weighted by shapes.
+fn unclaimed_share(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<f64, CosegError> {
+    let order: Vec<usize> = (0..set.shapes.len()).collect();
+    let mut sum = 0.0;
+    for chunk in minibatches(&order, config.schedule.minibatch.max(2)) {
+        let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
+        let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(set.device());
+        let one_hot = given.one_hot(config.k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
+        let out = coseg_nn::tch::no_grad(|| {
+            refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
+        });
+        sum += out.unclaimed.sum(Kind::Double).double_value(&[]);
+    }
+    Ok(sum / set.shapes.len().max(1) as f64)
+}
+
 /// The restarts' labellings as one, in the first's (the lowest loss's) label space
 /// (`coseg_stitch::ensemble::vote`). They label one set, so a mismatch is a bug here. By the
 /// majority, as measured in session 14: Dawid and Skene's estimate was measured on votes of
@@ -753,6 +884,50 @@ impl BatchResultFile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The search merges the pair whose merge leaves the fewest points unclaimed under every
+    /// prior, again from there, and stops when no merge lowers every share or two labels are
+    /// left.
+    #[test]
+    fn labels_are_merged_while_a_merge_leaves_fewer_points_unclaimed() {
+        let has = |labels: &[Vec<i32>], l: i32| labels.iter().flatten().any(|&x| x == l);
+        // Labels 1 and 2 are halves of one part, 0 and 3 two parts: only 2 → 1 helps.
+        let halves = |labels: &[Vec<i32>]| -> Result<Vec<f64>, CosegError> {
+            let together = !has(labels, 2) && labels[1][1] == 1 && has(labels, 0) && has(labels, 3);
+            let as_given = has(labels, 0) && has(labels, 1) && has(labels, 2) && has(labels, 3);
+            Ok(vec![if together {
+                0.05
+            } else if as_given {
+                0.10
+            } else {
+                0.20
+            }])
+        };
+        let start = vec![vec![0, 1, 2, 3], vec![0, 2, 2, 3]];
+        let (labels, merges) = merged_while_fewer_unclaimed(start.clone(), halves).unwrap();
+        assert_eq!(labels, vec![vec![0, 1, 1, 3], vec![0, 1, 1, 3]]);
+        assert_eq!(merges, vec![LabelMerge { into: 1, from: 2, unclaimed_before: 0.10, unclaimed_after: 0.05 }]);
+        // Every merge helps: down to two labels, no further.
+        let fewer = |labels: &[Vec<i32>]| -> Result<Vec<f64>, CosegError> {
+            Ok(vec![labels.iter().flatten().copied().collect::<std::collections::BTreeSet<_>>().len() as f64])
+        };
+        let (labels, merges) = merged_while_fewer_unclaimed(start.clone(), fewer).unwrap();
+        assert_eq!(merges.len(), 2, "{merges:?}");
+        assert_eq!(labels.iter().flatten().copied().collect::<std::collections::BTreeSet<_>>().len(), 2);
+        // No merge helps: nothing changes.
+        let (labels, merges) = merged_while_fewer_unclaimed(start.clone(), |_| Ok(vec![0.1])).unwrap();
+        assert_eq!((labels, merges), (start.clone(), Vec::new()));
+        // Two priors: the halves' merge lowers one prior's share and not the other's, so
+        // nothing is merged; where both agree, it is.
+        let split = |agree: bool| {
+            move |labels: &[Vec<i32>]| -> Result<Vec<f64>, CosegError> {
+                let one = halves(labels)?[0];
+                Ok(vec![one, if agree { one } else { 0.10 }])
+            }
+        };
+        assert!(merged_while_fewer_unclaimed(start.clone(), split(false)).unwrap().1.is_empty());
+        assert_eq!(merged_while_fewer_unclaimed(start, split(true)).unwrap().1.len(), 1);
+    }
 
     /// A few shapes of random points, with their grouping plans for the tiny prior preset.
     fn tiny_set() -> (coseg_prior::PriorConfig, Vec<ShapeRecord>, Vec<GroupingPlan>) {

@@ -211,3 +211,43 @@ fn voted_restarts_give_each_point_the_label_most_restarts_agree_on() {
     );
     assert_eq!(voted.labels.iter().map(Vec::len).sum::<usize>(), expected.iter().map(Vec::len).sum::<usize>());
 }
+
+/// Labels merged while the prior leaves fewer points unclaimed: a part split in two by a
+/// plane, through a real (if tiny) prior, end to end.
+#[test]
+fn labels_the_prior_gives_back_as_one_part_are_merged() {
+    let (prior, data) = prior_and_chairs("merge-test");
+    let truth = data.read_labelling("chair", Some("gt")).unwrap();
+    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
+    let shapes = data.read_shapes("chair").unwrap();
+    // The commonest label's points on one side of the shape get a new label.
+    let mut counts = vec![0usize; k];
+    truth.iter().flat_map(|(_, l)| l.iter()).for_each(|&l| counts[l as usize] += 1);
+    let split = (0..k).max_by_key(|&l| counts[l]).unwrap() as i32;
+    let halves: Vec<(String, Vec<i32>)> = truth
+        .iter()
+        .map(|(id, labels)| {
+            let shape = shapes.iter().find(|s| &s.shape_id == id).unwrap();
+            let row = labels
+                .iter()
+                .zip(&shape.points)
+                .map(|(&l, p)| if l == split && p[0] > 0.0 { k as i32 } else { l })
+                .collect();
+            (id.clone(), row)
+        })
+        .collect();
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    config.k = k + 1;
+    let merged = coseg_cosegment::merge_labels(&[&prior], &data, &config, "chair", &halves).unwrap();
+    // A prior of one epoch on six chairs' components leaves most points unclaimed whatever
+    // the labels (0.55), so which pair it merges says little; what every merge must hold:
+    assert_eq!(merged.labels.len(), halves.len());
+    let mut labels_left = k + 1;
+    for m in &merged.merges {
+        assert!(m.unclaimed_after < m.unclaimed_before && m.into < m.from, "{:?}", merged.merges);
+        assert!(merged.labels.iter().all(|(_, l)| !l.contains(&(m.from as i32))), "label {} is gone", m.from);
+        labels_left -= 1;
+    }
+    assert!(labels_left >= 2, "never fewer than two labels: {:?}", merged.merges);
+}

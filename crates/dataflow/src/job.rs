@@ -55,6 +55,16 @@ pub struct VoteStage {
     /// sets, within 0.002 on the other three (bench/README.md, "Dawid and Skene's vote").
     #[serde(default)]
     pub method: coseg_stitch::ensemble::VoteMethod,
+    /// After the vote, merge two labels where every seed's prior says they are one part
+    /// (`coseg_cosegment::merge_labels`); on unless `false`. The Labeled PSB airplanes at
+    /// K = 5: 0.1232 → 0.0787 and 0.1374 → 0.1018 over two seed triples, nothing merged on
+    /// the other sets (bench/README.md, "Labels the priors say are one part (session 29)").
+    #[serde(default = "merging")]
+    pub merge: bool,
+}
+
+fn merging() -> bool {
+    true
 }
 
 /// One run of a `[vote]`: a seed, and the pooling it co-segments with when not its preset's

@@ -692,6 +692,7 @@ mod tests {
             warnings: Vec::new(),
             model: None,
             vote: None,
+            merges: Vec::new(),
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

@@ -284,11 +284,20 @@ pub(crate) fn run_voted(
         // describes no batch of the vote.
         final_at.delete(RunLayout::STITCH)?;
         let voted = vote_results(&finals, name, &final_at, vote.method)?;
-        let written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
+        let mut written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
             .read_segmentations(name)?
             .into_iter()
             .map(|s| (s.shape_id, s.point_labels))
             .collect();
+        let merges = if vote.merge {
+            let merged = merge_voted(job, &layout, vote, name, &dataset, &final_at, &written)?;
+            if !merged.merges.is_empty() {
+                written = merged.labels;
+            }
+            merged.merges
+        } else {
+            Vec::new()
+        };
         let medoid = per_run[voted.medoid];
         let summary = crate::CategorySummary {
             batches: medoid.batches,
@@ -296,6 +305,7 @@ pub(crate) fn run_voted(
             consistency: medoid.consistency,
             low_overlaps: medoid.low_overlaps,
             model: medoid.model.clone(),
+            merges,
             vote: Some(VoteSummary {
                 method: vote.method,
                 runs: all_runs.clone(),
@@ -313,6 +323,64 @@ pub(crate) fn run_voted(
     let summary = JobSummary { layout_version: RunLayout::VERSION, out: root, categories };
     layout.root().put(RunLayout::SUMMARY, to_json("vote", &summary)?.into())?;
     Ok(summary)
+}
+
+/// The vote's labels of `category` (`written`, as in `final_at`) with the labels merged that
+/// every seed's own prior says are one part (`coseg_cosegment::merge_labels`); `final_at`
+/// rewritten when any are.
+fn merge_voted(
+    job: &Job,
+    layout: &RunLayout,
+    vote: &VoteStage,
+    category: &str,
+    dataset: &Dataset,
+    final_at: &Location,
+    written: &[(String, Vec<i32>)],
+) -> Result<coseg_cosegment::MergedLabels, JobError> {
+    let key = CategoryKey::of(category);
+    let mut priors = Vec::new();
+    for &seed in &vote.seeds {
+        let run = VoteRun { seed, pooling: None };
+        let at = match &job.prior.source {
+            PriorSource::Given { path } => {
+                Location::existing(&job.expand(path, layout.seed_run(&run.folder()).url(), key.as_str()))?
+            }
+            PriorSource::Train { .. } => RunLayout::new(layout.seed_run(&run.folder())).prior(&key),
+        };
+        let mut prior = coseg_prior::TrainedPrior::load(&at, coseg_nn::tch::Device::Cpu)?;
+        // A cross-category prior serves this category, as in the runs (`[prior] category`).
+        prior.metadata.category = category.to_string();
+        priors.push(prior);
+    }
+    let presets = crate::stages::Presets::read(job)?;
+    let config = coseg_cosegment::CosegConfig { k: presets.k(category)?, ..presets.coseg.clone() };
+    let refs: Vec<&coseg_prior::TrainedPrior> = priors.iter().collect();
+    let merged = coseg_cosegment::merge_labels(&refs, dataset, &config, category, written)?;
+    if merged.merges.is_empty() {
+        return Ok(merged);
+    }
+    let labels: HashMap<&str, &Vec<i32>> = merged.labels.iter().map(|(id, l)| (id.as_str(), l)).collect();
+    let voted = Dataset::open(final_at)?;
+    let produced_by = voted.manifest().produced_by.clone();
+    let shapes = voted.read_shapes(category)?;
+    let records = voted.read_segmentations(category)?;
+    drop(voted);
+    let mut writer = DatasetWriter::create(final_at)?;
+    for (shape, mut record) in shapes.into_iter().zip(records) {
+        if record.shape_id != shape.shape_id {
+            return Err(crate::stages::stage_error(
+                "vote",
+                format!("{}: shapes and labels out of order", final_at.url()),
+            ));
+        }
+        if let Some(row) = labels.get(record.shape_id.as_str()) {
+            record.point_labels = (*row).clone();
+        }
+        writer.add_segmentation(record)?;
+        writer.add_shape(shape)?;
+    }
+    writer.commit(Manifest { produced_by, ..Manifest::default() })?;
+    Ok(merged)
 }
 
 /// A run's events, named by its seed and pooling (runs side by side interleave theirs).

@@ -73,6 +73,10 @@ pub struct CategorySummary {
     /// How the seeds' runs were voted, when the job has a `[vote]`.
     #[serde(default)]
     pub vote: Option<VoteSummary>,
+    /// Labels merged after the stitch because the prior gives their union back as one part
+    /// (`[cosegment] merge_labels`).
+    #[serde(default)]
+    pub merges: Vec<coseg_cosegment::LabelMerge>,
 }
 
 /// A category's vote (`[vote]`): which run named the labels, and how far each agrees.

@@ -143,6 +143,7 @@ pub(crate) fn summarised(
         warnings: parts.warnings,
         model: None,
         vote: None,
+        merges: Vec::new(),
     })
 }
 
