@@ -211,6 +211,9 @@ struct VotePage {
     /// The shapes the runs agree on least, lowest first, with the share of their labels that
     /// are the vote's.
     least_agreed: Vec<(String, String)>,
+    /// Labels merged after the vote because every seed's prior gives the two back as one
+    /// part (`[vote] merge`), each as "label F into I".
+    merges: Vec<String>,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -388,6 +391,7 @@ fn category_page(
                 }
             },
             least_agreed: v.least_agreed.iter().map(|(id, a)| (id.clone(), number(Some(*a)))).collect(),
+            merges: c.merges.iter().map(|m| format!("label {} into {}", m.from, m.into)).collect(),
         }),
     })
 }
@@ -463,6 +467,7 @@ mod markup_tests {
                 medoid: "seed 4 (mean pooling)".into(),
                 method: "the label most runs gave it",
                 least_agreed: vec![("c&d".into(), number(Some(0.6)))],
+                merges: vec!["label 4 into 3".into()],
             }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
@@ -474,6 +479,10 @@ mod markup_tests {
         assert!(
             html.contains("labelled by the model, confidence 0.5000")
                 && html.contains("least confident: a&lt;b (0.5000)"),
+            "{html}"
+        );
+        assert!(
+            html.contains("The vote then merged label 4 into 3: every seed's prior gives the two back as one part"),
             "{html}"
         );
         assert!(
