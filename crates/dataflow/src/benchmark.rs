@@ -276,6 +276,8 @@ pub struct VotedScore {
     pub medoid_seed: u64,
     /// 1 − RI on each of `[evaluate] also`'s elements, in its order.
     pub also: Vec<(Elements, f64)>,
+    /// Labels merged after the vote (as `[vote] merge` does).
+    pub merges: Vec<coseg_cosegment::LabelMerge>,
 }
 
 impl SeededBenchmark {
@@ -340,6 +342,14 @@ impl SeededBenchmark {
             let key = CategoryKey::of(category);
             let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
             let voted = crate::vote_results(&finals, category, &into.final_labels(&key), VoteMethod::default())?;
+            // Merged as a job's `[vote]` merges, by every seed's prior.
+            let written: Vec<(String, Vec<i32>)> = Dataset::open(&into.final_labels(&key))?
+                .read_segmentations(category)?
+                .into_iter()
+                .map(|s| (s.shape_id, s.point_labels))
+                .collect();
+            let merges =
+                crate::vote::merge_voted(job, &layouts, category, &truth, &into.final_labels(&key), &written)?.merges;
             let pred = Dataset::open(&into.final_labels(&key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };
@@ -358,6 +368,7 @@ impl SeededBenchmark {
                     parts_per_shape: score.parts_per_shape,
                     medoid_seed: self.seeds[voted.medoid],
                     also,
+                    merges,
                 },
             );
         }
@@ -420,6 +431,16 @@ impl SeededBenchmark {
                     md,
                     "| {name} | **{:.4}** | {also} | {accuracy} | {:.2} | {} |",
                     v.ri_error, v.parts_per_shape, v.medoid_seed
+                );
+            }
+            for (name, v) in self.voted.iter().filter(|(_, v)| !v.merges.is_empty()) {
+                let merges: Vec<String> =
+                    v.merges.iter().map(|m| format!("label {} into {}", m.from, m.into)).collect();
+                let _ = writeln!(
+                    md,
+                    "
+{name}: the vote then merged {} (every seed's prior gives the two back as one part).",
+                    merges.join(", ")
                 );
             }
         }
@@ -649,5 +670,21 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("1 of 3"), "{md}");
+        // A vote that merged two labels says so.
+        let mut voted = seeded;
+        let merge = coseg_cosegment::LabelMerge { into: 3, from: 4, unclaimed_before: 0.2, unclaimed_after: 0.19 };
+        voted.voted.insert(
+            "chairs".into(),
+            VotedScore {
+                ri_error: 0.1,
+                accuracy: None,
+                parts_per_shape: 3.0,
+                medoid_seed: 1,
+                also: Vec::new(),
+                merges: vec![merge],
+            },
+        );
+        let md = voted.markdown();
+        assert!(md.contains("chairs: the vote then merged label 4 into 3 (every seed's prior"), "{md}");
     }
 }

@@ -290,7 +290,12 @@ pub(crate) fn run_voted(
             .map(|s| (s.shape_id, s.point_labels))
             .collect();
         let merges = if vote.merge {
-            let merged = merge_voted(job, &layout, vote, name, &dataset, &final_at, &written)?;
+            let seed_runs: Vec<RunLayout> = vote
+                .seeds
+                .iter()
+                .map(|&seed| RunLayout::new(layout.seed_run(&VoteRun { seed, pooling: None }.folder())))
+                .collect();
+            let merged = merge_voted(job, &seed_runs, name, &dataset, &final_at, &written)?;
             if !merged.merges.is_empty() {
                 written = merged.labels;
             }
@@ -326,12 +331,11 @@ pub(crate) fn run_voted(
 }
 
 /// The vote's labels of `category` (`written`, as in `final_at`) with the labels merged that
-/// every seed's own prior says are one part (`coseg_cosegment::merge_labels`); `final_at`
-/// rewritten when any are.
-fn merge_voted(
+/// every seed's own prior (those of `seed_runs`, the seeds' own runs) says are one part
+/// (`coseg_cosegment::merge_labels`); `final_at` rewritten when any are.
+pub(crate) fn merge_voted(
     job: &Job,
-    layout: &RunLayout,
-    vote: &VoteStage,
+    seed_runs: &[RunLayout],
     category: &str,
     dataset: &Dataset,
     final_at: &Location,
@@ -339,13 +343,10 @@ fn merge_voted(
 ) -> Result<coseg_cosegment::MergedLabels, JobError> {
     let key = CategoryKey::of(category);
     let mut priors = Vec::new();
-    for &seed in &vote.seeds {
-        let run = VoteRun { seed, pooling: None };
+    for run in seed_runs {
         let at = match &job.prior.source {
-            PriorSource::Given { path } => {
-                Location::existing(&job.expand(path, layout.seed_run(&run.folder()).url(), key.as_str()))?
-            }
-            PriorSource::Train { .. } => RunLayout::new(layout.seed_run(&run.folder())).prior(&key),
+            PriorSource::Given { path } => Location::existing(&job.expand(path, run.root().url(), key.as_str()))?,
+            PriorSource::Train { .. } => run.prior(&key),
         };
         let mut prior = coseg_prior::TrainedPrior::load(&at, coseg_nn::tch::Device::Cpu)?;
         // A cross-category prior serves this category, as in the runs (`[prior] category`).
