@@ -105,6 +105,15 @@ pub struct CosegResult {
     pub classifier: Vec<u8>,
 }
 
+/// The dataset's name of `category`, which `prior` must be a prior of.
+fn served_category(dataset: &Dataset, prior: &TrainedPrior, category: &str) -> Result<String, CosegError> {
+    let name = dataset.category(category)?.name.clone();
+    if !same_category(&name, &prior.metadata.category) {
+        return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: name }.into());
+    }
+    Ok(name)
+}
+
 /// The shapes of a set: the category's, or the listed ones; errors name what is wrong.
 pub(crate) fn select_shapes(
     dataset: &Dataset,
@@ -112,10 +121,7 @@ pub(crate) fn select_shapes(
     category: &str,
     ids: &[String],
 ) -> Result<(String, Vec<ShapeRecord>), CosegError> {
-    let name = dataset.category(category)?.name.clone();
-    if !same_category(&name, &prior.metadata.category) {
-        return Err(PriorError::CategoryMismatch { prior: prior.metadata.category.clone(), data: name }.into());
-    }
+    let name = served_category(dataset, prior, category)?;
     let shapes = if ids.is_empty() { dataset.read_shapes(&name)? } else { dataset.read_shapes_of(&name, ids)? };
     if !ids.is_empty() {
         let missing: Vec<String> =
@@ -486,7 +492,7 @@ pub fn merge_labels(
     let (_, shapes) = select_shapes(dataset, first, category, &ids)?;
     let mut inputs = Vec::with_capacity(priors.len());
     for prior in priors {
-        select_shapes(dataset, prior, category, &ids)?;
+        served_category(dataset, prior, category)?;
         let plans = plans(&shapes, prior, dataset)?;
         let shape_features = prior_shape_features(prior, &shapes, &plans)?;
         let msg_features = prior_msg_features(prior, &shapes, &plans)?;
@@ -560,9 +566,7 @@ fn unclaimed_share(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfi
     let order: Vec<usize> = (0..set.shapes.len()).collect();
     let mut sum = 0.0;
     for chunk in minibatches(&order, config.schedule.minibatch.max(2)) {
-        let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
-        let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(set.device());
-        let one_hot = given.one_hot(config.k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
+        let (_, one_hot) = set.one_hot(labels, &chunk, config.k);
         let out = coseg_nn::tch::no_grad(|| {
             refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
         });
@@ -601,6 +605,15 @@ impl SetInputs<'_> {
     /// The plans of the shapes `chunk` (indices into the set).
     fn batch(&self, chunk: &[usize]) -> PlanBatch {
         PlanBatch::for_shapes(self.shapes, self.plans, chunk, self.device())
+    }
+
+    /// The labels of the shapes `chunk` (`[B, N]`) and as one-hot maps (`[B, K, N]`): fixed
+    /// labels as proposals, as the prior refines a classifier's.
+    fn one_hot(&self, labels: &[Vec<i32>], chunk: &[usize], k: usize) -> (Tensor, Tensor) {
+        let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
+        let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(self.device());
+        let one_hot = given.one_hot(k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
+        (given, one_hot)
     }
 
     /// The plans of the shapes `chunk` with every shape repeated `k` times (rows `b·K + k`):
@@ -650,9 +663,7 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
     for pass in 0..SCORING_ORDERS {
         let order = epoch_order(config.schedule.seed, "scoring", pass, set.shapes.len());
         for chunk in minibatches(&order, minibatch) {
-            let flat: Vec<i64> = chunk.iter().flat_map(|&s| labels[s].iter().map(|&l| i64::from(l))).collect();
-            let given = Tensor::from_slice(&flat).view([chunk.len() as i64, -1]).to_device(set.device());
-            let one_hot = given.one_hot(config.k as i64).permute([0, 2, 1]).to_kind(Kind::Float);
+            let (given, one_hot) = set.one_hot(labels, &chunk, config.k);
             let out = coseg_nn::tch::no_grad(|| {
                 refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
             });
@@ -663,7 +674,7 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
             // shape alone, so the first pass counts each once.
             if pass == 0 {
                 kept += out.parts.argmax(1, false).eq_tensor(&given).sum(Kind::Int64).int64_value(&[]) as usize;
-                points += flat.len();
+                points += given.numel();
             }
         }
     }

@@ -343,13 +343,7 @@ impl SeededBenchmark {
             let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
             let voted = crate::vote_results(&finals, category, &into.final_labels(&key), VoteMethod::default())?;
             // Merged as a job's `[vote]` merges, by every seed's prior.
-            let written: Vec<(String, Vec<i32>)> = Dataset::open(&into.final_labels(&key))?
-                .read_segmentations(category)?
-                .into_iter()
-                .map(|s| (s.shape_id, s.point_labels))
-                .collect();
-            let merges =
-                crate::vote::merge_voted(job, &layouts, category, &truth, &into.final_labels(&key), &written)?.merges;
+            let merges = crate::vote::merge_voted(job, &layouts, category, &truth, &into.final_labels(&key))?.merges;
             let pred = Dataset::open(&into.final_labels(&key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };

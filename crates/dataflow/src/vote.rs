@@ -284,24 +284,21 @@ pub(crate) fn run_voted(
         // describes no batch of the vote.
         final_at.delete(RunLayout::STITCH)?;
         let voted = vote_results(&finals, name, &final_at, vote.method)?;
-        let mut written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
-            .read_segmentations(name)?
-            .into_iter()
-            .map(|s| (s.shape_id, s.point_labels))
-            .collect();
-        let merges = if vote.merge {
+        let (written, merges) = if vote.merge {
             let seed_runs: Vec<RunLayout> = vote
                 .seeds
                 .iter()
                 .map(|&seed| RunLayout::new(layout.seed_run(&VoteRun { seed, pooling: None }.folder())))
                 .collect();
-            let merged = merge_voted(job, &seed_runs, name, &dataset, &final_at, &written)?;
-            if !merged.merges.is_empty() {
-                written = merged.labels;
-            }
-            merged.merges
+            let merged = merge_voted(job, &seed_runs, name, &dataset, &final_at)?;
+            (merged.labels, merged.merges)
         } else {
-            Vec::new()
+            let written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
+                .read_segmentations(name)?
+                .into_iter()
+                .map(|s| (s.shape_id, s.point_labels))
+                .collect();
+            (written, Vec::new())
         };
         let medoid = per_run[voted.medoid];
         let summary = crate::CategorySummary {
@@ -330,8 +327,8 @@ pub(crate) fn run_voted(
     Ok(summary)
 }
 
-/// The vote's labels of `category` (`written`, as in `final_at`) with the labels merged that
-/// every seed's own prior (those of `seed_runs`, the seeds' own runs) says are one part
+/// The vote's labels of `category` in `final_at` with the labels merged that every seed's
+/// own prior (those of `seed_runs`, the seeds' own runs) says are one part
 /// (`coseg_cosegment::merge_labels`); `final_at` rewritten when any are.
 pub(crate) fn merge_voted(
     job: &Job,
@@ -339,7 +336,6 @@ pub(crate) fn merge_voted(
     category: &str,
     dataset: &Dataset,
     final_at: &Location,
-    written: &[(String, Vec<i32>)],
 ) -> Result<coseg_cosegment::MergedLabels, JobError> {
     let key = CategoryKey::of(category);
     let mut priors = Vec::new();
@@ -355,16 +351,18 @@ pub(crate) fn merge_voted(
     }
     let presets = crate::stages::Presets::read(job)?;
     let config = coseg_cosegment::CosegConfig { k: presets.k(category)?, ..presets.coseg.clone() };
+    let voted = Dataset::open(final_at)?;
+    let records = voted.read_segmentations(category)?;
+    let written: Vec<(String, Vec<i32>)> =
+        records.iter().map(|r| (r.shape_id.clone(), r.point_labels.clone())).collect();
     let refs: Vec<&coseg_prior::TrainedPrior> = priors.iter().collect();
-    let merged = coseg_cosegment::merge_labels(&refs, dataset, &config, category, written)?;
+    let merged = coseg_cosegment::merge_labels(&refs, dataset, &config, category, &written)?;
     if merged.merges.is_empty() {
         return Ok(merged);
     }
     let labels: HashMap<&str, &Vec<i32>> = merged.labels.iter().map(|(id, l)| (id.as_str(), l)).collect();
-    let voted = Dataset::open(final_at)?;
     let produced_by = voted.manifest().produced_by.clone();
     let shapes = voted.read_shapes(category)?;
-    let records = voted.read_segmentations(category)?;
     drop(voted);
     let mut writer = DatasetWriter::create(final_at)?;
     for (shape, mut record) in shapes.into_iter().zip(records) {
