@@ -165,6 +165,36 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let by_hand = d.join("by-hand");
     common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand.to_str().unwrap()]);
     assert_eq!(voted(&out), voted(&by_hand));
+    // Given the job, `coseg vote` merges as its `[vote] merge` does, by every run's own prior
+    // (here nothing: the tiny priors agree on no merge, below), and says so.
+    let by_job = d.join("by-job");
+    let printed_by_job = common::ok(&[
+        "vote",
+        &runs[0],
+        &runs[1],
+        &runs[2],
+        "--out",
+        by_job.to_str().unwrap(),
+        "--job",
+        file.to_str().unwrap(),
+    ]);
+    assert_eq!(voted(&out), voted(&by_job));
+    assert!(printed_by_job.contains(" | none |"), "{printed_by_job}");
+    // Their final labels are not runs: no prior to merge by, refused naming the first.
+    let finals: Vec<String> = runs.iter().map(|r| format!("{r}/final/chair")).collect();
+    let refused = common::coseg(&[
+        "vote",
+        &finals[0],
+        &finals[1],
+        &finals[2],
+        "--out",
+        d.join("refused").to_str().unwrap(),
+        "--job",
+        file.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains(&finals[0]) && err.contains("not a run folder"), "{err}");
+    assert!(!d.join("refused/final").exists(), "refused before anything is voted");
     let layout = |at: &Path| coseg_store::RunLayout::parse(at.to_str().unwrap()).unwrap();
     let summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
     let chair = &summary.categories[0];

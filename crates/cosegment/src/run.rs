@@ -464,6 +464,13 @@ pub struct LabelMerge {
     pub unclaimed_after: f64,
 }
 
+/// "label F into I", as the job's output, `benchmark.md` and the report name a merge.
+impl std::fmt::Display for LabelMerge {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "label {} into {}", self.from, self.into)
+    }
+}
+
 /// K is an upper bound, and a co-segmentation given more labels than a category has parts
 /// spends them on pieces of a part (the Labeled PSB airplanes at K = 5: every airplane in
 /// five parts, its body in two). A prior tells: each label's points, as a one-hot map, go

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use coseg_eval::{Elements, EvalOptions, EvalReport, PublishedTable, published_key, published_tables};
-use coseg_store::{CategoryKey, Dataset, RunLayout};
+use coseg_store::{CategoryKey, Dataset, Location, RunLayout};
 use serde::Serialize;
 
 use crate::{Job, JobError, JobEvent, RunOptions, VoteMethod, VoteRun, run};
@@ -343,7 +343,9 @@ impl SeededBenchmark {
             let finals: Vec<_> = layouts.iter().map(|l| l.final_labels(&key)).collect();
             let voted = crate::vote_results(&finals, category, &into.final_labels(&key), VoteMethod::default())?;
             // Merged as a job's `[vote]` merges, by every seed's prior.
-            let merges = crate::vote::merge_voted(job, &layouts, category, &truth, &into.final_labels(&key))?.merges;
+            let priors: Vec<Location> =
+                layouts.iter().map(|l| crate::vote::own_prior(job, l, &key)).collect::<Result<_, _>>()?;
+            let merges = crate::vote::merge_voted(job, &priors, category, &truth, &into.final_labels(&key))?.merges;
             let pred = Dataset::open(&into.final_labels(&key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };
@@ -428,8 +430,7 @@ impl SeededBenchmark {
                 );
             }
             for (name, v) in self.voted.iter().filter(|(_, v)| !v.merges.is_empty()) {
-                let merges: Vec<String> =
-                    v.merges.iter().map(|m| format!("label {} into {}", m.from, m.into)).collect();
+                let merges: Vec<String> = v.merges.iter().map(ToString::to_string).collect();
                 let _ = writeln!(
                     md,
                     "

@@ -285,12 +285,14 @@ pub(crate) fn run_voted(
         final_at.delete(RunLayout::STITCH)?;
         let voted = vote_results(&finals, name, &final_at, vote.method)?;
         let (written, merges) = if vote.merge {
-            let seed_runs: Vec<RunLayout> = vote
+            let priors: Vec<Location> = vote
                 .seeds
                 .iter()
-                .map(|&seed| RunLayout::new(layout.seed_run(&VoteRun { seed, pooling: None }.folder())))
-                .collect();
-            let merged = merge_voted(job, &seed_runs, name, &dataset, &final_at)?;
+                .map(|&seed| {
+                    own_prior(job, &RunLayout::new(layout.seed_run(&VoteRun { seed, pooling: None }.folder())), &key)
+                })
+                .collect::<Result<_, _>>()?;
+            let merged = merge_voted(job, &priors, name, &dataset, &final_at)?;
             (merged.labels, merged.merges)
         } else {
             let written: Vec<(String, Vec<i32>)> = Dataset::open(&final_at)?
@@ -327,28 +329,81 @@ pub(crate) fn run_voted(
     Ok(summary)
 }
 
-/// The vote's labels of `category` in `final_at` with the labels merged that every seed's
-/// own prior (those of `seed_runs`, the seeds' own runs) says are one part
-/// (`coseg_cosegment::merge_labels`); `final_at` rewritten when any are.
+/// `coseg vote --job`: the runs voted (run folders of `job`, e.g. `coseg benchmark --seeds`'
+/// `DIR/seed-S/run` or a voted job's `seeds/<run>`) and the priors that merge their vote of
+/// one category as the job's `[vote] merge` does: those of the runs that have their own (a
+/// voted job's other poolings took a seed's; one given prior counts once). Found before
+/// anything is voted, so runs that are not the job's are refused with nothing written.
+#[derive(Debug, Clone)]
+pub struct RunsOfJob {
+    priors: Vec<Location>,
+    dataset: Location,
+}
+
+impl RunsOfJob {
+    pub fn find(job: &Job, runs: &[String], category: &str) -> Result<Self, JobError> {
+        let key = CategoryKey::of(category);
+        let mut priors: Vec<Location> = Vec::new();
+        let mut datasets = Vec::with_capacity(runs.len());
+        for run in runs {
+            let layout = RunLayout::parse(run)?;
+            if !layout.dataset().exists(coseg_store::MANIFEST)? {
+                return Err(refused(
+                    run,
+                    "not a run folder of the job (no dataset/ in it): `coseg vote --job` takes the runs, not their final labels"
+                        .into(),
+                ));
+            }
+            let at = own_prior(job, &layout, &key)?;
+            if at.exists(coseg_prior::CHECKPOINT_FILE)? && !priors.iter().any(|p| p.url() == at.url()) {
+                priors.push(at);
+            }
+            datasets.push(layout.dataset());
+        }
+        let (Some(dataset), false) = (datasets.into_iter().next(), priors.is_empty()) else {
+            return Err(refused(&runs.join(", "), format!("no run has a prior of its own for category '{category}'")));
+        };
+        Ok(Self { priors, dataset })
+    }
+
+    /// The vote in `final_at` merged (rewritten when any labels are).
+    pub fn merge_vote(
+        &self,
+        job: &Job,
+        category: &str,
+        final_at: &Location,
+    ) -> Result<coseg_cosegment::MergedLabels, JobError> {
+        merge_voted(job, &self.priors, category, &Dataset::open(&self.dataset)?, final_at)
+    }
+}
+
+/// Where `run`'s prior for `key` is: the one the job gives it, or the one it trained.
+pub(crate) fn own_prior(job: &Job, run: &RunLayout, key: &CategoryKey) -> Result<Location, JobError> {
+    Ok(match &job.prior.source {
+        PriorSource::Given { path } => Location::existing(&job.expand(path, run.root().url(), key.as_str()))?,
+        PriorSource::Train { .. } => run.prior(key),
+    })
+}
+
+/// The vote's labels of `category` in `final_at` with the labels merged that every one of
+/// `priors` (the seeds' own) says are one part (`coseg_cosegment::merge_labels`); `final_at`
+/// rewritten when any are.
 pub(crate) fn merge_voted(
     job: &Job,
-    seed_runs: &[RunLayout],
+    priors: &[Location],
     category: &str,
     dataset: &Dataset,
     final_at: &Location,
 ) -> Result<coseg_cosegment::MergedLabels, JobError> {
-    let key = CategoryKey::of(category);
-    let mut priors = Vec::new();
-    for run in seed_runs {
-        let at = match &job.prior.source {
-            PriorSource::Given { path } => Location::existing(&job.expand(path, run.root().url(), key.as_str()))?,
-            PriorSource::Train { .. } => run.prior(&key),
-        };
-        let mut prior = coseg_prior::TrainedPrior::load(&at, coseg_nn::tch::Device::Cpu)?;
-        // A cross-category prior serves this category, as in the runs (`[prior] category`).
-        prior.metadata.category = category.to_string();
-        priors.push(prior);
-    }
+    let priors = priors
+        .iter()
+        .map(|at| {
+            let mut prior = coseg_prior::TrainedPrior::load(at, coseg_nn::tch::Device::Cpu)?;
+            // A cross-category prior serves this category, as in the runs (`[prior] category`).
+            prior.metadata.category = category.to_string();
+            Ok(prior)
+        })
+        .collect::<Result<Vec<_>, JobError>>()?;
     let presets = crate::stages::Presets::read(job)?;
     let config = coseg_cosegment::CosegConfig { k: presets.k(category)?, ..presets.coseg.clone() };
     let voted = Dataset::open(final_at)?;

@@ -391,7 +391,7 @@ fn category_page(
                 }
             },
             least_agreed: v.least_agreed.iter().map(|(id, a)| (id.clone(), number(Some(*a)))).collect(),
-            merges: c.merges.iter().map(|m| format!("label {} into {}", m.from, m.into)).collect(),
+            merges: c.merges.iter().map(ToString::to_string).collect(),
         }),
     })
 }

@@ -130,21 +130,7 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
         }
     }
     for c in summary.categories.iter().filter(|c| !c.merges.is_empty()) {
-        let merges: Vec<String> = c
-            .merges
-            .iter()
-            .map(|m| {
-                format!(
-                    "label {} into {} (unclaimed {:.4} → {:.4})",
-                    m.from, m.into, m.unclaimed_before, m.unclaimed_after
-                )
-            })
-            .collect();
-        println!(
-            "merged {}: {}: every seed's prior leaves fewer points unclaimed with the two as one part",
-            c.category,
-            merges.join(", ")
-        );
+        println!("merged {}: {}", c.category, super::describe_merges(&c.merges));
     }
     for c in &summary.categories {
         for warning in &c.warnings {

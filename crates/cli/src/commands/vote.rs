@@ -13,6 +13,12 @@ pub struct VoteArgs {
     /// How each point's label is made of the results' matched labels.
     #[arg(long, value_enum, default_value_t)]
     method: coseg_dataflow::VoteMethod,
+    /// The job the results are runs of (each result then a run folder, as `coseg benchmark
+    /// --seeds` writes them): the vote's labels are merged where every run's own prior says two
+    /// are one part, as the job's `[vote] merge` does (or `coseg benchmark --seeds`' vote, for a
+    /// job without `[vote]`). Without it nothing is merged.
+    #[arg(long)]
+    job: Option<std::path::PathBuf>,
 }
 
 /// The folder name of a `final/<category>` location.
@@ -24,8 +30,9 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
     let results: Vec<Vec<Location>> =
         args.results.iter().map(|r| super::export::datasets(r)).collect::<anyhow::Result<_>>()?;
     let out = Location::parse(&args.out)?;
+    let job = args.job.as_deref().map(coseg_dataflow::Job::from_file).transpose()?;
     println!(
-        "| category | shapes | results | medoid | agreement with the vote, per result | shapes they agree on least |\n|---|---|---|---|---|---|"
+        "| category | shapes | results | medoid | agreement with the vote, per result | shapes they agree on least | merged |\n|---|---|---|---|---|---|---|"
     );
     for first in &results[0] {
         let name = folder(first);
@@ -39,11 +46,21 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
                 .ok_or_else(|| anyhow::anyhow!("{}: no final/{name}, which the first result has", args.results[r]))?;
             locations.push(at.clone());
         }
-        let voted =
-            coseg_dataflow::vote_results(&locations, &category, &out.child(&format!("final/{name}")), args.method)?;
+        // A job whose `[vote]` says `merge = false` merges nothing; one without `[vote]` (the
+        // runs of `coseg benchmark --seeds`) merges as that benchmark's vote does.
+        let merging = job.as_ref().filter(|job| job.vote.as_ref().is_none_or(|v| v.merge));
+        let runs_of_job =
+            merging.map(|job| coseg_dataflow::RunsOfJob::find(job, &args.results, &category)).transpose()?;
+        let final_at = out.child(&format!("final/{name}"));
+        let voted = coseg_dataflow::vote_results(&locations, &category, &final_at, args.method)?;
+        let merged = match (merging, &runs_of_job) {
+            (Some(job), Some(runs)) => super::describe_merges(&runs.merge_vote(job, &category, &final_at)?.merges),
+            _ if job.is_some() => "– (the job's `[vote] merge = false`)".to_string(),
+            _ => "– (no --job)".to_string(),
+        };
         let agreement: Vec<String> = voted.agreement.iter().map(|a| format!("{a:.3}")).collect();
         println!(
-            "| {category} | {} | {} | {} | {} | {} |",
+            "| {category} | {} | {} | {} | {} | {} | {merged} |",
             voted.shapes,
             locations.len(),
             args.results[voted.medoid],
