@@ -58,6 +58,26 @@ fn synth_ingest_and_read_with_pyarrow() {
     let dataset = coseg_store::Dataset::open(&coseg_store::Location::parse(ds.to_str().unwrap()).unwrap()).unwrap();
     let chair = dataset.read_shapes("chair").unwrap();
     let first = chair[0].points[0];
+    // The synthetic parts keep their names (`part_names.txt`), by their labels (from 1).
+    let truth = dataset.read_segmentations("chair").unwrap();
+    let names = truth[0].label_names.clone().unwrap();
+    assert_eq!(names, ["", "back", "seat", "legs", "arms"]);
+    // A malformed names file stops the ingest naming it and its line.
+    let names_file = raw.join("coseg/lamp/part_names.txt");
+    std::fs::write(&names_file, "1 base\n1 pole\n").unwrap();
+    let bad = coseg(&[
+        "ingest",
+        "--format",
+        "coseg",
+        raw.join("coseg").to_str().unwrap(),
+        "--out",
+        dir.path().join("bad").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains(&format!("{}:2", names_file.display())) && err.contains("named twice"),
+        "{err}"
+    );
     if !python_with_pyarrow() {
         return;
     }

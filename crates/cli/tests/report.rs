@@ -177,6 +177,19 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     let labels: serde_json::Value =
         serde_json::from_slice(&std::fs::read(export.join("chair/labels.json")).unwrap()).unwrap();
     assert!(labels["labels"].as_array().unwrap().iter().any(|l| l["name"] == "back"));
+    assert!(labels["labels"].as_array().unwrap().iter().all(|l| l.get("name_matched").is_none()), "given, not matched");
+    // Without names, each label is named after the synthetic part it matches in the run's
+    // own dataset (the generator's `part_names.txt`), marked as matched; the benchmark says so too.
+    let matched = dir.path().join("export-matched");
+    let printed = ok(&["export", run.to_str().unwrap(), "--out", matched.to_str().unwrap()]);
+    assert!(printed.contains(" (matched to the ground truth) |"), "{printed}");
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(matched.join("chair/labels.json")).unwrap()).unwrap();
+    let named: Vec<&serde_json::Value> =
+        labels["labels"].as_array().unwrap().iter().filter(|l| l["name_matched"] == true).collect();
+    assert!(!named.is_empty(), "{labels}");
+    assert!(named.iter().all(|l| ["back", "seat", "legs", "arms"].contains(&l["name"].as_str().unwrap())), "{labels}");
+    assert!(md.contains("chair, each label named after the true part it matches"), "{md}");
     let names = dir.path().join("names.txt");
     std::fs::write(&names, "0 back\nseat\n").unwrap();
     let bad = coseg(&[

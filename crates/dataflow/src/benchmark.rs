@@ -39,6 +39,9 @@ pub struct BenchmarkCategory {
     pub published: BTreeMap<String, f64>,
     /// With `[vote]`: every run the vote is of, scored as the vote is (its seed spread).
     pub vote_runs: Vec<VoteRunScore>,
+    /// Each true part's IoU and the labels matched to it (the category-wide Hungarian map):
+    /// what names a label after the part where the ground truth names its parts.
+    pub parts: Vec<coseg_eval::PartIou>,
 }
 
 /// One run of a job's `[vote]`, scored as the benchmark scores the vote.
@@ -202,6 +205,7 @@ pub fn run_benchmark(
                 warnings: c.warnings.clone(),
                 published,
                 vote_runs,
+                parts: score.per_part,
             },
         );
     }
@@ -463,6 +467,27 @@ impl SeededBenchmark {
     }
 }
 
+/// "label 0 wing (IoU 0.8066), label 1 body (0.5593); no label matched engine", where the
+/// truth names its parts (`None` where it does not).
+fn matched_parts(parts: &[coseg_eval::PartIou]) -> Option<String> {
+    let named: Vec<(&coseg_eval::PartIou, &str)> =
+        parts.iter().filter_map(|p| p.name.as_deref().map(|n| (p, n))).collect();
+    if named.is_empty() {
+        return None;
+    }
+    let mut matched: Vec<(i32, String)> = named
+        .iter()
+        .flat_map(|&(p, n)| p.matched.iter().map(move |&l| (l, format!("label {l} {n} (IoU {:.4})", p.iou))))
+        .collect();
+    matched.sort();
+    let mut line = matched.into_iter().map(|(_, text)| text).collect::<Vec<_>>().join(", ");
+    let unmatched: Vec<&str> = named.iter().filter(|(p, _)| p.matched.is_empty()).map(|&(_, n)| n).collect();
+    if !unmatched.is_empty() {
+        line.push_str(&format!("; no label matched {}", unmatched.join(", ")));
+    }
+    Some(line)
+}
+
 impl BenchmarkReport {
     /// The report as Markdown: coseg's figures per category, then the published tables with
     /// coseg's row added where the metric matches.
@@ -499,6 +524,14 @@ impl BenchmarkReport {
             }
             for warning in &c.warnings {
                 let _ = writeln!(md, "\n**WARNING {name}: {warning}**\n");
+            }
+        }
+        for (name, c) in &self.categories {
+            if let Some(line) = matched_parts(&c.parts) {
+                let _ = writeln!(
+                    md,
+                    "\n{name}, each label named after the true part it matches (matched against the ground truth, not learnt): {line}."
+                );
             }
         }
         for (name, c) in self.categories.iter().filter(|(_, c)| !c.vote_runs.is_empty()) {
@@ -588,6 +621,7 @@ mod tests {
             warnings,
             published: BTreeMap::new(),
             vote_runs: Vec::new(),
+            parts: Vec::new(),
         };
         (scored, AlsoScore { ri_error: faces, accuracy: None, miou: None, parts_per_shape: 3.0 })
     }
@@ -627,6 +661,24 @@ mod tests {
         assert!(md.contains("The runs' mean 0.1750 (range 0.1500–0.2000); their vote 0.1000."), "{md}");
         let plain = report(category(0.1, 0.18, Vec::new()), Vec::new()).markdown();
         assert!(!plain.contains("runs voted"), "{plain}");
+        assert!(!plain.contains("named after"), "a truth without part names names no label: {plain}");
+    }
+
+    #[test]
+    fn each_label_is_named_after_the_true_part_it_matches_where_the_truth_names_them() {
+        let (mut chairs, faces) = category(0.1, 0.18, Vec::new());
+        let part = |label, name: &str, iou, matched: Vec<i32>| coseg_eval::PartIou {
+            label,
+            name: Some(name.to_string()),
+            iou,
+            matched,
+        };
+        chairs.parts = vec![part(0, "back", 0.8, vec![2]), part(1, "seat", 0.9, vec![0]), part(2, "arms", 0.0, vec![])];
+        let md = report((chairs, faces), Vec::new()).markdown();
+        assert!(
+            md.contains("chairs, each label named after the true part it matches (matched against the ground truth, not learnt): label 0 seat (IoU 0.9000), label 2 back (IoU 0.8000); no label matched arms."),
+            "{md}"
+        );
     }
 
     #[test]

@@ -99,6 +99,20 @@ pub struct CategoryScore {
     pub per_shape: Vec<ShapeScore>,
 }
 
+impl CategoryScore {
+    /// Each predicted label named after the true part the category-wide Hungarian map matches
+    /// it to, where the ground truth names its parts (Labeled PSB, the synthetic data):
+    /// a name matched against the truth, not one the co-segmentation knows. Labels matched to
+    /// no part, or to an unnamed one, are absent.
+    pub fn matched_names(&self) -> BTreeMap<i32, String> {
+        self.per_part
+            .iter()
+            .filter_map(|part| part.name.as_ref().map(|name| (part, name)))
+            .flat_map(|(part, name)| part.matched.iter().map(move |&label| (label, name.clone())))
+            .collect()
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EvalReport {
     pub categories: BTreeMap<String, CategoryScore>,
@@ -357,6 +371,30 @@ pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Resul
     Ok(EvalReport { categories })
 }
 
+/// The names `coseg export` and the benchmarks give `pred`'s labels of `category`: each label
+/// after the true part of `truth` the category-wide Hungarian map matches it to
+/// ([`CategoryScore::matched_names`], on the sampled points). Empty where `truth` has no
+/// ground truth of the category that names its parts.
+pub fn matched_part_names(
+    pred: &Dataset,
+    truth: &Dataset,
+    category: &str,
+    segmentation: Option<&str>,
+) -> Result<BTreeMap<i32, String>, EvalError> {
+    let Ok(truth_category) = truth.category(category) else { return Ok(BTreeMap::new()) };
+    let name = truth_category.name.clone();
+    let named = truth
+        .read_segmentations(&name)?
+        .iter()
+        .any(|s| s.kind == SegmentationKind::GroundTruth && s.label_names.is_some());
+    if !named {
+        return Ok(BTreeMap::new());
+    }
+    let options = EvalOptions { segmentation: segmentation.map(str::to_string), ..EvalOptions::default() };
+    let report = evaluate(pred, truth, &options)?;
+    Ok(report.categories.get(&name).map(CategoryScore::matched_names).unwrap_or_default())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -425,6 +463,12 @@ mod tests {
         assert_eq!((chair.accuracy, chair.miou), (Some(1.0), Some(1.0)));
         let names: Vec<_> = chair.per_part.iter().map(|p| p.name.clone().unwrap()).collect();
         assert_eq!(names, ["back", "seat"]);
+        // Each predicted label named after the part it matches.
+        let matched: Vec<(i32, String)> = chair.matched_names().into_iter().collect();
+        assert_eq!(matched, vec![(5, "seat".to_string()), (6, "back".to_string())]);
+        assert_eq!(matched_part_names(&pred, &truth, "chair", None).unwrap(), chair.matched_names());
+        // A truth without part names names nothing.
+        assert!(matched_part_names(&pred, &pred, "chair", None).unwrap().is_empty());
         assert_eq!((chair.shapes, chair.truth_shapes, chair.missing.clone()), (2, 3, vec!["c".to_string()]));
         assert_eq!((chair.labels_used, chair.parts_per_shape, chair.ri_error), (2, 2.0, 0.0));
     }

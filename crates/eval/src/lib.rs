@@ -22,7 +22,9 @@ mod transfer;
 
 pub use collapse::{COLLAPSE_SHARE, PartCounts, SINGLE_PART_SHARE, part_counts};
 pub use contingency::{Contingency, rand_index};
-pub use datasets::{CategoryScore, Elements, EvalOptions, EvalReport, MajorityScore, ShapeScore, evaluate};
+pub use datasets::{
+    CategoryScore, Elements, EvalOptions, EvalReport, MajorityScore, ShapeScore, evaluate, matched_part_names,
+};
 pub use humans::{HumanAgreement, HumanCategory, MeshAgreement, human_agreement};
 pub use mapping::{LabelMapping, MappedScore, PartIou, PooledCounts, label_map_accuracy};
 pub use published::{PublishedRow, PublishedTable, published_key, published_tables};

@@ -29,6 +29,9 @@ pub struct PartIou {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub name: Option<String>,
     pub iou: f64,
+    /// The predicted labels the map sends to this part (one at most under the Hungarian
+    /// map; none where no label matched it): what names a predicted label after the part.
+    pub matched: Vec<i32>,
 }
 
 /// Accuracy and per-part IoU of a category under one label map.
@@ -114,7 +117,13 @@ impl PooledCounts {
                 let inter = hit.get(t).copied().unwrap_or(0) as f64;
                 let union =
                     (truth_size.get(t).copied().unwrap_or(0) + mapped_size.get(t).copied().unwrap_or(0)) as f64 - inter;
-                PartIou { label: *t, name: names.get(t).cloned(), iou: if union > 0.0 { inter / union } else { 1.0 } }
+                let matched = map.iter().filter(|&(_, m)| m == t).map(|(&p, _)| p).collect();
+                PartIou {
+                    label: *t,
+                    name: names.get(t).cloned(),
+                    iou: if union > 0.0 { inter / union } else { 1.0 },
+                    matched,
+                }
             })
             .collect();
         let accuracy = if total == 0 { 1.0 } else { right as f64 / total as f64 };
@@ -196,10 +205,14 @@ mod tests {
         assert!((h.accuracy - 4.0 / 6.0).abs() < 1e-12);
         assert!((h.per_part[0].iou - 0.5).abs() < 1e-12 && h.per_part[0].name.as_deref() == Some("seat"));
         assert!((h.miou - 0.75).abs() < 1e-12);
+        // One label matched to each part, the other half of part 0 to none.
+        assert_eq!(h.per_part[1].matched, vec![9]);
+        assert!(h.per_part[0].matched == vec![7] || h.per_part[0].matched == vec![8], "{:?}", h.per_part);
         // Majority vote: 7 and 8 both → 0; everything right.
         let v = pooled.score(LabelMapping::MajorityVote, &names).unwrap();
         assert_eq!((v.accuracy, v.miou), (1.0, 1.0));
         assert_eq!(v.map, [(7, 0), (8, 0), (9, 1)].into());
+        assert_eq!((v.per_part[0].matched.clone(), v.per_part[1].matched.clone()), (vec![7, 8], vec![9]));
         // A predicted label over two parts: the vote takes the larger overlap; IoU of part 1
         // is then 0 (nothing maps to it).
         let mut merged = PooledCounts::default();

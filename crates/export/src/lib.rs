@@ -73,6 +73,10 @@ impl LabelNames {
     pub fn name(&self, label: i32) -> Option<&str> {
         self.0.get(&label).map(String::as_str)
     }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
 }
 
 /// The file layout labels are written in (`coseg export --layout`).
@@ -106,11 +110,22 @@ pub struct ExportOptions {
     pub ply: bool,
     /// How faces without a sampled point get their label.
     pub transfer: coseg_eval::FaceTransfer,
+    /// A dataset whose ground truth names its parts (a job's `dataset/` of Labeled PSB or
+    /// synthetic shapes): where `names` gives none, each label is named after the true part it
+    /// matches ([`coseg_eval::matched_part_names`]), marked as matched.
+    pub truth: Option<String>,
 }
 
 impl Default for ExportOptions {
     fn default() -> Self {
-        Self { layout: None, names: LabelNames::default(), segmentation: None, ply: true, transfer: Default::default() }
+        Self {
+            layout: None,
+            names: LabelNames::default(),
+            segmentation: None,
+            ply: true,
+            transfer: Default::default(),
+            truth: None,
+        }
     }
 }
 
@@ -120,6 +135,10 @@ pub struct ExportedLabel {
     /// The id in the written files (the result's label plus the layout's first label).
     pub id: i32,
     pub name: Option<String>,
+    /// The name is the true part the label matches in `ExportOptions::truth`, not a name the
+    /// user gave.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub name_matched: bool,
     pub elements: usize,
     pub shapes: usize,
 }
@@ -177,6 +196,20 @@ fn export_category(
     if predictions.is_empty() {
         return Err(ExportError::NoPredictions { data: data.location().url().to_string(), category: category.into() });
     }
+    // Names the user gave, else the true parts the labels match (result labels, from 0).
+    let matched = match (&options.truth, options.names.is_empty()) {
+        (Some(truth), true) => {
+            let truth = Dataset::open(&coseg_store::Location::existing(truth)?)?;
+            coseg_eval::matched_part_names(data, &truth, category, options.segmentation.as_deref())?
+        }
+        _ => BTreeMap::new(),
+    };
+    let name_of = |label: i32| -> Option<(String, bool)> {
+        match options.names.name(label) {
+            Some(name) => Some((name.to_string(), false)),
+            None => matched.get(&label).map(|name| (name.clone(), true)),
+        }
+    };
     let name = data.category(category)?.name.clone();
     // The category's key, as everywhere a category is filed: a name may hold spaces or `/`.
     let dir = out.join(coseg_store::CategoryKey::of(&name).as_str());
@@ -205,18 +238,25 @@ fn export_category(
         }
         if options.ply {
             let ply = dir.join(format!("{}.ply", shape.shape_id));
-            let names = |l: i32| options.names.name(l - layout.first_label()).map(str::to_string);
+            let names = |l: i32| {
+                name_of(l - layout.first_label())
+                    .map(|(name, matched)| if matched { format!("{name} (matched to the ground truth)") } else { name })
+            };
             write_atomically(&ply, coloured_ply(&geometry, &written, &names).as_bytes())?;
             files.push(ply);
         }
     }
     let labels: Vec<ExportedLabel> = stats
         .into_iter()
-        .map(|(id, (elements, shapes))| ExportedLabel {
-            id,
-            name: options.names.name(id - options.layout.map_or(1, Layout::first_label)).map(str::to_string),
-            elements,
-            shapes,
+        .map(|(id, (elements, shapes))| {
+            let named = name_of(id - options.layout.map_or(1, Layout::first_label));
+            ExportedLabel {
+                id,
+                name_matched: named.as_ref().is_some_and(|(_, matched)| *matched),
+                name: named.map(|(name, _)| name),
+                elements,
+                shapes,
+            }
         })
         .collect();
     let shapes = files.len() / if options.ply { 2 } else { 1 };
@@ -280,6 +320,75 @@ mod tests {
         let err = LabelNames::parse("0 back\n0 seat\n", "n.txt").unwrap_err().to_string();
         assert_eq!(err, "n.txt:2: label 0 is named twice");
         assert!(LabelNames::parse("7\n", "n.txt").is_err());
+    }
+
+    #[test]
+    fn labels_are_named_after_the_true_parts_they_match_unless_the_user_names_them() {
+        use coseg_store::{DatasetWriter, Location, Manifest, SegmentationRecord, ShapeRecord};
+        // A strip of four triangles: the lower two the seat, the upper two the back; two
+        // sampled points per face.
+        let dir = tempfile::tempdir().unwrap();
+        let off = dir.path().join("1.off");
+        std::fs::write(
+            &off,
+            "OFF\n6 4 0\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n0 2 0\n1 2 0\n3 0 1 2\n3 1 3 2\n3 2 3 4\n3 3 5 4\n",
+        )
+        .unwrap();
+        let mut shape = ShapeRecord::example("Chair", "1");
+        shape.source_uri = off.display().to_string();
+        shape.source_element = "face".into();
+        shape.element_count = 4;
+        shape.points = [0.3f32, 0.6, 0.8, 1.1, 1.3, 1.6, 1.8, 1.9].iter().map(|&y| [0.5, y, 0.0]).collect();
+        shape.source_index = vec![0, 0, 1, 1, 2, 2, 3, 3];
+        let segmentation = |kind, labels: Vec<i32>, names: Option<Vec<String>>| SegmentationRecord {
+            category: "Chair".into(),
+            shape_id: "1".into(),
+            segmentation_id: "s".into(),
+            kind,
+            point_labels: labels,
+            element_labels: None,
+            label_names: names,
+            provenance: None,
+        };
+        let write = |url: &str, record: SegmentationRecord| {
+            let at = Location::parse(url).unwrap();
+            let mut w = DatasetWriter::create(&at).unwrap();
+            w.add_shape(shape.clone()).unwrap();
+            w.add_segmentation(record).unwrap();
+            w.commit(Manifest::default()).unwrap();
+            Dataset::open(&at).unwrap()
+        };
+        let names = Some(vec!["seat".to_string(), "back".to_string()]);
+        write(
+            "memory://export/named-truth",
+            segmentation(SegmentationKind::GroundTruth, vec![0, 0, 0, 0, 1, 1, 1, 1], names),
+        );
+        // The prediction calls the seat 1 and the back 0.
+        let pred = write(
+            "memory://export/named-pred",
+            segmentation(SegmentationKind::Predicted, vec![1, 1, 1, 1, 0, 0, 0, 0], None),
+        );
+        let out = dir.path().join("out");
+        let options = ExportOptions { truth: Some("memory://export/named-truth".into()), ..ExportOptions::default() };
+        let done = export(&pred, &out, &options).unwrap();
+        // COSEG's layout counts from 1: written 1 is label 0, the back.
+        let named: Vec<(i32, Option<&str>, bool)> =
+            done[0].labels.iter().map(|l| (l.id, l.name.as_deref(), l.name_matched)).collect();
+        assert_eq!(named, vec![(1, Some("back"), true), (2, Some("seat"), true)]);
+        let ply = std::fs::read_to_string(out.join("chair/1.ply")).unwrap();
+        assert!(ply.contains("comment label 2 seat (matched to the ground truth) rgb "), "{ply}");
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("chair/labels.json")).unwrap()).unwrap();
+        assert_eq!(json["labels"][0]["name_matched"], true, "{json}");
+        // Names the user gives win, and are not marked.
+        let given = ExportOptions { names: LabelNames::from_list("top,bottom"), ..options.clone() };
+        let done = export(&pred, &out, &given).unwrap();
+        let named: Vec<(Option<&str>, bool)> =
+            done[0].labels.iter().map(|l| (l.name.as_deref(), l.name_matched)).collect();
+        assert_eq!(named, vec![(Some("top"), false), (Some("bottom"), false)]);
+        // A truth without names (the prediction itself has none) names nothing.
+        let unnamed = ExportOptions { truth: Some("memory://export/named-pred".into()), ..ExportOptions::default() };
+        assert!(export(&pred, &out, &unnamed).unwrap()[0].labels.iter().all(|l| l.name.is_none()));
     }
 
     #[test]

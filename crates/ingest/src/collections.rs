@@ -96,6 +96,9 @@ pub fn psb_category(id: u32) -> Option<&'static str> {
     PSB_CATEGORIES.get(index as usize).copied()
 }
 
+/// A COSEG set's optional names of its labels (`coseg_ingest::formats::seg::read_part_names`).
+pub const PART_NAMES_FILE: &str = "part_names.txt";
+
 /// A segmentation as a source gives it: one label per element (face or point).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ElementSegmentation {
@@ -118,6 +121,8 @@ enum LabelFile {
         file: PathBuf,
         id: String,
         kind: SegmentationKind,
+        /// The set's `part_names.txt`, where it has one.
+        names: Option<PathBuf>,
     },
     LabelsTxt {
         file: PathBuf,
@@ -233,12 +238,18 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let mut out = Vec::new();
     for set in sets {
         let category = folder_name(&set);
+        let names = Some(set.join(PART_NAMES_FILE)).filter(|f| f.is_file());
         for file in list_dir(&set.join("shapes"))? {
             if !formats::is_shape_file(&file) {
                 continue;
             }
             let gt = set.join("gt").join(format!("{}.seg", stem(&file)));
-            let label = LabelFile::Seg { file: gt.clone(), id: "gt".into(), kind: SegmentationKind::GroundTruth };
+            let label = LabelFile::Seg {
+                file: gt.clone(),
+                id: "gt".into(),
+                kind: SegmentationKind::GroundTruth,
+                names: names.clone(),
+            };
             out.push(SourceShape::labelled_mesh(&category, file, gt, label, "ground-truth file is missing"));
         }
     }
@@ -324,7 +335,12 @@ fn discover_psb(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 segs.sort();
                 let labels = segs
                     .into_iter()
-                    .map(|(k, file)| LabelFile::Seg { file, id: format!("human-{k}"), kind: SegmentationKind::Human })
+                    .map(|(k, file)| LabelFile::Seg {
+                        file,
+                        id: format!("human-{k}"),
+                        kind: SegmentationKind::Human,
+                        names: None,
+                    })
                     .collect();
                 Loader::Mesh { file: file.clone(), labels }
             }
@@ -528,11 +544,11 @@ impl SourceShape {
                 let segmentations = labels
                     .iter()
                     .map(|l| match l {
-                        LabelFile::Seg { file, id, kind } => Ok(ElementSegmentation {
+                        LabelFile::Seg { file, id, kind, names } => Ok(ElementSegmentation {
                             id: id.clone(),
                             kind: *kind,
                             labels: seg::read_seg(file, count, what)?,
-                            names: None,
+                            names: names.as_deref().map(seg::read_part_names).transpose()?,
                         }),
                         LabelFile::Eseg { file: eseg } => {
                             let Shape::Mesh(mesh) = &shape else {

@@ -26,7 +26,7 @@ fn damage(base: &[u8], cut: usize, flips: &[(usize, u8)], junk: &[u8]) -> Vec<u8
 }
 
 fn run_all_readers(dir: &Path, bytes: &[u8]) {
-    for name in ["m.off", "m.ply", "m.obj", "m.seg", "m.pts", "m.txt", "m_labels.txt"] {
+    for name in ["m.off", "m.ply", "m.obj", "m.seg", "m.pts", "m.txt", "m_labels.txt", "part_names.txt"] {
         std::fs::write(dir.join(name), bytes).unwrap();
     }
     // Each returns Ok or Err; reaching the end without a panic is the property.
@@ -34,6 +34,7 @@ fn run_all_readers(dir: &Path, bytes: &[u8]) {
     let _ = ply::read_ply(&dir.join("m.ply"));
     let _ = obj::read_obj(&dir.join("m.obj"));
     let _ = seg::read_seg(&dir.join("m.seg"), 2, "faces");
+    let _ = seg::read_part_names(&dir.join("part_names.txt"));
     let _ = points::read_pts(&dir.join("m.pts"));
     let _ = points::read_normal_txt(&dir.join("m.txt"));
     let _ = labels_txt::read_labels_txt(&dir.join("m_labels.txt"), 2);

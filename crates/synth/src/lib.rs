@@ -8,6 +8,7 @@
 //!
 //! ```text
 //! OUT/coseg/<category>/shapes/<id>.off + gt/<id>.seg      ground truth, COSEG layout
+//! OUT/coseg/<category>/part_names.txt                     its labels' names (`1 back`…)
 //! OUT/components/<category>/<id>/<component>.off          inconsistent components
 //! ```
 //!
@@ -19,6 +20,8 @@
 //! let report = generate(dir.path(), &options)?;
 //! assert_eq!(report.shapes, 3);
 //! assert!(dir.path().join("coseg/chair/gt/0.seg").is_file());
+//! let names = std::fs::read_to_string(dir.path().join("coseg/chair/part_names.txt"))?;
+//! assert!(names.starts_with("1 back\n2 seat\n"));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -27,7 +30,11 @@ mod parts;
 use std::path::{Path, PathBuf};
 
 use coseg_geometry::{SeededRng, derive_seed};
-use coseg_ingest::formats::{off::write_off, seg::write_seg};
+use coseg_ingest::collections::PART_NAMES_FILE;
+use coseg_ingest::formats::{
+    off::write_off,
+    seg::{write_part_names, write_seg},
+};
 
 pub use parts::{Category, Part, SynthShape, generate_shape};
 
@@ -74,6 +81,10 @@ pub fn generate(out: &Path, options: &SynthOptions) -> Result<SynthReport, Synth
             let set = report.coseg_dir.join(name);
             write_off(&set.join("shapes").join(format!("{id}.off")), &vertices, &faces)?;
             write_seg(&set.join("gt").join(format!("{id}.seg")), &labels)?;
+            if i == 0 {
+                // The parts' names, for what matches them (eval, benchmarks, export).
+                write_part_names(&set.join(PART_NAMES_FILE), category.part_names(), 1)?;
+            }
             let shape_dir = report.components_dir.join(name).join(&id);
             if shape_dir.is_dir() {
                 // A rerun may group the pieces differently only if the generator changed;

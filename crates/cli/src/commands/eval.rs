@@ -81,9 +81,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             c.missing.join(", ")
         );
         for part in &c.per_part {
+            let matched: Vec<String> = part.matched.iter().map(|l| format!("label {l}")).collect();
             println!(
-                "|   {} | | | IoU {:.4} | | | | | |",
+                "|   {} ({}) | | | IoU {:.4} | | | | | |",
                 part.name.clone().unwrap_or_else(|| part.label.to_string()),
+                if matched.is_empty() { "no label matched".to_string() } else { matched.join(", ") },
                 part.iou
             );
         }

@@ -30,6 +30,11 @@ pub struct ExportArgs {
     /// How the faces no sampled point landed on get their label.
     #[arg(long, value_enum, default_value_t)]
     transfer: coseg_eval::FaceTransfer,
+    /// A dataset whose ground truth names its parts: without `--names`, each label is named
+    /// after the true part it matches, marked as matched (default: a job output's own
+    /// `dataset/`, where its input had named ground truth, as Labeled PSB and synthetic shapes do).
+    #[arg(long)]
+    names_from: Option<String>,
 }
 
 /// The datasets of a result: the folder itself, or each `final/<category>` of a job's output.
@@ -66,12 +71,18 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
         }
         (None, None) => LabelNames::default(),
     };
+    let own_dataset = Path::new(&args.result).join("dataset");
+    let truth = args
+        .names_from
+        .clone()
+        .or_else(|| own_dataset.join(coseg_store::MANIFEST).is_file().then(|| own_dataset.display().to_string()));
     let options = ExportOptions {
         layout: args.layout,
         names,
         segmentation: args.segmentation.clone(),
         ply: !args.no_ply,
         transfer: args.transfer,
+        truth,
     };
     println!("| category | shapes | label | name | elements | shapes with it |\n|---|---|---|---|---|---|");
     for at in datasets(&args.result)? {
@@ -83,7 +94,11 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
                     category.category,
                     category.shapes,
                     label.id,
-                    label.name.as_deref().unwrap_or("–"),
+                    match (&label.name, label.name_matched) {
+                        (Some(name), true) => format!("{name} (matched to the ground truth)"),
+                        (Some(name), false) => name.clone(),
+                        (None, _) => "–".to_string(),
+                    },
                     label.elements,
                     label.shapes
                 );

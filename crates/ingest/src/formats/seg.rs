@@ -31,6 +31,48 @@ pub fn read_seg(file: &Path, expected: usize, what: &str) -> Result<Vec<i32>, In
     Ok(labels)
 }
 
+/// The largest label `part_names.txt` may name (names are kept indexed by label).
+pub const MAX_NAMED_LABEL: usize = 1023;
+
+/// A COSEG set's optional `part_names.txt`: `label name` lines (the labels of its `.seg`
+/// files; `#` starts a comment), as names indexed by label (a label without a line, such as
+/// 0 where labels count from 1, is named ""). The COSEG sets ship none; `coseg synth` writes
+/// one, so the synthetic parts keep their names.
+pub fn read_part_names(file: &Path) -> Result<Vec<String>, IngestError> {
+    let text = read_text(file)?;
+    let mut names: Vec<String> = Vec::new();
+    for (line, content) in content_lines(&text) {
+        let content = content.split('#').next().unwrap_or("").trim();
+        if content.is_empty() {
+            continue;
+        }
+        let (label, name) = content
+            .split_once(char::is_whitespace)
+            .ok_or_else(|| IngestError::parse(file, Some(line), "expected `label name`"))?;
+        let label: usize = number(file, line, label, "a label (0 or more)")?;
+        if label > MAX_NAMED_LABEL {
+            return Err(IngestError::parse(file, Some(line), format!("label {label} is over {MAX_NAMED_LABEL}")));
+        }
+        if label >= names.len() {
+            names.resize(label + 1, String::new());
+        }
+        if !names[label].is_empty() {
+            return Err(IngestError::parse(file, Some(line), format!("label {label} is named twice")));
+        }
+        names[label] = name.trim().to_string();
+    }
+    Ok(names)
+}
+
+/// Writes `part_names.txt` lines for `names[i]` as label `first + i`.
+pub fn write_part_names(file: &Path, names: &[&str], first: i32) -> Result<(), IngestError> {
+    let mut out = String::new();
+    for (i, name) in names.iter().enumerate() {
+        let _ = writeln!(out, "{} {name}", first + i as i32);
+    }
+    write_atomically(file, out.as_bytes())
+}
+
 pub fn write_seg(file: &Path, labels: &[i32]) -> Result<(), IngestError> {
     let mut out = String::with_capacity(labels.len() * 3);
     for l in labels {
