@@ -235,7 +235,8 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
     let eight = write("eight.toml", 8, "");
     let text = ok_with_log(&["run", &eight]);
     assert!(text.contains("synth: done (its inputs changed: shapes 6 → 8)"), "{text}");
-    assert!(text.contains("ingest: done (its inputs changed: files 12 files"), "{text}");
+    // Six meshes, their six label files and the set's part_names.txt.
+    assert!(text.contains("ingest: done (its inputs changed: files 13 files"), "{text}");
     assert!(text.contains("prior chair: done (its inputs changed: data"), "{text}");
     assert!(text.contains("| chair | 8 |"), "{text}");
     assert_eq!(final_labels(&out).len(), 8);
