@@ -220,6 +220,9 @@ fn benchmark_eval_export_and_a_report_that_chromium_renders() {
     for expected in ["co-segmentation loss per epoch", "prior training loss per epoch", "Stitching", "agreement"] {
         assert!(html.contains(expected), "{expected}");
     }
+    // The label key: each label in its colour, named after the synthetic part it matches.
+    assert!(html.contains("<p class=\"labels\">Labels: <span style=\"color:rgb("), "{html}");
+    assert!(html.contains("(names: the true part each label matches in the run's ground truth, not learnt)"), "{html}");
     let page = format!("file://{}", report.join("index.html").display());
     let dom = headless(&dir.path().join("profile")).arg("--dump-dom").arg(&page).output().unwrap();
     let dom = String::from_utf8_lossy(&dom.stdout);

@@ -49,6 +49,8 @@ pub enum ReportError {
     Cosegment(#[from] coseg_cosegment::CosegError),
     #[error(transparent)]
     Model(#[from] coseg_model::ModelError),
+    #[error(transparent)]
+    Eval(#[from] coseg_eval::EvalError),
     /// The page's template failed: a bug in coseg (the template is built in).
     #[error("internal error (a bug in coseg, please report it): the report's template: {0}")]
     Template(String),
@@ -192,6 +194,10 @@ struct CategoryPage {
     miou: String,
     shape_count: usize,
     gallery: Vec<ShapeTile>,
+    /// Each label of the category's final labels in the images' colour, named after the true
+    /// part it matches where the run's dataset names its parts.
+    labels: Vec<LabelKey>,
+    labels_named: bool,
     overlaps: Vec<OverlapRow>,
     charts: Vec<Chart>,
     prior_trained: bool,
@@ -225,6 +231,14 @@ struct ModelPage {
     mean_confidence: String,
     least_confident: Vec<(String, String)>,
     refined: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct LabelKey {
+    label: i32,
+    colour: String,
+    /// Matched against the ground truth, not learnt.
+    matched_name: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -314,6 +328,17 @@ fn category_page(
         why: format!("{} holds no category", final_at.url()),
     })?;
     let (shape_count, gallery) = draw_gallery(&data, &category, &key, out, options, report)?;
+    let matched = coseg_eval::matched_part_names(&data, &Dataset::open(&layout.dataset())?, &category, None)?;
+    let mut used: Vec<i32> = data.read_segmentations(&category)?.into_iter().flat_map(|s| s.point_labels).collect();
+    used.sort_unstable();
+    used.dedup();
+    let labels: Vec<LabelKey> = used
+        .into_iter()
+        .map(|label| {
+            let [r, g, b] = coseg_ingest::formats::ply::label_colour(label);
+            LabelKey { label, colour: format!("rgb({r},{g},{b})"), matched_name: matched.get(&label).cloned() }
+        })
+        .collect();
     // A voted category's batches, prior and model are its medoid seed's run's (the run whose
     // labels the vote is in); the job's own folder holds none of them.
     let made_by = match &c.vote {
@@ -370,6 +395,8 @@ fn category_page(
         miou: number(c.miou),
         shape_count,
         gallery,
+        labels_named: labels.iter().any(|l| l.matched_name.is_some()),
+        labels,
         overlaps,
         charts,
         prior_trained: training.is_some(),
@@ -451,6 +478,11 @@ mod markup_tests {
                 sampled: true,
                 by_model: Some(number(Some(0.5))),
             }],
+            labels: vec![
+                LabelKey { label: 0, colour: "rgb(1,2,3)".into(), matched_name: Some("back<rest".into()) },
+                LabelKey { label: 1, colour: "rgb(4,5,6)".into(), matched_name: None },
+            ],
+            labels_named: true,
             overlaps: Vec::new(),
             charts: vec![chart("co-segmentation loss per epoch", &[("batch 0".into(), vec![1.0, 0.5])])],
             prior_trained: false,
@@ -472,6 +504,10 @@ mod markup_tests {
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
+        assert!(
+            html.contains("Labels: <span style=\"color:rgb(1,2,3)\">&#9632;</span> 0 back&lt;rest, <span style=\"color:rgb(4,5,6)\">&#9632;</span> 1 (names: the true part each label matches"),
+            "{html}"
+        );
         assert!(html.contains("&lt;script&gt;alert(1)&lt;"), "{html}");
         assert!(html.contains("&amp; &lt;b&gt;") && html.contains("a&lt;b") && html.contains("&lt;run&gt;"));
         assert!(html.contains("<polyline") && html.contains("(sampled points)") && html.contains("given, not trained"));
