@@ -282,6 +282,8 @@ pub struct VotedScore {
     pub also: Vec<(Elements, f64)>,
     /// Labels merged after the vote (as `[vote] merge` does).
     pub merges: Vec<coseg_cosegment::LabelMerge>,
+    /// Each true part and the vote's labels matched to it (as `BenchmarkCategory::parts`).
+    pub parts: Vec<coseg_eval::PartIou>,
 }
 
 impl SeededBenchmark {
@@ -369,6 +371,7 @@ impl SeededBenchmark {
                     medoid_seed: self.seeds[voted.medoid],
                     also,
                     merges,
+                    parts: score.per_part,
                 },
             );
         }
@@ -432,6 +435,14 @@ impl SeededBenchmark {
                     "| {name} | **{:.4}** | {also} | {accuracy} | {:.2} | {} |",
                     v.ri_error, v.parts_per_shape, v.medoid_seed
                 );
+            }
+            for (name, v) in &self.voted {
+                if let Some(line) = matched_parts(&v.parts) {
+                    let _ = writeln!(
+                        md,
+                        "\n{name}, each of the vote's labels named after the true part it matches (matched against the ground truth, not learnt): {line}."
+                    );
+                }
             }
             for (name, v) in self.voted.iter().filter(|(_, v)| !v.merges.is_empty()) {
                 let merges: Vec<String> = v.merges.iter().map(ToString::to_string).collect();
@@ -729,9 +740,14 @@ mod tests {
                 medoid_seed: 1,
                 also: Vec::new(),
                 merges: vec![merge],
+                parts: vec![coseg_eval::PartIou { label: 0, name: Some("seat".into()), iou: 0.7, matched: vec![3] }],
             },
         );
         let md = voted.markdown();
         assert!(md.contains("chairs: the vote then merged label 4 into 3 (every seed's prior"), "{md}");
+        assert!(
+            md.contains("chairs, each of the vote's labels named after the true part it matches (matched against the ground truth, not learnt): label 3 seat (IoU 0.7000)."),
+            "{md}"
+        );
     }
 }
