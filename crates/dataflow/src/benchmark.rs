@@ -437,12 +437,7 @@ impl SeededBenchmark {
                 );
             }
             for (name, v) in &self.voted {
-                if let Some(line) = matched_parts(&v.parts) {
-                    let _ = writeln!(
-                        md,
-                        "\n{name}, each of the vote's labels named after the true part it matches (matched against the ground truth, not learnt): {line}."
-                    );
-                }
+                write_matched_parts(&mut md, name, "of the vote's labels", &v.parts);
             }
             for (name, v) in self.voted.iter().filter(|(_, v)| !v.merges.is_empty()) {
                 let merges: Vec<String> = v.merges.iter().map(ToString::to_string).collect();
@@ -478,13 +473,14 @@ impl SeededBenchmark {
     }
 }
 
-/// "label 0 wing (IoU 0.8066), label 1 body (0.5593); no label matched engine", where the
-/// truth names its parts (`None` where it does not).
-fn matched_parts(parts: &[coseg_eval::PartIou]) -> Option<String> {
+/// "{category}, each {labels} named after the true part it matches …: label 0 wing (IoU
+/// 0.8066), label 1 body (0.5593); no label matched engine.", where the truth names its parts
+/// (nothing where it does not).
+fn write_matched_parts(md: &mut String, category: &str, labels: &str, parts: &[coseg_eval::PartIou]) {
     let named: Vec<(&coseg_eval::PartIou, &str)> =
         parts.iter().filter_map(|p| p.name.as_deref().map(|n| (p, n))).collect();
     if named.is_empty() {
-        return None;
+        return;
     }
     let mut matched: Vec<(i32, String)> = named
         .iter()
@@ -496,7 +492,10 @@ fn matched_parts(parts: &[coseg_eval::PartIou]) -> Option<String> {
     if !unmatched.is_empty() {
         line.push_str(&format!("; no label matched {}", unmatched.join(", ")));
     }
-    Some(line)
+    let _ = writeln!(
+        md,
+        "\n{category}, each {labels} named after the true part it matches (matched against the ground truth, not learnt): {line}."
+    );
 }
 
 impl BenchmarkReport {
@@ -538,12 +537,7 @@ impl BenchmarkReport {
             }
         }
         for (name, c) in &self.categories {
-            if let Some(line) = matched_parts(&c.parts) {
-                let _ = writeln!(
-                    md,
-                    "\n{name}, each label named after the true part it matches (matched against the ground truth, not learnt): {line}."
-                );
-            }
+            write_matched_parts(&mut md, name, "label", &c.parts);
         }
         for (name, c) in self.categories.iter().filter(|(_, c)| !c.vote_runs.is_empty()) {
             let _ = writeln!(

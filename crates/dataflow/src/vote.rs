@@ -344,7 +344,7 @@ impl RunsOfJob {
     pub fn find(job: &Job, runs: &[String], category: &str) -> Result<Self, JobError> {
         let key = CategoryKey::of(category);
         let mut priors: Vec<Location> = Vec::new();
-        let mut datasets = Vec::with_capacity(runs.len());
+        let mut dataset = None;
         for run in runs {
             let layout = RunLayout::parse(run)?;
             if !layout.dataset().exists(coseg_store::MANIFEST)? {
@@ -358,9 +358,9 @@ impl RunsOfJob {
             if at.exists(coseg_prior::CHECKPOINT_FILE)? && !priors.iter().any(|p| p.url() == at.url()) {
                 priors.push(at);
             }
-            datasets.push(layout.dataset());
+            dataset.get_or_insert_with(|| layout.dataset());
         }
-        let (Some(dataset), false) = (datasets.into_iter().next(), priors.is_empty()) else {
+        let (Some(dataset), false) = (dataset, priors.is_empty()) else {
             return Err(refused(&runs.join(", "), format!("no run has a prior of its own for category '{category}'")));
         };
         Ok(Self { priors, dataset })

@@ -28,8 +28,6 @@ use serde::Serialize;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
-    #[error("{file}:{line}: {message}")]
-    Names { file: String, line: usize, message: String },
     #[error("{data}: no predicted segmentation in category '{category}'")]
     NoPredictions { data: String, category: String },
     #[error("{data}: shape '{shape}' has {count} predicted segmentations; choose one with --segmentation")]
@@ -54,20 +52,7 @@ impl LabelNames {
 
     /// A file of `id name` lines (`#` starts a comment); `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> Result<Self, ExportError> {
-        let mut names = BTreeMap::new();
-        for (index, raw) in text.lines().enumerate() {
-            let line = raw.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let error = |message: String| ExportError::Names { file: file.to_string(), line: index + 1, message };
-            let (id, name) = line.split_once(char::is_whitespace).ok_or_else(|| error("expected `id name`".into()))?;
-            let id: i32 = id.parse().map_err(|_| error(format!("'{id}' is not a label id")))?;
-            if names.insert(id, name.trim().to_string()).is_some() {
-                return Err(error(format!("label {id} is named twice")));
-            }
-        }
-        Ok(Self(names))
+        Ok(Self(coseg_ingest::formats::seg::parse_label_names(text, Path::new(file), i32::MIN..=i32::MAX)?))
     }
 
     pub fn name(&self, label: i32) -> Option<&str> {
@@ -238,10 +223,7 @@ fn export_category(
         }
         if options.ply {
             let ply = dir.join(format!("{}.ply", shape.shape_id));
-            let names = |l: i32| {
-                name_of(l - layout.first_label())
-                    .map(|(name, matched)| if matched { format!("{name} (matched to the ground truth)") } else { name })
-            };
+            let names = |l: i32| name_of(l - layout.first_label()).map(|(name, matched)| shown_name(&name, matched));
             write_atomically(&ply, coloured_ply(&geometry, &written, &names).as_bytes())?;
             files.push(ply);
         }
@@ -264,6 +246,12 @@ fn export_category(
     let json = serde_json::to_vec_pretty(&summary).unwrap_or_default();
     write_atomically(&dir.join("labels.json"), &json)?;
     Ok(summary)
+}
+
+/// A label's name as the PLY header and `coseg export`'s table show it: one matched to the
+/// ground truth says so.
+pub fn shown_name(name: &str, matched: bool) -> String {
+    if matched { format!("{name} (matched to the ground truth)") } else { name.to_string() }
 }
 
 /// An ASCII PLY of the original geometry, coloured by element label: a mesh's triangles

@@ -264,7 +264,8 @@ struct OverlapRow {
 }
 
 /// The gallery of a category: each shape drawn from every view into `out/images/<key>/`
-/// (reading its source mesh and writing PNGs: the report's only I/O besides reading the run).
+/// (reading its source mesh and writing PNGs: the report's only I/O besides reading the run);
+/// with the category's shape count and the labels its shapes use, in order.
 fn draw_gallery(
     data: &Dataset,
     category: &str,
@@ -272,7 +273,7 @@ fn draw_gallery(
     out: &Path,
     options: &ReportOptions,
     report: &mut ReportSummary,
-) -> Result<(usize, Vec<ShapeTile>), ReportError> {
+) -> Result<(usize, Vec<ShapeTile>, Vec<i32>), ReportError> {
     let labels: std::collections::HashMap<String, (Vec<i32>, Option<f64>)> = data
         .read_segmentations(category)?
         .into_iter()
@@ -308,7 +309,10 @@ fn draw_gallery(
             by_model: confidence.map(|c| number(Some(c))),
         });
     }
-    Ok((shapes.len(), tiles))
+    let mut used: Vec<i32> = labels.values().flat_map(|(l, _)| l.iter().copied()).collect();
+    used.sort_unstable();
+    used.dedup();
+    Ok((shapes.len(), tiles, used))
 }
 
 /// Everything the page shows of one category of the run, its gallery drawn.
@@ -327,11 +331,8 @@ fn category_page(
         run: run.to_string(),
         why: format!("{} holds no category", final_at.url()),
     })?;
-    let (shape_count, gallery) = draw_gallery(&data, &category, &key, out, options, report)?;
+    let (shape_count, gallery, used) = draw_gallery(&data, &category, &key, out, options, report)?;
     let matched = coseg_eval::matched_part_names(&data, &Dataset::open(&layout.dataset())?, &category, None)?;
-    let mut used: Vec<i32> = data.read_segmentations(&category)?.into_iter().flat_map(|s| s.point_labels).collect();
-    used.sort_unstable();
-    used.dedup();
     let labels: Vec<LabelKey> = used
         .into_iter()
         .map(|label| {

@@ -94,11 +94,10 @@ pub fn run(args: ExportArgs) -> anyhow::Result<()> {
                     category.category,
                     category.shapes,
                     label.id,
-                    match (&label.name, label.name_matched) {
-                        (Some(name), true) => format!("{name} (matched to the ground truth)"),
-                        (Some(name), false) => name.clone(),
-                        (None, _) => "–".to_string(),
-                    },
+                    label
+                        .name
+                        .as_deref()
+                        .map_or("–".to_string(), |n| coseg_export::shown_name(n, label.name_matched)),
                     label.elements,
                     label.shapes
                 );

@@ -1,5 +1,6 @@
 //! `.seg` label files: one integer label per line, one line per face (COSEG, PSB) or per
 //! point (ShapeNet part).
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -32,34 +33,39 @@ pub fn read_seg(file: &Path, expected: usize, what: &str) -> Result<Vec<i32>, In
 }
 
 /// The largest label `part_names.txt` may name (names are kept indexed by label).
-pub const MAX_NAMED_LABEL: usize = 1023;
+pub const MAX_NAMED_LABEL: i32 = 1023;
 
-/// A COSEG set's optional `part_names.txt`: `label name` lines (the labels of its `.seg`
-/// files; `#` starts a comment), as names indexed by label (a label without a line, such as
-/// 0 where labels count from 1, is named ""). The COSEG sets ship none; `coseg synth` writes
-/// one, so the synthetic parts keep their names.
+/// `id name` lines naming labels (`#` starts a comment; `file` names the text in errors),
+/// each id in `ids`: `coseg export --names-file` and a COSEG set's `part_names.txt`.
+pub fn parse_label_names(
+    text: &str,
+    file: &Path,
+    ids: std::ops::RangeInclusive<i32>,
+) -> Result<BTreeMap<i32, String>, IngestError> {
+    let mut names = BTreeMap::new();
+    for (line, content) in content_lines(text) {
+        let error = |message: String| IngestError::parse(file, Some(line), message);
+        let (id, name) = content.split_once(char::is_whitespace).ok_or_else(|| error("expected `id name`".into()))?;
+        let id: i32 = id.parse().map_err(|_| error(format!("'{id}' is not a label id")))?;
+        if !ids.contains(&id) {
+            return Err(error(format!("label {id} is outside {}..={}", ids.start(), ids.end())));
+        }
+        if names.insert(id, name.trim().to_string()).is_some() {
+            return Err(error(format!("label {id} is named twice")));
+        }
+    }
+    Ok(names)
+}
+
+/// A COSEG set's optional `part_names.txt` ([`parse_label_names`], labels 0 to
+/// [`MAX_NAMED_LABEL`], those of its `.seg` files), as names indexed by label (a label without
+/// a line, such as 0 where labels count from 1, is named ""). The COSEG sets ship none; `coseg
+/// synth` writes one, so the synthetic parts keep their names.
 pub fn read_part_names(file: &Path) -> Result<Vec<String>, IngestError> {
-    let text = read_text(file)?;
-    let mut names: Vec<String> = Vec::new();
-    for (line, content) in content_lines(&text) {
-        let content = content.split('#').next().unwrap_or("").trim();
-        if content.is_empty() {
-            continue;
-        }
-        let (label, name) = content
-            .split_once(char::is_whitespace)
-            .ok_or_else(|| IngestError::parse(file, Some(line), "expected `label name`"))?;
-        let label: usize = number(file, line, label, "a label (0 or more)")?;
-        if label > MAX_NAMED_LABEL {
-            return Err(IngestError::parse(file, Some(line), format!("label {label} is over {MAX_NAMED_LABEL}")));
-        }
-        if label >= names.len() {
-            names.resize(label + 1, String::new());
-        }
-        if !names[label].is_empty() {
-            return Err(IngestError::parse(file, Some(line), format!("label {label} is named twice")));
-        }
-        names[label] = name.trim().to_string();
+    let named = parse_label_names(&read_text(file)?, file, 0..=MAX_NAMED_LABEL)?;
+    let mut names = vec![String::new(); named.last_key_value().map_or(0, |(&l, _)| l as usize + 1)];
+    for (label, name) in named {
+        names[label as usize] = name;
     }
     Ok(names)
 }
