@@ -121,8 +121,8 @@ enum LabelFile {
         file: PathBuf,
         id: String,
         kind: SegmentationKind,
-        /// The set's `part_names.txt`, where it has one.
-        names: Option<PathBuf>,
+        /// The names in the set's `part_names.txt`, where it has one (read once per set).
+        names: Option<Vec<String>>,
     },
     LabelsTxt {
         file: PathBuf,
@@ -238,7 +238,8 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let mut out = Vec::new();
     for set in sets {
         let category = folder_name(&set);
-        let names = Some(set.join(PART_NAMES_FILE)).filter(|f| f.is_file());
+        let names_file = set.join(PART_NAMES_FILE);
+        let names = if names_file.is_file() { Some(seg::read_part_names(&names_file)?) } else { None };
         for file in list_dir(&set.join("shapes"))? {
             if !formats::is_shape_file(&file) {
                 continue;
@@ -548,7 +549,7 @@ impl SourceShape {
                             id: id.clone(),
                             kind: *kind,
                             labels: seg::read_seg(file, count, what)?,
-                            names: names.as_deref().map(seg::read_part_names).transpose()?,
+                            names: names.clone(),
                         }),
                         LabelFile::Eseg { file: eseg } => {
                             let Shape::Mesh(mesh) = &shape else {
