@@ -92,6 +92,7 @@ fn eval_options(job: &Job) -> EvalOptions {
         elements: job.evaluate.on,
         area_weighted: job.evaluate.area_weighted,
         transfer: job.evaluate.transfer,
+        category: None,
     }
 }
 

@@ -46,6 +46,9 @@ pub struct EvalOptions {
     pub area_weighted: bool,
     /// How faces without a sampled point get a label (faces and edges).
     pub transfer: FaceTransfer,
+    /// Only this category of the predictions (by its key, so any spelling of it); every one
+    /// when `None`.
+    pub category: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -261,7 +264,11 @@ fn scored_shape(
 /// segmentations (PSB), all of them.
 pub fn evaluate(pred: &Dataset, truth: &Dataset, options: &EvalOptions) -> Result<EvalReport, EvalError> {
     let mut categories = BTreeMap::new();
-    for category in pred.categories() {
+    let scored = match &options.category {
+        Some(only) => vec![pred.category(only)?.name.clone()],
+        None => pred.categories(),
+    };
+    for category in scored {
         let Ok(truth_category) = truth.category(&category) else { continue };
         let truth_name = truth_category.name.clone();
         let predicted = by_shape(pred, &category, SegmentationKind::Predicted, options.segmentation.as_deref())?;
@@ -390,7 +397,11 @@ pub fn matched_part_names(
     if !named {
         return Ok(BTreeMap::new());
     }
-    let options = EvalOptions { segmentation: segmentation.map(str::to_string), ..EvalOptions::default() };
+    let options = EvalOptions {
+        segmentation: segmentation.map(str::to_string),
+        category: Some(category.to_string()),
+        ..EvalOptions::default()
+    };
     let report = evaluate(pred, truth, &options)?;
     Ok(report.categories.get(&name).map(CategoryScore::matched_names).unwrap_or_default())
 }
@@ -471,6 +482,37 @@ mod tests {
         assert!(matched_part_names(&pred, &pred, "chair", None).unwrap().is_empty());
         assert_eq!((chair.shapes, chair.truth_shapes, chair.missing.clone()), (2, 3, vec!["c".to_string()]));
         assert_eq!((chair.labels_used, chair.parts_per_shape, chair.ri_error), (2, 2.0, 0.0));
+    }
+
+    #[test]
+    fn one_category_is_scored_alone_by_any_spelling_of_its_key() {
+        // Two categories in one dataset: a Chair and a Table shape.
+        let two = |url: &str, kind: SegmentationKind| {
+            let at = Location::parse(url).unwrap();
+            let mut w = DatasetWriter::create(&at).unwrap();
+            for category in ["Chair", "Table"] {
+                let mut shape = ShapeRecord::example(category, category);
+                shape.points = vec![[0.0; 3]; 4];
+                shape.source_index = vec![0, 1, 2, 3];
+                shape.element_count = 4;
+                w.add_shape(shape).unwrap();
+                let mut s = seg(category, "s", kind, vec![0, 0, 1, 1], None);
+                s.category = category.into();
+                w.add_segmentation(s).unwrap();
+            }
+            w.commit(Manifest::default()).unwrap();
+            Dataset::open(&at).unwrap()
+        };
+        let (truth, pred) = (two("memory://eval-ds/two-truth", GT), two("memory://eval-ds/two-pred-cats", PRED));
+        let all = evaluate(&pred, &truth, &EvalOptions::default()).unwrap();
+        assert_eq!(all.categories.keys().collect::<Vec<_>>(), ["Chair", "Table"]);
+        let table = EvalOptions { category: Some("TABLE".into()), ..EvalOptions::default() };
+        let one = evaluate(&pred, &truth, &table).unwrap();
+        assert_eq!(one.categories.keys().collect::<Vec<_>>(), ["Table"]);
+        assert_eq!(one.categories["Table"], all.categories["Table"]);
+        let lamp = EvalOptions { category: Some("lamp".into()), ..EvalOptions::default() };
+        let err = evaluate(&pred, &truth, &lamp).unwrap_err().to_string();
+        assert!(err.contains("'lamp'") && err.contains("Chair, Table"), "{err}");
     }
 
     #[test]

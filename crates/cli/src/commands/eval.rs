@@ -17,6 +17,9 @@ pub struct EvalArgs {
     /// The predicted segmentation to score, when shapes have several.
     #[arg(long)]
     segmentation: Option<String>,
+    /// Only this category of the predictions (default: every one the truth has too).
+    #[arg(long, conflicts_with = "humans")]
+    category: Option<String>,
     /// What to compare the labels on.
     #[arg(long, value_enum, default_value = "points")]
     on: Elements,
@@ -57,6 +60,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         elements: args.on,
         area_weighted: args.area_weighted,
         transfer: args.transfer,
+        category: args.category.clone(),
     };
     let report = coseg_eval::evaluate(&pred, &truth, &options)?;
     if args.json {
