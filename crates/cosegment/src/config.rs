@@ -15,6 +15,12 @@ pub struct CosegConfig {
     /// Which maps the final labels are the argmax of.
     #[serde(default)]
     pub labels: LabelSource,
+    /// Regions of a mesh, bounded by its valleys (`coseg_geometry::oversegment`), over which
+    /// the final labels are made whole: each point takes the majority label of the points in
+    /// its region. 0 (the default, and the authors'): the labels as the maps' argmax. Shapes
+    /// sampled from point clouds are left as they are.
+    #[serde(default)]
+    pub regions: usize,
     #[serde(default)]
     pub ablation: Ablation,
 }

@@ -52,6 +52,10 @@ pub enum CosegError {
     UnknownShapes { data: String, category: String, shapes: Vec<String> },
     #[error("shape '{shape}': {message}")]
     BadLabels { shape: String, message: String },
+    #[error(
+        "shape '{shape}': {uri}: cannot make its labels whole over the mesh's regions: {message} (set `regions = 0` in the co-segmentation preset to label the points alone)"
+    )]
+    Regions { shape: String, uri: String, message: String },
     #[error("{file}: cannot start from it: {message}")]
     Init { file: String, message: String },
     #[error("cannot write the result: {message}")]

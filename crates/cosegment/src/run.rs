@@ -360,6 +360,7 @@ pub fn cosegment(
     }
     let epochs = options.epochs.unwrap_or(config.schedule.epochs);
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
+    let regions = point_regions(&shapes, config.regions)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
     let msg_features = prior_msg_features(prior, &shapes, &plans)?;
@@ -411,7 +412,7 @@ pub fn cosegment(
     let (seed, _, attempt) = attempts.swap_remove(chosen);
     let Attempt { labels, epoch_losses, stopped, classifier } = attempt;
     let voted_any = voted.is_some();
-    let labels = voted.unwrap_or(labels);
+    let labels = whole_over_regions(&shapes, voted.unwrap_or(labels), regions.as_deref())?;
     let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, config.k, seed, started);
     result.epoch_losses = epoch_losses;
     result.stopped = stopped;
@@ -420,6 +421,60 @@ pub fn cosegment(
     result.init = options.init.as_ref().map(|l| l.url().to_string());
     result.classifier = classifier;
     Ok(result)
+}
+
+/// Per shape, each point's region among its mesh's `regions` valley-bounded regions
+/// ([`crate::CosegConfig::regions`]; `None` for 0), a cloud's points each a region of its
+/// own. Read before the optimisation, so that a mesh that cannot be read stops the run before
+/// its work, not after.
+fn point_regions(shapes: &[ShapeRecord], regions: usize) -> Result<Option<Vec<Vec<u32>>>, CosegError> {
+    if regions == 0 {
+        return Ok(None);
+    }
+    let each = shapes.iter().map(|shape| {
+        let failed = |message: String| CosegError::Regions {
+            shape: shape.shape_id.clone(),
+            uri: shape.source_uri.clone(),
+            message,
+        };
+        let geometry = coseg_ingest::read_source_geometry(&shape.source_uri).map_err(|e| failed(e.to_string()))?;
+        let coseg_geometry::Shape::Mesh(mesh) = geometry else { return Ok((0..shape.points.len() as u32).collect()) };
+        let adjacency = coseg_geometry::FaceAdjacency::of(&mesh);
+        let face_regions = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
+        shape
+            .source_index
+            .iter()
+            .map(|&f| {
+                face_regions
+                    .get(f as usize)
+                    .copied()
+                    .ok_or_else(|| failed(format!("a point on face {f}, the mesh has {} faces", face_regions.len())))
+            })
+            .collect()
+    });
+    each.collect::<Result<Vec<Vec<u32>>, CosegError>>().map(Some)
+}
+
+/// The final labels made whole over each shape's regions ([`point_regions`]): each point
+/// takes its region's majority. On the COSEG chairs (session 32, bench/README.md) the label
+/// of a part often stopped halfway along it (the upper half of a stool's legs labelled as its
+/// seat): with 64 regions every one of six runs scored 0.01–0.02 lower, the truth itself
+/// losing 0.013.
+fn whole_over_regions(
+    shapes: &[ShapeRecord],
+    labels: Vec<Vec<i32>>,
+    regions: Option<&[Vec<u32>]>,
+) -> Result<Vec<Vec<i32>>, CosegError> {
+    let Some(regions) = regions else { return Ok(labels) };
+    shapes
+        .iter()
+        .zip(labels)
+        .zip(regions)
+        .map(|((shape, labels), regions)| {
+            coseg_geometry::majority_per_region(&labels, regions)
+                .map_err(|message| CosegError::BadLabels { shape: shape.shape_id.clone(), message })
+        })
+        .collect()
 }
 
 /// The co-segmentation loss of fixed labels of shapes of `dataset` (one label in 0..K per
@@ -1035,5 +1090,45 @@ mod tests {
         let mut want = first.clone();
         want[0][0] = 1;
         assert_eq!(vote(&[&first, &a, &b], 3).unwrap(), want);
+    }
+
+    /// Two boxes side by side, one mesh of two components: at 2 regions each box is one.
+    /// Points on each box with mixed labels come out with their box's majority; with
+    /// `regions = 0` as given; and a mesh that cannot be read is an error naming it.
+    #[test]
+    fn labels_are_made_whole_over_each_regions_points() {
+        let dir = tempfile::tempdir().unwrap();
+        let off = dir.path().join("boxes.off");
+        let mut text = String::from("OFF\n16 12 0\n");
+        for x0 in [0.0f32, 3.0] {
+            for i in 0..8 {
+                let (x, y, z) = (x0 + (i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32);
+                text.push_str(&format!("{x} {y} {z}\n"));
+            }
+        }
+        for base in [0, 8] {
+            for q in [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]] {
+                text.push_str(&format!("4 {} {} {} {}\n", q[0] + base, q[1] + base, q[2] + base, q[3] + base));
+            }
+        }
+        std::fs::write(&off, text).unwrap();
+        let shape = ShapeRecord {
+            source_uri: off.display().to_string(),
+            source_element: "face".into(),
+            element_count: 12,
+            // Faces 0–5 are the first box, 6–11 the second.
+            source_index: vec![0, 3, 5, 5, 6, 7, 11],
+            points: vec![[0.0; 3]; 7],
+            ..ShapeRecord::example("boxes", "a")
+        };
+        let labels = vec![vec![1, 2, 1, 1, 0, 2, 2]];
+        let regions = point_regions(std::slice::from_ref(&shape), 2).unwrap();
+        let whole = whole_over_regions(std::slice::from_ref(&shape), labels.clone(), regions.as_deref()).unwrap();
+        assert_eq!(whole, vec![vec![1, 1, 1, 1, 2, 2, 2]]);
+        assert_eq!(point_regions(std::slice::from_ref(&shape), 0).unwrap(), None);
+        assert_eq!(whole_over_regions(std::slice::from_ref(&shape), labels.clone(), None).unwrap(), labels);
+        let missing = ShapeRecord { source_uri: dir.path().join("gone.off").display().to_string(), ..shape };
+        let error = point_regions(&[missing], 2).unwrap_err().to_string();
+        assert!(error.contains("gone.off") && error.contains("regions = 0"), "{error}");
     }
 }

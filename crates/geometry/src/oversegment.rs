@@ -116,6 +116,31 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
     out
 }
 
+/// Each point's label replaced by the majority label of the points of its region (`regions`,
+/// one id per point, e.g. its face's region from [`oversegment`]): a label that stops inside
+/// a region instead of at one of its valleys, such as a chair's leg cut across halfway, moves
+/// to the valley. A tie goes to the smaller label.
+///
+/// # Errors
+/// A different number of labels and regions.
+pub fn majority_per_region(labels: &[i32], regions: &[u32]) -> Result<Vec<i32>, String> {
+    if labels.len() != regions.len() {
+        return Err(format!("{} labels for {} points", labels.len(), regions.len()));
+    }
+    let mut votes: HashMap<u32, HashMap<i32, usize>> = HashMap::new();
+    for (&region, &label) in regions.iter().zip(labels) {
+        *votes.entry(region).or_default().entry(label).or_default() += 1;
+    }
+    let winner: HashMap<u32, i32> = votes
+        .into_iter()
+        .map(|(region, counts)| {
+            let best = counts.into_iter().max_by_key(|&(label, n)| (n, Reverse(label))).map_or(0, |(label, _)| label);
+            (region, best)
+        })
+        .collect();
+    Ok(regions.iter().map(|r| winner[r]).collect())
+}
+
 /// A candidate merge of regions `a < b`, valid while both keep the versions it was made at.
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
@@ -220,5 +245,13 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn each_point_takes_its_regions_majority_and_ties_the_smaller_label() {
+        let regions = [0, 0, 0, 0, 1, 1];
+        let labels = [5, 5, 7, 5, 7, 2];
+        assert_eq!(majority_per_region(&labels, &regions).unwrap(), vec![5, 5, 5, 5, 2, 2]);
+        assert!(majority_per_region(&labels[..2], &regions).unwrap_err().contains("2 labels for 6 points"));
     }
 }
