@@ -11,8 +11,9 @@ fn repo() -> std::path::PathBuf {
 }
 
 /// Synthetic chairs of one generator seed at the tiny prior's 256 points: the shapes, or
-/// their inconsistent components (what a prior trains on).
-fn chairs(seed: u64, at: &str, components: bool) -> Dataset {
+/// their inconsistent components (what a prior trains on), and the folder of their meshes,
+/// which co-segmentation reads again (`regions`) while it lives.
+fn chairs(seed: u64, at: &str, components: bool) -> (Dataset, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
     let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes: 6, seed };
     let report = coseg_synth::generate(dir.path(), &options).unwrap();
@@ -24,25 +25,26 @@ fn chairs(seed: u64, at: &str, components: bool) -> Dataset {
         (coseg_ingest::Format::Coseg, report.coseg_dir)
     };
     coseg_ingest::ingest(format, &input, &at, &ingest, &mut |_| {}).unwrap();
-    Dataset::open(&at).unwrap()
+    (Dataset::open(&at).unwrap(), dir)
 }
 
 /// The tiny prior trained for one epoch on the components of other chairs (another generator
 /// seed) than the chairs it is given with.
-fn prior_and_chairs(test: &str) -> (TrainedPrior, Dataset) {
-    let prior_data = chairs(1, &format!("memory://{test}/prior-data"), true);
+fn prior_and_chairs(test: &str) -> (TrainedPrior, Dataset, tempfile::TempDir) {
+    let (prior_data, _) = chairs(1, &format!("memory://{test}/prior-data"), true);
     let tiny_text = std::fs::read_to_string(repo().join("crates/prior/tests/fixtures/prior-tiny.toml")).unwrap();
     let tiny = PriorConfig::from_toml_str(&tiny_text, "prior-tiny.toml").unwrap();
     let prior_at = Location::parse(&format!("memory://{test}/prior")).unwrap();
     let options = TrainOptions { category: "chair".into(), holdout: 0.0, epochs: Some(1), second_thread: false };
     train(&tiny, &tiny_text, &prior_data, &prior_at, &options, &mut |_| {}).unwrap();
     let prior = TrainedPrior::load(&prior_at, coseg_nn::tch::Device::Cpu).unwrap();
-    (prior, chairs(0, &format!("memory://{test}/data"), false))
+    let (data, meshes) = chairs(0, &format!("memory://{test}/data"), false);
+    (prior, data, meshes)
 }
 
 #[test]
 fn restarts_keep_the_labelling_of_lowest_loss() {
-    let (prior, data) = prior_and_chairs("restarts-test");
+    let (prior, data, _meshes) = prior_and_chairs("restarts-test");
 
     let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
     let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
@@ -81,7 +83,7 @@ fn restarts_keep_the_labelling_of_lowest_loss() {
 
 #[test]
 fn a_run_started_from_given_labels_is_fitted_to_them() {
-    let (prior, data) = prior_and_chairs("start-labels-test");
+    let (prior, data, _meshes) = prior_and_chairs("start-labels-test");
     let truth = data.read_labelling("chair", Some("gt")).unwrap();
     let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
 
@@ -138,7 +140,7 @@ fn permutations(k: usize) -> Vec<Vec<usize>> {
 
 #[test]
 fn voted_restarts_give_each_point_the_label_most_restarts_agree_on() {
-    let (prior, data) = prior_and_chairs("vote-test");
+    let (prior, data, _meshes) = prior_and_chairs("vote-test");
     let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
     let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
     config.schedule.restarts = 3;
@@ -216,7 +218,7 @@ fn voted_restarts_give_each_point_the_label_most_restarts_agree_on() {
 /// plane, through a real (if tiny) prior, end to end.
 #[test]
 fn labels_the_prior_gives_back_as_one_part_are_merged() {
-    let (prior, data) = prior_and_chairs("merge-test");
+    let (prior, data, _meshes) = prior_and_chairs("merge-test");
     let truth = data.read_labelling("chair", Some("gt")).unwrap();
     let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
     let shapes = data.read_shapes("chair").unwrap();
