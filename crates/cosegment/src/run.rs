@@ -471,8 +471,10 @@ fn whole_over_regions(
         .zip(labels)
         .zip(regions)
         .map(|((shape, labels), regions)| {
+            // The store checks one face per point on reading, and the classifier labels every
+            // point: a mismatch here is coseg's own.
             coseg_geometry::majority_per_region(&labels, regions)
-                .map_err(|message| CosegError::BadLabels { shape: shape.shape_id.clone(), message })
+                .map_err(|message| CosegError::Internal(format!("shape '{}': {message}", shape.shape_id)))
         })
         .collect()
 }
