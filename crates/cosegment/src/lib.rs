@@ -30,8 +30,8 @@ pub use kmeans::{Baseline, baseline, kmeans};
 pub use model::{LossTerms, PartClassifier};
 pub use run::{
     BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelMerge, LabelStat, LabellingScore,
-    MergedLabels, RestartScore, cosegment, epoch_order, labeling_loss, merge_labels, recalibrate_batch_norm,
-    write_result,
+    MergedLabels, PointRegions, RestartScore, cosegment, epoch_order, labeling_loss, merge_labels,
+    recalibrate_batch_norm, write_result,
 };
 
 #[derive(Debug, thiserror::Error)]

@@ -360,7 +360,7 @@ pub fn cosegment(
     }
     let epochs = options.epochs.unwrap_or(config.schedule.epochs);
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
-    let regions = point_regions(&shapes, config.regions)?;
+    let regions = PointRegions::read(&shapes, config.regions)?;
     let plans = plans(&shapes, prior, dataset)?;
     let shape_features = prior_shape_features(prior, &shapes, &plans)?;
     let msg_features = prior_msg_features(prior, &shapes, &plans)?;
@@ -412,7 +412,7 @@ pub fn cosegment(
     let (seed, _, attempt) = attempts.swap_remove(chosen);
     let Attempt { labels, epoch_losses, stopped, classifier } = attempt;
     let voted_any = voted.is_some();
-    let labels = whole_over_regions(&shapes, voted.unwrap_or(labels), regions.as_deref())?;
+    let labels = regions.make_whole(&shapes, voted.unwrap_or(labels))?;
     let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, config.k, seed, started);
     result.epoch_losses = epoch_losses;
     result.stopped = stopped;
@@ -424,59 +424,80 @@ pub fn cosegment(
 }
 
 /// Per shape, each point's region among its mesh's `regions` valley-bounded regions
-/// ([`crate::CosegConfig::regions`]; `None` for 0), a cloud's points each a region of its
-/// own. Read before the optimisation, so that a mesh that cannot be read stops the run before
-/// its work, not after.
-fn point_regions(shapes: &[ShapeRecord], regions: usize) -> Result<Option<Vec<Vec<u32>>>, CosegError> {
-    if regions == 0 {
-        return Ok(None);
-    }
-    let each = shapes.iter().map(|shape| {
-        let failed = |message: String| CosegError::Regions {
-            shape: shape.shape_id.clone(),
-            uri: shape.source_uri.clone(),
-            message,
-        };
-        let geometry = coseg_ingest::read_source_geometry(&shape.source_uri).map_err(|e| failed(e.to_string()))?;
-        let coseg_geometry::Shape::Mesh(mesh) = geometry else { return Ok((0..shape.points.len() as u32).collect()) };
-        let adjacency = coseg_geometry::FaceAdjacency::of(&mesh);
-        let face_regions = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
-        shape
-            .source_index
-            .iter()
-            .map(|&f| {
-                face_regions
-                    .get(f as usize)
-                    .copied()
-                    .ok_or_else(|| failed(format!("a point on face {f}, the mesh has {} faces", face_regions.len())))
-            })
-            .collect()
-    });
-    each.collect::<Result<Vec<Vec<u32>>, CosegError>>().map(Some)
+/// ([`crate::CosegConfig::regions`]), and the labels made whole over them: each point takes
+/// its region's majority. On the COSEG chairs (session 32, bench/README.md) the label of a
+/// part often stopped halfway along it (the upper half of a stool's legs labelled as its
+/// seat): with 64 regions every one of six runs scored 0.01–0.02 lower, the truth itself
+/// losing 0.013. The co-segmentation and the category model's labels (`coseg_model`) both
+/// make their final labels whole through it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PointRegions {
+    /// Per shape, per point; `None` where the preset asks for none (`regions = 0`).
+    per_shape: Option<Vec<Vec<u32>>>,
 }
 
-/// The final labels made whole over each shape's regions ([`point_regions`]): each point
-/// takes its region's majority. On the COSEG chairs (session 32, bench/README.md) the label
-/// of a part often stopped halfway along it (the upper half of a stool's legs labelled as its
-/// seat): with 64 regions every one of six runs scored 0.01–0.02 lower, the truth itself
-/// losing 0.013.
-fn whole_over_regions(
-    shapes: &[ShapeRecord],
-    labels: Vec<Vec<i32>>,
-    regions: Option<&[Vec<u32>]>,
-) -> Result<Vec<Vec<i32>>, CosegError> {
-    let Some(regions) = regions else { return Ok(labels) };
-    shapes
-        .iter()
-        .zip(labels)
-        .zip(regions)
-        .map(|((shape, labels), regions)| {
-            // The store checks one face per point on reading, and the classifier labels every
-            // point: a mismatch here is coseg's own.
-            coseg_geometry::majority_per_region(&labels, regions)
-                .map_err(|message| CosegError::Internal(format!("shape '{}': {message}", shape.shape_id)))
-        })
-        .collect()
+impl PointRegions {
+    /// Reads and cuts every shape's source mesh into `regions` regions (none for 0), a
+    /// cloud's points each a region of their own. The co-segmentation reads them before its
+    /// optimisation, so that a mesh that cannot be read stops the run before its work, not
+    /// after.
+    pub fn read(shapes: &[ShapeRecord], regions: usize) -> Result<Self, CosegError> {
+        if regions == 0 {
+            return Ok(Self { per_shape: None });
+        }
+        let each = shapes.iter().map(|shape| {
+            let failed = |message: String| CosegError::Regions {
+                shape: shape.shape_id.clone(),
+                uri: shape.source_uri.clone(),
+                message,
+            };
+            let geometry = coseg_ingest::read_source_geometry(&shape.source_uri).map_err(|e| failed(e.to_string()))?;
+            let coseg_geometry::Shape::Mesh(mesh) = geometry else {
+                return Ok((0..shape.points.len() as u32).collect());
+            };
+            let adjacency = coseg_geometry::FaceAdjacency::of(&mesh);
+            let face_regions = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
+            shape
+                .source_index
+                .iter()
+                .map(|&f| {
+                    face_regions.get(f as usize).copied().ok_or_else(|| {
+                        failed(format!("a point on face {f}, the mesh has {} faces", face_regions.len()))
+                    })
+                })
+                .collect()
+        });
+        Ok(Self { per_shape: Some(each.collect::<Result<Vec<Vec<u32>>, CosegError>>()?) })
+    }
+
+    /// Per shape (in the order read), each point's region; `None` for `regions = 0`.
+    pub fn per_shape(&self) -> Option<&[Vec<u32>]> {
+        self.per_shape.as_deref()
+    }
+
+    /// `labels` (per shape, in the order read, one per point) made whole: each point takes
+    /// its region's majority, a tie the smaller label. Unchanged for `regions = 0`.
+    pub fn make_whole(&self, shapes: &[ShapeRecord], labels: Vec<Vec<i32>>) -> Result<Vec<Vec<i32>>, CosegError> {
+        let Some(regions) = &self.per_shape else { return Ok(labels) };
+        if regions.len() != labels.len() {
+            return Err(CosegError::Internal(format!(
+                "labels of {} shapes, regions of {}",
+                labels.len(),
+                regions.len()
+            )));
+        }
+        shapes
+            .iter()
+            .zip(labels)
+            .zip(regions)
+            .map(|((shape, labels), regions)| {
+                // The store checks one face per point on reading, and the classifier labels
+                // every point: a mismatch here is coseg's own.
+                coseg_geometry::majority_per_region(&labels, regions)
+                    .map_err(|message| CosegError::Internal(format!("shape '{}': {message}", shape.shape_id)))
+            })
+            .collect()
+    }
 }
 
 /// The co-segmentation loss of fixed labels of shapes of `dataset` (one label in 0..K per
@@ -1124,13 +1145,15 @@ mod tests {
             ..ShapeRecord::example("boxes", "a")
         };
         let labels = vec![vec![1, 2, 1, 1, 0, 2, 2]];
-        let regions = point_regions(std::slice::from_ref(&shape), 2).unwrap();
-        let whole = whole_over_regions(std::slice::from_ref(&shape), labels.clone(), regions.as_deref()).unwrap();
-        assert_eq!(whole, vec![vec![1, 1, 1, 1, 2, 2, 2]]);
-        assert_eq!(point_regions(std::slice::from_ref(&shape), 0).unwrap(), None);
-        assert_eq!(whole_over_regions(std::slice::from_ref(&shape), labels.clone(), None).unwrap(), labels);
+        let one = std::slice::from_ref(&shape);
+        let regions = PointRegions::read(one, 2).unwrap();
+        assert_eq!(regions.per_shape(), Some(&[vec![0, 0, 0, 0, 1, 1, 1]][..]));
+        assert_eq!(regions.make_whole(one, labels.clone()).unwrap(), vec![vec![1, 1, 1, 1, 2, 2, 2]]);
+        let none = PointRegions::read(one, 0).unwrap();
+        assert_eq!(none.per_shape(), None);
+        assert_eq!(none.make_whole(one, labels.clone()).unwrap(), labels);
         let missing = ShapeRecord { source_uri: dir.path().join("gone.off").display().to_string(), ..shape };
-        let error = point_regions(&[missing], 2).unwrap_err().to_string();
+        let error = PointRegions::read(&[missing], 2).unwrap_err().to_string();
         assert!(error.contains("gone.off") && error.contains("regions = 0"), "{error}");
     }
 }

@@ -1,5 +1,5 @@
 //! A trained category model: stored and loaded as a folder, and labelling shapes.
-use coseg_cosegment::{CLASSIFIER_FILE, PartClassifier};
+use coseg_cosegment::{CLASSIFIER_FILE, PartClassifier, PointRegions};
 use coseg_nn::WeightMismatch;
 use coseg_nn::tch::{Kind, nn};
 use coseg_prior::{GroupingPlan, PlanBatch, same_category};
@@ -139,9 +139,19 @@ impl CategoryModel {
     }
 
     /// Labels `shapes` (each of the prior preset's point count), with a confidence each.
+    /// Where the model's co-segmentation preset makes labels whole over each mesh's regions
+    /// (`regions = N`), its labels are made whole as the co-segmentation's are, so that a
+    /// shape the model labels reads like one a batch labelled; the confidence stays the
+    /// classifier's own, of its labels before.
     pub fn label(&self, shapes: &[ShapeRecord]) -> Result<Vec<ShapeLabels>, ModelError> {
+        let regions = PointRegions::read(shapes, self.presets.coseg.regions)?;
         let plans = coseg_prior::grouping_plans(shapes, &self.presets.prior, &self.file.category)?;
-        self.label_with_plans(shapes, &plans)
+        let mut labelled = self.label_with_plans(shapes, &plans)?;
+        let raw = labelled.iter_mut().map(|shape| std::mem::take(&mut shape.labels)).collect();
+        for (shape, whole) in labelled.iter_mut().zip(regions.make_whole(shapes, raw)?) {
+            shape.labels = whole;
+        }
+        Ok(labelled)
     }
 
     pub(crate) fn label_with_plans(

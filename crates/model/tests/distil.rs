@@ -12,8 +12,10 @@ fn repo() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// Synthetic chairs at the tiny prior's 256 points, with their ground-truth part labels.
-fn chairs(shapes: usize) -> (Vec<ShapeRecord>, Vec<Vec<i32>>) {
+/// Synthetic chairs at the tiny prior's 256 points, with their ground-truth part labels, and
+/// the folder of their meshes (labelling reads them: coseg-fast makes labels whole over each
+/// mesh's regions).
+fn chairs(shapes: usize) -> (Vec<ShapeRecord>, Vec<Vec<i32>>, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
     let options = coseg_synth::SynthOptions { categories: vec![coseg_synth::Category::Chair], shapes, seed: 0 };
     let report = coseg_synth::generate(dir.path(), &options).unwrap();
@@ -30,7 +32,7 @@ fn chairs(shapes: usize) -> (Vec<ShapeRecord>, Vec<Vec<i32>>) {
         .collect();
     let shapes = data.read_shapes("chair").unwrap();
     let labels = shapes.iter().map(|s| truth[&s.shape_id].clone()).collect();
-    (shapes, labels)
+    (shapes, labels, dir)
 }
 
 fn presets(k: usize) -> ModelPresets {
@@ -44,7 +46,7 @@ fn presets(k: usize) -> ModelPresets {
 
 #[test]
 fn a_model_labels_shapes_it_never_saw_consistently_with_what_it_learnt() {
-    let (shapes, labels) = chairs(16);
+    let (shapes, labels, _meshes) = chairs(16);
     let k = labels.iter().flatten().map(|&l| l as usize + 1).max().unwrap();
     let options = DistilOptions { epochs: 30, ..DistilOptions::default() };
     let model = distil(&presets(k), "chair", &shapes[..8], &labels[..8], &options).unwrap();
@@ -79,8 +81,38 @@ fn a_model_labels_shapes_it_never_saw_consistently_with_what_it_learnt() {
 }
 
 #[test]
+fn a_models_labels_are_made_whole_over_each_meshs_regions_as_its_preset_asks() {
+    let (shapes, labels, meshes) = chairs(4);
+    let k = labels.iter().flatten().map(|&l| l as usize + 1).max().unwrap();
+    // One epoch: a model whose labels are still noisy within a region.
+    let options = DistilOptions { epochs: 1, ..DistilOptions::default() };
+    let shipped = presets(k);
+    assert!(shipped.coseg.regions > 0, "coseg-fast makes labels whole");
+    let mut unmade = shipped.clone();
+    unmade.coseg.regions = 0;
+    // The same seed and threads: the same weights, only the labelling differs.
+    let whole = distil(&shipped, "chair", &shapes, &labels, &options).unwrap().label(&shapes).unwrap();
+    let raw = distil(&unmade, "chair", &shapes, &labels, &options).unwrap().label(&shapes).unwrap();
+    let regions = coseg_cosegment::PointRegions::read(&shapes, shipped.coseg.regions).unwrap();
+    let raw_labels: Vec<Vec<i32>> = raw.iter().map(|s| s.labels.clone()).collect();
+    let expected = regions.make_whole(&shapes, raw_labels.clone()).unwrap();
+    assert_ne!(expected, raw_labels, "the raw labels are not whole already, or this shows nothing");
+    assert_eq!(whole.iter().map(|s| s.labels.clone()).collect::<Vec<_>>(), expected);
+    assert_eq!(
+        whole.iter().map(|s| s.confidence).collect::<Vec<_>>(),
+        raw.iter().map(|s| s.confidence).collect::<Vec<_>>()
+    );
+
+    // Meshes that moved away: an error naming the mesh, not labels without their regions.
+    let model = distil(&shipped, "chair", &shapes, &labels, &options).unwrap();
+    drop(meshes);
+    let err = model.label(&shapes).unwrap_err().to_string();
+    assert!(err.contains(&shapes[0].source_uri) && err.contains("regions = 0"), "{err}");
+}
+
+#[test]
 fn a_model_is_refused_by_name_for_another_category_k_or_prior_preset() {
-    let (shapes, labels) = chairs(4);
+    let (shapes, labels, _meshes) = chairs(4);
     let k = labels.iter().flatten().map(|&l| l as usize + 1).max().unwrap();
     let options = DistilOptions { epochs: 1, ..DistilOptions::default() };
     let model = distil(&presets(k), "chair", &shapes, &labels, &options).unwrap();
