@@ -46,10 +46,17 @@ fn coseg_faces_get_back_their_own_labels() {
     let by_area = &evaluate(&pred, &truth, &area).unwrap().categories["chairs"];
     let nearest = EvalOptions { transfer: FaceTransfer::Nearest, ..faces.clone() };
     let by_nearest = &evaluate(&pred, &truth, &nearest).unwrap().categories["chairs"];
+    let surface = EvalOptions { transfer: FaceTransfer::Surface, ..faces.clone() };
+    let by_surface = &evaluate(&pred, &truth, &surface).unwrap().categories["chairs"];
     eprintln!(
         "COSEG chairs, ground-truth points carried back to faces: 1 − RI {:.4} (area-weighted {:.4}), accuracy {:?}; \
-         nearest point instead of along the surface: {:.4}, accuracy {:?}",
-        chairs.ri_error, by_area.ri_error, chairs.accuracy, by_nearest.ri_error, by_nearest.accuracy
+         nearest point instead: {:.4}, accuracy {:?}; nearest along the surface: {:.4}",
+        chairs.ri_error,
+        by_area.ri_error,
+        chairs.accuracy,
+        by_nearest.ri_error,
+        by_nearest.accuracy,
+        by_surface.ri_error
     );
     let mut worst: Vec<(f64, String, usize)> =
         chairs.per_shape.iter().map(|s| (s.ri_error, s.shape_id.clone(), s.points)).collect();
@@ -63,8 +70,20 @@ fn coseg_faces_get_back_their_own_labels() {
     // crease between parts (measured: see the README of bench/).
     assert!(by_nearest.ri_error < 0.08 && by_area.ri_error < 0.01, "{} {}", by_nearest.ri_error, by_area.ri_error);
     // Measured: 0.0485 along the surface against 0.0671 nearest (0.0482 with twice the toll:
-    // the figure hardly depends on it).
-    assert!(chairs.ri_error < 0.8 * by_nearest.ri_error, "surface {} nearest {}", chairs.ri_error, by_nearest.ri_error);
+    // the figure hardly depends on it); harmonic shares (the default) 0.0420, where the
+    // labels' pulls balance rather than halfway along the nearest paths.
+    assert!(
+        by_surface.ri_error < 0.8 * by_nearest.ri_error,
+        "surface {} nearest {}",
+        by_surface.ri_error,
+        by_nearest.ri_error
+    );
+    assert!(
+        chairs.ri_error < 0.95 * by_surface.ri_error,
+        "harmonic {} surface {}",
+        chairs.ri_error,
+        by_surface.ri_error
+    );
     assert!(chairs.accuracy.unwrap() > 0.97);
 
     let out = tempfile::tempdir().unwrap();
@@ -154,7 +173,7 @@ fn meshcnn_sets_get_back_their_own_labels_on_faces_and_edges() {
         let mut line = format!("{category}, ground-truth points back on the mesh (1 − RI):");
         for on in [Elements::Faces, Elements::Edges] {
             let mut scores = Vec::new();
-            for transfer in [FaceTransfer::Nearest, FaceTransfer::Surface] {
+            for transfer in [FaceTransfer::Nearest, FaceTransfer::Surface, FaceTransfer::Harmonic] {
                 let options = EvalOptions { elements: on, transfer, ..EvalOptions::default() };
                 let score = &evaluate(&pred, &truth, &options).unwrap().categories[category];
                 assert_eq!(score.shapes, shapes.len());
@@ -163,7 +182,9 @@ fn meshcnn_sets_get_back_their_own_labels_on_faces_and_edges() {
             }
             // Boundary edges (an edge takes one of its faces' labels) are the floor on edges.
             let bound = if on == Elements::Faces { 0.02 } else { 0.05 };
-            assert!(scores[1] < bound && scores[1] < scores[0], "{category} {on:?}: {scores:?}");
+            for along in &scores[1..] {
+                assert!(*along < bound && *along < scores[0], "{category} {on:?}: {scores:?}");
+            }
         }
         eprintln!("{line}");
     }

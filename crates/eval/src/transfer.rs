@@ -23,14 +23,33 @@ pub enum FaceTransfer {
     /// costs its length between face centroids plus a toll for folding: a valley
     /// (where parts meet) of angle θ costs θ/90° point spacings, a ridge a quarter of that.
     /// Labels spread over each part's own surface and stop at the creases between parts.
-    #[default]
+    /// The COSEG chairs' own truth carried back: 0.0485 (the default until session 33).
     Surface,
+    /// Each label's share harmonic over the surface, the random walker's (Grady 2006): on a
+    /// face without a point, every label's share is the mean of its neighbours' weighted by
+    /// the shared edge's length over the path across it (the step between centroids plus
+    /// `Surface`'s toll for folding: the surface's discrete Laplacian with creases as
+    /// resistances, so the result does not depend on how finely the mesh is cut), on a face
+    /// with points their labels' shares; a face takes its largest share. A boundary between
+    /// labelled faces then runs where the labels' pulls balance, not halfway along the
+    /// nearest paths. The COSEG chairs' own truth carried back: 0.0420 against `Surface`'s
+    /// 0.0485; every run of the shipped COSEG chairs and Labeled PSB jobs, and the MeshCNN
+    /// chairs', scored better than with `Surface` (bench/README.md, session 33).
+    #[default]
+    Harmonic,
 }
 
 /// A valley's toll, in point spacings per right angle of fold; a ridge pays a quarter (box
 /// edges and rims are folds inside a part more often than boundaries between parts).
 const VALLEY_TOLL: f64 = 1.0;
 const RIDGE_SHARE: f64 = 0.25;
+
+/// What crossing into neighbour `n` costs beyond the step between centroids, in the units of
+/// `spacing` (the point spacing): a valley of angle θ θ/90° spacings, a ridge a quarter.
+fn fold_toll(n: &coseg_geometry::FaceNeighbor, spacing: f64) -> f64 {
+    let share = if n.concave { 1.0 } else { RIDGE_SHARE };
+    VALLEY_TOLL * share * spacing * f64::from(n.dihedral) / std::f64::consts::FRAC_PI_2
+}
 
 /// Each element's centroid in the shape's own units: faces by their triangles' area-weighted
 /// centroids, cloud points as they are.
@@ -90,8 +109,16 @@ pub fn element_labels(
         })
         .collect();
     let normalization = Normalization { center: shape.center, scale: shape.scale };
-    if let (FaceTransfer::Surface, Shape::Mesh(mesh)) = (transfer, geometry) {
-        spread_over_surface(mesh, &normalization, point_spacing(&shape.points), &mut labels);
+    if let Shape::Mesh(mesh) = geometry {
+        match transfer {
+            FaceTransfer::Surface => {
+                spread_over_surface(mesh, &normalization, point_spacing(&shape.points), &mut labels);
+            }
+            FaceTransfer::Harmonic => {
+                spread_harmonically(mesh, &normalization, point_spacing(&shape.points), &votes, &mut labels);
+            }
+            FaceTransfer::Nearest => {}
+        }
     }
     let unlabelled: Vec<usize> = (0..elements).filter(|&e| labels[e].is_none()).collect();
     if !unlabelled.is_empty() {
@@ -141,9 +168,7 @@ fn spread_over_surface(mesh: &TriangleMesh, normalization: &Normalization, spaci
             let g = n.face as usize;
             let [a, b] = [centroids[f], centroids[g]];
             let step = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-            let share = if n.concave { 1.0 } else { RIDGE_SHARE };
-            let toll = VALLEY_TOLL * share * spacing * f64::from(n.dihedral) / std::f64::consts::FRAC_PI_2;
-            let through = d + step + toll;
+            let through = d + step + fold_toll(n, spacing);
             if through < distance[g] {
                 distance[g] = through;
                 labels[g] = labels[f];
@@ -151,6 +176,131 @@ fn spread_over_surface(mesh: &TriangleMesh, normalization: &Normalization, spaci
             }
         }
     }
+}
+
+/// Relative residual at which the conjugate gradients stop: far below what changes a
+/// face's largest share.
+const HARMONIC_TOLERANCE: f64 = 1e-8;
+
+/// Labels the faces without one by [`FaceTransfer::Harmonic`]: per label, the Laplace
+/// equation over the faces without a point that a labelled face reaches, solved by
+/// Jacobi-preconditioned conjugate gradients (the system is symmetric and positive definite
+/// once every component it holds touches a labelled face). Faces of a component with no
+/// labelled face stay unlabelled.
+fn spread_harmonically(
+    mesh: &TriangleMesh,
+    normalization: &Normalization,
+    spacing: f64,
+    votes: &[Vec<(i32, u32)>],
+    labels: &mut [Option<i32>],
+) {
+    let adjacency = FaceAdjacency::of(mesh);
+    let centroids: Vec<[f64; 3]> = adjacency.centroids.iter().map(|&c| normalization.apply(c).map(f64::from)).collect();
+    let faces = labels.len();
+    // The unlabelled faces a labelled face reaches, numbered in the order found.
+    let mut unknown = vec![u32::MAX; faces];
+    let mut order: Vec<usize> = Vec::new();
+    let mut frontier: Vec<usize> = (0..faces).filter(|&f| labels[f].is_some()).collect();
+    while let Some(f) = frontier.pop() {
+        for n in &adjacency.neighbors[f] {
+            let g = n.face as usize;
+            if labels[g].is_none() && unknown[g] == u32::MAX {
+                unknown[g] = order.len() as u32;
+                order.push(g);
+                frontier.push(g);
+            }
+        }
+    }
+    if order.is_empty() {
+        return;
+    }
+    // The shared edge's length over the path across it, the surface transfer's: the step
+    // between centroids plus the fold's toll (without the toll, 0.0405 against 0.0420 on
+    // the COSEG chairs' own truth, but 0.0088 against 0.0060 on the MeshCNN chairs').
+    let weight = |f: usize, n: &coseg_geometry::FaceNeighbor| {
+        let [a, b] = [centroids[f], centroids[n.face as usize]];
+        let step = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        let length = f64::from(n.edge_length) / normalization.scale;
+        // Two faces whose centroids (nearly) coincide across a flat edge are a degenerate
+        // pair: capped, so that one of them does not make the system unsolvable.
+        length / (step + fold_toll(n, spacing)).max(1e-3 * length).max(f64::MIN_POSITIVE)
+    };
+    let mut present: Vec<i32> = votes.iter().flatten().map(|&(l, _)| l).collect();
+    present.sort_unstable();
+    present.dedup();
+    // The system's rows: the diagonal, the unknown neighbours' weights, and per label the
+    // labelled neighbours' pull.
+    let mut diagonal = vec![0.0; order.len()];
+    let mut off: Vec<Vec<(u32, f64)>> = vec![Vec::new(); order.len()];
+    let mut pull = vec![vec![0.0; order.len()]; present.len()];
+    for (row, &f) in order.iter().enumerate() {
+        for n in adjacency.neighbors[f].iter().filter(|n| n.face as usize != f) {
+            let w = weight(f, n);
+            diagonal[row] += w;
+            let g = n.face as usize;
+            if labels[g].is_none() {
+                off[row].push((unknown[g], w));
+            } else {
+                let total: u32 = votes[g].iter().map(|&(_, c)| c).sum();
+                for &(l, c) in &votes[g] {
+                    if let Ok(i) = present.binary_search(&l) {
+                        pull[i][row] += w * f64::from(c) / f64::from(total.max(1));
+                    }
+                }
+            }
+        }
+    }
+    let apply = |x: &[f64], out: &mut [f64]| {
+        for (row, o) in out.iter_mut().enumerate() {
+            *o = diagonal[row] * x[row] - off[row].iter().map(|&(c, w)| w * x[c as usize]).sum::<f64>();
+        }
+    };
+    let shares: Vec<Vec<f64>> = pull.iter().map(|b| conjugate_gradients(&apply, &diagonal, b)).collect();
+    for (row, &f) in order.iter().enumerate() {
+        // The largest share; a tie goes to the smaller label.
+        let best = (0..present.len()).fold(0, |best, i| if shares[i][row] > shares[best][row] { i } else { best });
+        labels[f] = Some(present[best]);
+    }
+}
+
+/// `x` with `A x = b` for a symmetric positive definite `A` (`apply`), preconditioned by its
+/// diagonal; from `x = 0`, until the residual is [`HARMONIC_TOLERANCE`] of `b`'s or after as
+/// many steps as unknowns times ten.
+fn conjugate_gradients(apply: &dyn Fn(&[f64], &mut [f64]), diagonal: &[f64], b: &[f64]) -> Vec<f64> {
+    let n = b.len();
+    let dot = |u: &[f64], v: &[f64]| u.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+    let mut x = vec![0.0; n];
+    let mut r = b.to_vec();
+    let goal = HARMONIC_TOLERANCE * dot(b, b).sqrt();
+    let mut z: Vec<f64> = r.iter().zip(diagonal).map(|(r, d)| r / d.max(f64::MIN_POSITIVE)).collect();
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut ap = vec![0.0; n];
+    for _ in 0..n.saturating_mul(10).max(10) {
+        if dot(&r, &r).sqrt() <= goal {
+            break;
+        }
+        apply(&p, &mut ap);
+        let pap = dot(&p, &ap);
+        if pap <= 0.0 {
+            break;
+        }
+        let alpha = rz / pap;
+        for i in 0..n {
+            x[i] += alpha * p[i];
+            r[i] -= alpha * ap[i];
+        }
+        for i in 0..n {
+            z[i] = r[i] / diagonal[i].max(f64::MIN_POSITIVE);
+        }
+        let next = dot(&r, &z);
+        let beta = next / rz.max(f64::MIN_POSITIVE);
+        rz = next;
+        for i in 0..n {
+            p[i] = z[i] + beta * p[i];
+        }
+    }
+    x
 }
 
 /// Each edge's label (MeshCNN's edges, in its order) from its faces' labels: the faces'
@@ -268,6 +418,52 @@ mod tests {
         assert_eq!(nearest[9], 1);
         nearest[9] = 0;
         assert_eq!(nearest, truth);
+    }
+
+    #[test]
+    fn harmonic_transfer_stops_at_the_fold_too() {
+        let (geometry, shape, truth) = folded_strip();
+        let labels: Vec<i32> = shape.source_index.iter().map(|&f| truth[f as usize]).collect();
+        // Along the strip the fold's toll doubles the resistance of one step in seven: the
+        // floor's last quad gets 3/7 of the wall's pull, the wall's lowest 5/7.
+        assert_eq!(element_labels(&shape, &geometry, &labels, FaceTransfer::Harmonic).unwrap(), truth);
+    }
+
+    /// A flat grid of 5 × 9 unit quads, a point on each quad of the first column (label 0)
+    /// and one on the middle quad of the last (label 1).
+    fn grid() -> (Shape, ShapeRecord) {
+        let (rows, columns) = (5u32, 9u32);
+        let v: Vec<[f32; 3]> = (0..=rows).flat_map(|r| (0..=columns).map(move |c| [c as f32, r as f32, 0.0])).collect();
+        let at = |r: u32, c: u32| r * (columns + 1) + c;
+        let faces: Vec<Vec<u32>> = (0..rows)
+            .flat_map(|r| (0..columns).map(move |c| vec![at(r, c), at(r, c + 1), at(r + 1, c + 1), at(r + 1, c)]))
+            .collect();
+        let geometry = Shape::Mesh(TriangleMesh::from_polygons(v, &faces).unwrap());
+        let mut shape = ShapeRecord::example("grid", "g");
+        shape.center = [0.0; 3];
+        shape.scale = 1.0;
+        shape.element_count = rows * columns;
+        let first = (0..rows).map(|r| ([0.5, r as f32 + 0.5, 0.0], r * columns));
+        let last = std::iter::once(([columns as f32 - 0.5, 2.5, 0.0], 2 * columns + columns - 1));
+        (shape.points, shape.source_index) = first.chain(last).unzip();
+        shape.normals = None;
+        (geometry, shape)
+    }
+
+    #[test]
+    fn harmonic_transfer_splits_where_the_labels_pulls_balance() {
+        let (geometry, shape) = grid();
+        let labels = [0, 0, 0, 0, 0, 1];
+        let got = element_labels(&shape, &geometry, &labels, FaceTransfer::Harmonic).unwrap();
+        // Label 1's share (the Laplace equation solved by hand, numpy): 0.423–0.426 in the
+        // fifth column, 0.528–0.534 in the sixth, so five columns go to label 0 and four to
+        // label 1, the same in every row: the split is as symmetric as the grid.
+        let want: Vec<i32> = (0..45).map(|f| i32::from(f % 9 >= 5)).collect();
+        assert_eq!(got, want);
+        // Along the nearest paths, the sixth column's corner quads are as near label 0's
+        // column as label 1's quad: the answer there depends on which is reached first.
+        let surface = element_labels(&shape, &geometry, &labels, FaceTransfer::Surface).unwrap();
+        assert_ne!(surface, want);
     }
 
     #[test]
