@@ -257,9 +257,12 @@ fn spread_harmonically(
     };
     let shares: Vec<Vec<f64>> = pull.iter().map(|b| conjugate_gradients(&apply, &diagonal, b)).collect();
     for (row, &f) in order.iter().enumerate() {
-        // The largest share; a tie goes to the smaller label.
+        // The largest share; a tie goes to the smaller label. A face joined to the labelled
+        // ones by zero-length edges alone gets no share and is left to the nearest point.
         let best = (0..present.len()).fold(0, |best, i| if shares[i][row] > shares[best][row] { i } else { best });
-        labels[f] = Some(present[best]);
+        if shares[best][row] > 0.0 {
+            labels[f] = Some(present[best]);
+        }
     }
 }
 
