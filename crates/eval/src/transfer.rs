@@ -266,9 +266,14 @@ fn spread_harmonically(
     }
 }
 
+/// Most steps the conjugate gradients take: on the COSEG chairs (up to 29,408 faces without
+/// a point) they reach [`HARMONIC_TOLERANCE`] in 74–209 steps, so this only bounds the time a
+/// pathological mesh can take, with the shares reached by then.
+const HARMONIC_MAX_STEPS: usize = 10_000;
+
 /// `x` with `A x = b` for a symmetric positive definite `A` (`apply`), preconditioned by its
-/// diagonal; from `x = 0`, until the residual is [`HARMONIC_TOLERANCE`] of `b`'s or after as
-/// many steps as unknowns times ten.
+/// diagonal; from `x = 0`, until the residual is [`HARMONIC_TOLERANCE`] of `b`'s or after
+/// ten steps per unknown, at most [`HARMONIC_MAX_STEPS`].
 fn conjugate_gradients(apply: &dyn Fn(&[f64], &mut [f64]), diagonal: &[f64], b: &[f64]) -> Vec<f64> {
     let n = b.len();
     let dot = |u: &[f64], v: &[f64]| u.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
@@ -279,7 +284,7 @@ fn conjugate_gradients(apply: &dyn Fn(&[f64], &mut [f64]), diagonal: &[f64], b: 
     let mut p = z.clone();
     let mut rz = dot(&r, &z);
     let mut ap = vec![0.0; n];
-    for _ in 0..n.saturating_mul(10).max(10) {
+    for _ in 0..n.saturating_mul(10).clamp(10, HARMONIC_MAX_STEPS) {
         if dot(&r, &r).sqrt() <= goal {
             break;
         }
