@@ -23,18 +23,18 @@ pub enum FaceTransfer {
     /// costs its length between face centroids plus a toll for folding: a valley
     /// (where parts meet) of angle θ costs θ/90° point spacings, a ridge a quarter of that.
     /// Labels spread over each part's own surface and stop at the creases between parts.
-    /// The COSEG chairs' own truth carried back: 0.0485 (the default until session 33).
+    /// The COSEG chairs' own truth carried back: 0.0485 (the default before `harmonic`).
     Surface,
     /// Each label's share harmonic over the surface, the random walker's (Grady 2006): on a
     /// face without a point, every label's share is the mean of its neighbours' weighted by
     /// the shared edge's length over the path across it (the step between centroids plus
-    /// `Surface`'s toll for folding: the surface's discrete Laplacian with creases as
+    /// `surface`'s toll for folding: the surface's discrete Laplacian with creases as
     /// resistances, so the result does not depend on how finely the mesh is cut), on a face
     /// with points their labels' shares; a face takes its largest share. A boundary between
     /// labelled faces then runs where the labels' pulls balance, not halfway along the
-    /// nearest paths. The COSEG chairs' own truth carried back: 0.0420 against `Surface`'s
+    /// nearest paths. The COSEG chairs' own truth carried back: 0.0420 against `surface`'s
     /// 0.0485; every run of the shipped COSEG chairs and Labeled PSB jobs, and the MeshCNN
-    /// chairs', scored better than with `Surface` (bench/README.md, session 33).
+    /// chairs', scored better than with `surface` (bench/README.md, session 33).
     #[default]
     Harmonic,
 }
