@@ -456,7 +456,8 @@ impl PointRegions {
                 return Ok((0..shape.points.len() as u32).collect());
             };
             let adjacency = coseg_geometry::FaceAdjacency::of(&mesh);
-            let face_regions = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
+            let cut = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
+            let face_regions = coseg_geometry::whole_valley_free_pieces(&adjacency, &cut);
             shape
                 .source_index
                 .iter()

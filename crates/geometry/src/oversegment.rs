@@ -116,6 +116,47 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
     out
 }
 
+/// The least fold, in radians, that counts as a valley when a piece is asked whether it has
+/// one: coplanar triangles of one flat side fold by rounding error alone.
+const VALLEY_TOLERANCE: f32 = 1e-3;
+
+/// `regions` (one per face, as [`oversegment`] gives them) with every connected piece of
+/// the mesh that has no valley anywhere made one region: by the minima rule a part boundary
+/// runs along a valley, so a convex piece (a box, a cylinder) is one part's or none, whatever
+/// the count asked of [`oversegment`]. A mesh of fewer faces than the count (the demo's
+/// boxes: 44 faces against 64 regions) is otherwise left one region per face. Each such
+/// piece takes the region of its first face.
+pub fn whole_valley_free_pieces(adjacency: &FaceAdjacency, regions: &[u32]) -> Vec<u32> {
+    let faces = regions.len().min(adjacency.neighbors.len());
+    let mut pieces = DisjointSets::new(faces);
+    let mut has_valley = vec![false; faces];
+    for (f, neighbors) in adjacency.neighbors.iter().enumerate().take(faces) {
+        for n in neighbors.iter().filter(|n| (n.face as usize) < faces) {
+            pieces.join(f, n.face as usize);
+            has_valley[f] |= n.concave && n.dihedral > VALLEY_TOLERANCE;
+        }
+    }
+    let piece = pieces.labels();
+    let mut valley_in = vec![false; faces];
+    let mut first_region: Vec<Option<u32>> = vec![None; faces];
+    for f in 0..faces {
+        let p = piece[f] as usize;
+        valley_in[p] |= has_valley[f];
+        first_region[p].get_or_insert(regions[f]);
+    }
+    regions
+        .iter()
+        .enumerate()
+        .map(|(f, &region)| {
+            let p = piece.get(f).map(|&p| p as usize);
+            match p {
+                Some(p) if !valley_in[p] => first_region[p].unwrap_or(region),
+                _ => region,
+            }
+        })
+        .collect()
+}
+
 /// Each point's label replaced by the majority label of the points of its region (`regions`,
 /// one id per point, e.g. its face's region from [`oversegment`]): a label that stops inside
 /// a region instead of at one of its valleys, such as a chair's leg cut across halfway, moves
@@ -187,6 +228,32 @@ mod tests {
         let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
         let faces = quads.iter().flat_map(|q| [vec![q[0], q[1], q[2]], vec![q[0], q[2], q[3]]]).collect();
         (v, faces)
+    }
+
+    #[test]
+    fn a_piece_without_a_valley_is_one_region_whatever_the_count() {
+        // A box (convex: ridges only) beside an L of two quads folding inwards (a valley).
+        let (mut v, mut faces) = cuboid([0.0; 3], [1.0; 3]);
+        let base = v.len() as u32;
+        v.extend([
+            [3.0, 0.0, 0.0],
+            [4.0, 0.0, 0.0],
+            [4.0, 1.0, 0.0],
+            [3.0, 1.0, 0.0],
+            [4.0, 0.0, 1.0],
+            [4.0, 1.0, 1.0],
+        ]);
+        faces.push(vec![base, base + 1, base + 2, base + 3]);
+        faces.push(vec![base + 2, base + 1, base + 4, base + 5]);
+        let mesh = TriangleMesh::from_polygons(v, &faces).unwrap();
+        let adjacency = FaceAdjacency::of(&mesh);
+        // As many regions as faces: every face its own.
+        let each = oversegment(&mesh, &adjacency, &[14]).swap_remove(0);
+        assert_eq!(each, (0..14).collect::<Vec<u32>>());
+        let whole = whole_valley_free_pieces(&adjacency, &each);
+        // The box's twelve triangles (six polygons, two each: faces 0–11) become region 0; the L
+        // keeps its two regions either side of its valley.
+        assert_eq!(whole, [vec![0; 12], vec![12, 13]].concat());
     }
 
     /// A strip of four unit quads: a ridge (`D` folds down), two coplanar floor quads
