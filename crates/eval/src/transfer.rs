@@ -44,6 +44,21 @@ pub enum FaceTransfer {
 const VALLEY_TOLL: f64 = 1.0;
 const RIDGE_SHARE: f64 = 0.25;
 
+/// A mesh's faces as a graph along its surface: their adjacency and their centroids in the
+/// shape's normalised units, what both [`FaceTransfer::Surface`] and
+/// [`FaceTransfer::Harmonic`] walk.
+fn surface_graph(mesh: &TriangleMesh, normalization: &Normalization) -> (FaceAdjacency, Vec<[f64; 3]>) {
+    let adjacency = FaceAdjacency::of(mesh);
+    let centroids = adjacency.centroids.iter().map(|&c| normalization.apply(c).map(f64::from)).collect();
+    (adjacency, centroids)
+}
+
+/// The step from face `f`'s centroid to its neighbour `n`'s.
+fn centroid_step(centroids: &[[f64; 3]], f: usize, n: &coseg_geometry::FaceNeighbor) -> f64 {
+    let [a, b] = [centroids[f], centroids[n.face as usize]];
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
 /// What crossing into neighbour `n` costs beyond the step between centroids, in the units of
 /// `spacing` (the point spacing): a valley of angle θ θ/90° spacings, a ridge a quarter.
 fn fold_toll(n: &coseg_geometry::FaceNeighbor, spacing: f64) -> f64 {
@@ -148,8 +163,7 @@ fn point_spacing(points: &[[f32; 3]]) -> f64 {
 /// (Dijkstra from every labelled face at once, over the face adjacency; see
 /// [`FaceTransfer::Surface`]). Faces of a component with no labelled face stay unlabelled.
 fn spread_over_surface(mesh: &TriangleMesh, normalization: &Normalization, spacing: f64, labels: &mut [Option<i32>]) {
-    let adjacency = FaceAdjacency::of(mesh);
-    let centroids: Vec<[f64; 3]> = adjacency.centroids.iter().map(|&c| normalization.apply(c).map(f64::from)).collect();
+    let (adjacency, centroids) = surface_graph(mesh, normalization);
     let mut distance = vec![f64::INFINITY; labels.len()];
     // (distance, face) with distances as ordered bits: every distance is finite and ≥ 0.
     let mut queue: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::new();
@@ -166,9 +180,7 @@ fn spread_over_surface(mesh: &TriangleMesh, normalization: &Normalization, spaci
         }
         for n in &adjacency.neighbors[f] {
             let g = n.face as usize;
-            let [a, b] = [centroids[f], centroids[g]];
-            let step = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-            let through = d + step + fold_toll(n, spacing);
+            let through = d + centroid_step(&centroids, f, n) + fold_toll(n, spacing);
             if through < distance[g] {
                 distance[g] = through;
                 labels[g] = labels[f];
@@ -194,8 +206,7 @@ fn spread_harmonically(
     votes: &[Vec<(i32, u32)>],
     labels: &mut [Option<i32>],
 ) {
-    let adjacency = FaceAdjacency::of(mesh);
-    let centroids: Vec<[f64; 3]> = adjacency.centroids.iter().map(|&c| normalization.apply(c).map(f64::from)).collect();
+    let (adjacency, centroids) = surface_graph(mesh, normalization);
     let faces = labels.len();
     // The unlabelled faces a labelled face reaches, numbered in the order found.
     let mut unknown = vec![u32::MAX; faces];
@@ -218,12 +229,10 @@ fn spread_harmonically(
     // between centroids plus the fold's toll (without the toll, 0.0405 against 0.0420 on
     // the COSEG chairs' own truth, but 0.0088 against 0.0060 on the MeshCNN chairs').
     let weight = |f: usize, n: &coseg_geometry::FaceNeighbor| {
-        let [a, b] = [centroids[f], centroids[n.face as usize]];
-        let step = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
         let length = f64::from(n.edge_length) / normalization.scale;
         // Two faces whose centroids (nearly) coincide across a flat edge are a degenerate
         // pair: capped, so that one of them does not make the system unsolvable.
-        length / (step + fold_toll(n, spacing)).max(1e-3 * length).max(f64::MIN_POSITIVE)
+        length / (centroid_step(&centroids, f, n) + fold_toll(n, spacing)).max(1e-3 * length).max(f64::MIN_POSITIVE)
     };
     let mut present: Vec<i32> = votes.iter().flatten().map(|&(l, _)| l).collect();
     present.sort_unstable();
