@@ -91,7 +91,8 @@ fn a_models_labels_are_made_whole_over_each_meshs_regions_as_its_preset_asks() {
     let mut unmade = shipped.clone();
     unmade.coseg.regions = 0;
     // The same seed and threads: the same weights, only the labelling differs.
-    let whole = distil(&shipped, "chair", &shapes, &labels, &options).unwrap().label(&shapes).unwrap();
+    let model = distil(&shipped, "chair", &shapes, &labels, &options).unwrap();
+    let whole = model.label(&shapes).unwrap();
     let raw = distil(&unmade, "chair", &shapes, &labels, &options).unwrap().label(&shapes).unwrap();
     let regions = coseg_cosegment::PointRegions::read(&shapes, shipped.coseg.regions).unwrap();
     let raw_labels: Vec<Vec<i32>> = raw.iter().map(|s| s.labels.clone()).collect();
@@ -104,7 +105,6 @@ fn a_models_labels_are_made_whole_over_each_meshs_regions_as_its_preset_asks() {
     );
 
     // Meshes that moved away: an error naming the mesh, not labels without their regions.
-    let model = distil(&shipped, "chair", &shapes, &labels, &options).unwrap();
     drop(meshes);
     let err = model.label(&shapes).unwrap_err().to_string();
     assert!(err.contains(&shapes[0].source_uri) && err.contains("regions = 0"), "{err}");
