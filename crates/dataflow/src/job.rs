@@ -225,6 +225,11 @@ pub struct PriorStage {
     /// The prior's training seed instead of its preset's (`[training] seed`): a figure over
     /// several priors, without a copy of the preset per seed.
     pub seed: Option<u64>,
+    /// Each training shape turned about the up axis (y) by up to this many degrees, drawn
+    /// anew per shape and epoch (`[training] augment`'s `rotate`, the preset's stretch
+    /// kept): for prior data from another collection than the set, whose shapes face other
+    /// ways (the PSB chairs' backs face five directions, the MeshCNN chairs' one of them).
+    pub turn: Option<f64>,
 }
 
 /// Where a category's prior comes from.
@@ -254,6 +259,7 @@ struct PriorStageFile {
     config: PathBuf,
     epochs: Option<usize>,
     seed: Option<u64>,
+    turn: Option<f64>,
     #[serde(default)]
     geometric_parts: Vec<usize>,
 }
@@ -266,6 +272,12 @@ impl TryFrom<PriorStageFile> for PriorStage {
             (Some(_), None, None) if file.seed.is_some() => {
                 return Err(
                     "[prior] seed is the seed of a prior the job trains; a `given` prior is trained already".into()
+                );
+            }
+            (Some(_), None, None) if file.turn.is_some() => {
+                return Err(
+                    "[prior] turn is how a prior the job trains sees its data; a `given` prior is trained already"
+                        .into(),
                 );
             }
             (Some(_), None, None) if !file.geometric_parts.is_empty() => {
@@ -283,7 +295,19 @@ impl TryFrom<PriorStageFile> for PriorStage {
             (Some(_), _, _) => return Err("[prior] takes `given` or `format` and `path`, not both".into()),
             _ => return Err("[prior] needs `given`, or `format` and `path` to train on".into()),
         };
-        Ok(Self { source, category: file.category, config: file.config, epochs: file.epochs, seed: file.seed })
+        if let Some(turn) = file.turn
+            && !(0.0..=180.0).contains(&turn)
+        {
+            return Err(format!("[prior] turn = {turn}: a turn of 0 to 180 degrees either way"));
+        }
+        Ok(Self {
+            source,
+            category: file.category,
+            config: file.config,
+            epochs: file.epochs,
+            seed: file.seed,
+            turn: file.turn,
+        })
     }
 }
 
@@ -531,6 +555,16 @@ mod tests {
         assert!(
             matches!(&geometric.prior.source, PriorSource::Train { geometric_parts, .. } if geometric_parts == &[4, 8])
         );
+        let turned = parse(&job_text("format = \"psb\"\npath = \"d\"\nturn = 180", "coseg")).unwrap();
+        assert_eq!((turned.prior.turn, trained.prior.turn), (Some(180.0), None));
+        for (prior, expected) in [
+            ("given = \"g\"\nturn = 90", "[prior] turn"),
+            ("format = \"psb\"\npath = \"d\"\nturn = 270", "turn = 270"),
+            ("format = \"psb\"\npath = \"d\"\nturn = -5", "turn = -5"),
+        ] {
+            let bad = parse(&job_text(prior, "coseg")).unwrap_err().to_string();
+            assert!(bad.contains("job.toml") && bad.contains(expected), "{bad}");
+        }
         let one_region = parse(&job_text("format = \"meshes\"\npath = \"d\"\ngeometric_parts = [1]", "coseg"))
             .unwrap_err()
             .to_string();

@@ -134,9 +134,15 @@ fn with_settings(text: String, settings: &[(&str, &str, toml::Value)], file: &Pa
     let mut header = String::new();
     for (table, key, value) in settings {
         match preset.entry(*table).or_insert_with(|| toml::Value::Table(toml::Table::new())) {
-            toml::Value::Table(t) => {
-                t.insert((*key).into(), value.clone());
-            }
+            toml::Value::Table(t) => match (t.get_mut(*key), value) {
+                // A table merges into the preset's: `[prior] turn` keeps the preset's stretch.
+                (Some(toml::Value::Table(existing)), toml::Value::Table(new)) => {
+                    existing.extend(new.iter().map(|(k, v)| (k.clone(), v.clone())));
+                }
+                _ => {
+                    t.insert((*key).into(), value.clone());
+                }
+            },
             _ => return Err(bad(format!("`{table}` is not a table"))),
         }
         header.push_str(&format!("# [{table}] {key} = {value}, set by the job\n"));
@@ -175,8 +181,13 @@ pub(crate) struct Presets {
 impl Presets {
     pub fn read(job: &Job) -> Result<Self, JobError> {
         let prior_file = &job.prior.config;
-        let prior_settings = job.prior.seed.map(|s| seed_setting(s, "training", prior_file)).transpose()?;
-        let prior_text = with_settings(read_text(prior_file)?, prior_settings.as_slice(), prior_file)?;
+        let mut prior_settings: Vec<_> =
+            job.prior.seed.map(|s| seed_setting(s, "training", prior_file)).transpose()?.into_iter().collect();
+        if let Some(turn) = job.prior.turn {
+            let turn = toml::Table::from_iter([("rotate".to_string(), toml::Value::Float(turn))]);
+            prior_settings.push(("training", "augment", toml::Value::Table(turn)));
+        }
+        let prior_text = with_settings(read_text(prior_file)?, &prior_settings, prior_file)?;
         let prior = PriorConfig::from_toml_str(&prior_text, &prior_file.display().to_string())?;
         let coseg_file = &job.cosegment.config;
         let mut coseg_settings: Vec<_> =
@@ -320,6 +331,16 @@ mod tests {
                 back.training.seed = plain.training.seed;
                 assert_eq!(back, plain);
             }
+        }
+        // `[prior] turn`: the turn joins the preset's augmentation, whose stretch stays.
+        let path = repo.join("configs/prior-fast.toml");
+        let text = read_text(&path).unwrap();
+        let stretched = text.replace("batch = 16\n", "batch = 16\naugment = { stretch = 0.2 }\n");
+        let turn = || toml::Value::Table(toml::Table::from_iter([("rotate".to_string(), toml::Value::Float(90.0))]));
+        for (preset, stretch) in [(text, 0.0), (stretched, 0.2)] {
+            let turned = with_settings(preset, &[("training", "augment", turn())], &path).unwrap();
+            let augment = PriorConfig::from_toml_str(&turned, "p").unwrap().training.augment.unwrap();
+            assert_eq!((augment.rotate, augment.stretch), (90.0, stretch), "{turned}");
         }
         let c = Path::new("c.toml");
         let bad = with_settings("schedule = 3\n".into(), &[seed_setting(1, "schedule", c).unwrap()], c).unwrap_err();
