@@ -80,5 +80,20 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
             assert!(!geometric_parts.is_empty(), "{}: a prior of the scored shapes without cuts", file.display());
         }
         assert!(prior_shapes.iter().any(|s| s.category == prior_category), "{}", file.display());
+        // A prior whose shapes are not the scored meshes trains on them turned about the up
+        // axis (another collection's frame; bench/README.md, session 34); one of the scored
+        // meshes themselves (their cuts, or people's segmentations of the same ids: the PSB
+        // and the Labeled PSB) is not turned.
+        let same_meshes = reads_scored_shapes
+            || job.input.categories.iter().all(|category| {
+                shapes.iter().filter(|s| &s.category == category).all(|scored| {
+                    prior_shapes.iter().any(|p| {
+                        p.category.eq_ignore_ascii_case(prior_category)
+                            && category.eq_ignore_ascii_case(prior_category)
+                            && p.shape_id == scored.shape_id
+                    })
+                })
+            });
+        assert_eq!(job.prior.turn.is_none(), same_meshes, "{}: [prior] turn", file.display());
     }
 }
