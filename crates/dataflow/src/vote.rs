@@ -219,7 +219,8 @@ pub(crate) fn run_voted(
             let own = VoteRun { seed: run.seed, pooling: None };
             seeded.prior.source =
                 PriorSource::Given { path: RunLayout::new(layout.seed_run(&own.folder())).priors_given() };
-            seeded.prior.seed = None;
+            // Both are how a prior the job trains is trained; this one is trained already.
+            (seeded.prior.seed, seeded.prior.turn) = (None, None);
         }
         seeded
     };
