@@ -86,13 +86,12 @@ fn shipped_jobs_read_and_benchmarks_find_their_data() {
         // and the Labeled PSB) is not turned.
         let same_meshes = reads_scored_shapes
             || job.input.categories.iter().all(|category| {
-                shapes.iter().filter(|s| &s.category == category).all(|scored| {
-                    prior_shapes.iter().any(|p| {
-                        p.category.eq_ignore_ascii_case(prior_category)
-                            && category.eq_ignore_ascii_case(prior_category)
-                            && p.shape_id == scored.shape_id
+                category.eq_ignore_ascii_case(prior_category)
+                    && shapes.iter().filter(|s| &s.category == category).all(|scored| {
+                        prior_shapes
+                            .iter()
+                            .any(|p| p.category.eq_ignore_ascii_case(prior_category) && p.shape_id == scored.shape_id)
                     })
-                })
             });
         assert_eq!(job.prior.turn.is_none(), same_meshes, "{}: [prior] turn", file.display());
     }

@@ -296,7 +296,7 @@ impl TryFrom<PriorStageFile> for PriorStage {
             _ => return Err("[prior] needs `given`, or `format` and `path` to train on".into()),
         };
         if let Some(turn) = file.turn
-            && !(0.0..=180.0).contains(&turn)
+            && !coseg_prior::Augmentation::ROTATE_RANGE.contains(&turn)
         {
             return Err(format!("[prior] turn = {turn}: a turn of 0 to 180 degrees either way"));
         }

@@ -188,6 +188,11 @@ pub struct Augmentation {
     pub stretch: f64,
 }
 
+impl Augmentation {
+    /// The turns `rotate` may ask for, in degrees (a preset's, or a job's `[prior] turn`).
+    pub const ROTATE_RANGE: std::ops::RangeInclusive<f64> = 0.0..=180.0;
+}
+
 /// Which parts of a category's segmentations the prior trains on (`PriorConfig::part_rules`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PartRules {
@@ -312,7 +317,7 @@ impl PriorConfig {
             return Err("training needs batch, epochs, learning_rate and class_weights all positive".into());
         }
         if let Some(a) = t.augment
-            && !((0.0..=180.0).contains(&a.rotate) && (0.0..1.0).contains(&a.stretch))
+            && !(Augmentation::ROTATE_RANGE.contains(&a.rotate) && (0.0..1.0).contains(&a.stretch))
         {
             return Err("training.augment needs rotate in [0, 180] degrees and stretch in [0, 1)".into());
         }
