@@ -106,6 +106,12 @@ pub struct LossConfig {
     /// bench/README.md, "Part descriptors pooled by the mean").
     #[serde(default)]
     pub pooling: Pooling,
+    /// Weight of where a part lies in its descriptor: each row of `M_i` gets the part's
+    /// centroid and spread per axis (weighted by its map), scaled by this weight times the
+    /// descriptors' mean norm, and by the part's presence in the shape (an absent label's
+    /// row stays zero, as its pooled features are). None: features alone.
+    #[serde(default)]
+    pub place: Option<f64>,
 }
 
 /// How a part descriptor `M_i`'s row (one shape, one label) pools its points' features.
@@ -260,6 +266,11 @@ impl CosegConfig {
         {
             return bad("loss.presence must be in (0, 1]");
         }
+        if let Some(w) = l.place
+            && !(w >= 0.0 && w.is_finite())
+        {
+            return bad("loss.place must be >= 0");
+        }
         Ok(config)
     }
 }
@@ -306,5 +317,13 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(err.starts_with("x.toml") && err.contains("median"), "{err}");
+        assert_eq!(fast.loss.place, None);
+        let place = text.replace("presence = 0.05", "presence = 0.05\nplace = 1.0");
+        assert_eq!(CosegConfig::from_toml_str(&place, "x.toml").unwrap().loss.place, Some(1.0));
+        let err =
+            CosegConfig::from_toml_str(&text.replace("presence = 0.05", "presence = 0.05\nplace = -1.0"), "x.toml")
+                .unwrap_err()
+                .to_string();
+        assert!(err.contains("loss.place"), "{err}");
     }
 }

@@ -141,15 +141,17 @@ pub fn forward(
     train: bool,
 ) -> Result<Forward, coseg_prior::PriorError> {
     let p = classifier.forward_t(plans, train)?.softmax(1, Kind::Float);
-    Ok(refine_and_score(prior, &p, repeated, shapes, config))
+    Ok(refine_and_score(prior, &p, &plans.xyz, repeated, shapes, config))
 }
 
-/// The rest of [`forward`] from the classifier's probabilities `p` (`[B, K, N]`) on: each map
-/// through the frozen prior, recomposed, and the loss. Fixed labels, scored as one-hot `p`,
-/// get the loss the optimisation would give them ([`crate::labeling_loss`]).
+/// The rest of [`forward`] from the classifier's probabilities `p` (`[B, K, N]`) over the
+/// points `xyz` (`[B, 3, N]`) on: each map through the frozen prior, recomposed, and the loss.
+/// Fixed labels, scored as one-hot `p`, get the loss the optimisation would give them
+/// ([`crate::labeling_loss`]).
 pub fn refine_and_score(
     prior: &FrozenPrior<'_>,
     p: &Tensor,
+    xyz: &Tensor,
     repeated: &dyn Fn() -> PlanBatch,
     shapes: &[usize],
     config: &CosegConfig,
@@ -192,6 +194,10 @@ pub fn refine_and_score(
         Descriptor::Shape => shape_features,
     };
     let descriptors = part_descriptors(&features, &parts, config.loss.pooling);
+    let descriptors = match config.loss.place {
+        Some(weight) => with_place(&descriptors, xyz, &parts, weight),
+        None => descriptors,
+    };
     let labels: Vec<Tensor> = (0..k).map(|i| descriptors.select(1, i)).collect(); // each [B, C]
     let ranks: Vec<Tensor> = labels.iter().map(|m| rank_of(m, config.loss.rank)).collect();
     let max_rank = Tensor::stack(&ranks, 0).max();
@@ -242,6 +248,25 @@ fn part_descriptors(features: &Tensor, parts: &Tensor, pooling: Pooling) -> Tens
     }
 }
 
+/// `descriptors` (`[B, K, C]`) with six columns more per row: the part's centroid and spread
+/// per axis under its map `parts` (`[B, K, N]`) over the points `xyz` (`[B, 3, N]`), scaled by
+/// `weight` times the rows' mean norm (held fixed: the columns must not pull the features'
+/// scale) and by `min(1, m / USED_LABEL_SHARE)`, m the part's share of the shape: the centroid
+/// of a nearly empty map is still a point, and an absent label's row must stay near zero as
+/// its pooled features do, or a shape lacking a part would pay for it.
+fn with_place(descriptors: &Tensor, xyz: &Tensor, parts: &Tensor, weight: f64) -> Tensor {
+    let n = parts.size()[2] as f64;
+    let points = xyz.transpose(1, 2); // [B, N, 3]
+    let mass = parts.sum_dim_intlist(&[2i64][..], true, Kind::Float); // [B, K, 1]
+    let mean = parts.matmul(&points) / (&mass + 1e-6);
+    let second = parts.matmul(&points.square()) / (&mass + 1e-6);
+    let spread = (second - mean.square()).clamp_min(1e-8).sqrt();
+    let presence = (&mass / (n * USED_LABEL_SHARE)).clamp_max(1.0);
+    let scale = descriptors.detach().norm_scalaropt_dim(2, &[2i64][..], false).mean(Kind::Float) * weight;
+    let place = Tensor::cat(&[mean, spread], 2) * presence * scale;
+    Tensor::cat(&[descriptors, &place], 2)
+}
+
 /// `refined` (`[B, K, N]`) with each shape's label k scaled by `min(1, m / share)`, m the
 /// label's mean over the shape's points in `proposals`: a label under `share` of a shape is
 /// refined as much less than a part as it holds less of the shape ([`crate::config::LossConfig::presence`]).
@@ -283,6 +308,25 @@ fn used_labels(parts: &Tensor) -> Vec<bool> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_parts_place_is_its_centroid_and_spread_and_an_absent_labels_is_zero() {
+        // One shape of 4 points on the x axis at 0, 2, 4, 6; label 0 holds the first two,
+        // label 1 the last two, label 2 nothing. Descriptors of norm 1 and 3 (mean 2, which
+        // weight 0.5 makes a scale of 1).
+        let xyz = Tensor::from_slice(&[0.0f32, 2.0, 4.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).view([1, 3, 4]);
+        let parts =
+            Tensor::from_slice(&[1.0f32, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]).view([1, 3, 4]);
+        let descriptors = Tensor::from_slice(&[1.0f32, 0.0, 3.0, 0.0, 2.0, 0.0]).view([1, 3, 2]);
+        let out = with_place(&descriptors, &xyz, &parts, 0.5);
+        assert_eq!(out.size(), vec![1, 3, 8]);
+        let row = |k: i64| Vec::<f32>::try_from(out.get(0).get(k)).unwrap();
+        let near = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-3);
+        // Centroid x 1 (5), spread x 1 (the points ±1 from it), the others 0.
+        assert!(near(&row(0), &[1.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0]), "{:?}", row(0));
+        assert!(near(&row(1), &[3.0, 0.0, 5.0, 0.0, 0.0, 1.0, 0.0, 0.0]), "{:?}", row(1));
+        assert!(near(&row(2)[2..], &[0.0; 6]), "{:?}", row(2));
+    }
 
     #[test]
     fn rank_is_near_zero_for_consistent_descriptors_and_high_for_distinct_ones() {

@@ -654,7 +654,14 @@ fn unclaimed_share(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfi
     for chunk in minibatches(&order, config.schedule.minibatch.max(2)) {
         let (_, one_hot) = set.one_hot(labels, &chunk, config.k);
         let out = coseg_nn::tch::no_grad(|| {
-            refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
+            refine_and_score(
+                &set.frozen,
+                &one_hot,
+                &set.points(&chunk),
+                &|| set.repeated(&chunk, config.k),
+                &chunk,
+                config,
+            )
         });
         sum += out.unclaimed.sum(Kind::Double).double_value(&[]);
     }
@@ -691,6 +698,11 @@ impl SetInputs<'_> {
     /// The plans of the shapes `chunk` (indices into the set).
     fn batch(&self, chunk: &[usize]) -> PlanBatch {
         PlanBatch::for_shapes(self.shapes, self.plans, chunk, self.device())
+    }
+
+    /// The points of the shapes `chunk` (`[B, 3, N]`).
+    fn points(&self, chunk: &[usize]) -> Tensor {
+        PlanBatch::points_of(self.shapes, chunk, self.device())
     }
 
     /// The labels of the shapes `chunk` (`[B, N]`) and as one-hot maps (`[B, K, N]`): fixed
@@ -751,7 +763,14 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
         for chunk in minibatches(&order, minibatch) {
             let (given, one_hot) = set.one_hot(labels, &chunk, config.k);
             let out = coseg_nn::tch::no_grad(|| {
-                refine_and_score(&set.frozen, &one_hot, &|| set.repeated(&chunk, config.k), &chunk, config)
+                refine_and_score(
+                    &set.frozen,
+                    &one_hot,
+                    &set.points(&chunk),
+                    &|| set.repeated(&chunk, config.k),
+                    &chunk,
+                    config,
+                )
             });
             sum = sum.plus(&out.terms);
             count += 1;

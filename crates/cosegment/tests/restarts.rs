@@ -1,5 +1,6 @@
 //! Restarts: a set optimised from several seeds keeps the labelling whose co-segmentation
-//! loss is lowest, and that labelling is the one a single run from its seed gives.
+//! loss is lowest, and that labelling is the one a single run from its seed gives; and what
+//! that loss is given (start labels, where parts lie).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, labeling_loss};
@@ -120,6 +121,32 @@ fn a_run_started_from_given_labels_is_fitted_to_them() {
     let options = CosegOptions { start_labels: truth[1..].to_vec(), ..options };
     let err = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains(&truth[0].0) && err.contains("no labels"), "{err}");
+}
+
+#[test]
+fn where_parts_lie_enters_the_loss_only_when_asked() {
+    let (prior, data, _meshes) = prior_and_chairs("place-test");
+    let truth = data.read_labelling("chair", Some("gt")).unwrap();
+    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    config.k = k;
+    let loss = |place: Option<f64>| {
+        let mut c = config.clone();
+        c.loss.place = place;
+        labeling_loss(&prior, &data, &c, "chair", &truth).unwrap().loss
+    };
+    // Zero columns leave every singular value as it was; weighted ones change the ranks.
+    let (without, zero, weighted) = (loss(None), loss(Some(0.0)), loss(Some(1.0)));
+    assert!((without.total - zero.total).abs() < 1e-5, "{} against {}", without.total, zero.total);
+    assert!((without.max_rank - weighted.max_rank).abs() > 1e-4, "{} against {}", without.max_rank, weighted.max_rank);
+
+    // And an optimisation runs with them, its loss the place-weighted one.
+    config.loss.place = Some(1.0);
+    let options = CosegOptions { category: "chair".into(), epochs: Some(1), ..Default::default() };
+    let result = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
+    assert_eq!(result.labels.len(), truth.len());
+    assert!(result.epoch_losses.iter().all(|l| l.total.is_finite()), "{:?}", result.epoch_losses);
 }
 
 /// Every permutation of 0..k.

@@ -78,6 +78,12 @@ impl PlanBatch {
         Self::new(&points, &batch_plans, device)
     }
 
+    /// The points of the shapes `rows` of `shapes` (`[B, 3, N]`), as `xyz` of
+    /// [`PlanBatch::for_shapes`] has them, without the plans' tensors.
+    pub fn points_of(shapes: &[coseg_store::ShapeRecord], rows: &[usize], device: Device) -> Tensor {
+        positions(rows.iter().map(|&i| &shapes[i].points[..]).collect(), device)
+    }
+
     /// Stacks the plans (and points) of shapes made with the same preset.
     pub fn new(points: &[&[[f32; 3]]], plans: &[&GroupingPlan], device: Device) -> Self {
         let msg_neighbors = (0..plans[0].msg.neighbors.len())
