@@ -11,7 +11,7 @@ use coseg_store::{
 };
 use serde::Serialize;
 
-use crate::model::{FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
+use crate::model::{Forward, FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
 use crate::{CosegConfig, CosegError, LabelSource, RestartChoice};
 
 #[derive(Debug, Clone, Default)]
@@ -652,17 +652,7 @@ fn unclaimed_share(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfi
     let order: Vec<usize> = (0..set.shapes.len()).collect();
     let mut sum = 0.0;
     for chunk in minibatches(&order, config.schedule.minibatch.max(2)) {
-        let (_, one_hot) = set.one_hot(labels, &chunk, config.k);
-        let out = coseg_nn::tch::no_grad(|| {
-            refine_and_score(
-                &set.frozen,
-                &one_hot,
-                &set.points(&chunk),
-                &|| set.repeated(&chunk, config.k),
-                &chunk,
-                config,
-            )
-        });
+        let (_, out) = set.score_fixed(labels, &chunk, config);
         sum += out.unclaimed.sum(Kind::Double).double_value(&[]);
     }
     Ok(sum / set.shapes.len().max(1) as f64)
@@ -714,6 +704,23 @@ impl SetInputs<'_> {
         (given, one_hot)
     }
 
+    /// Fixed `labels` of the shapes `chunk` as one-hot proposals through the frozen prior,
+    /// recomposed and scored (no gradients): the given labels (`[B, N]`) and the pass.
+    fn score_fixed(&self, labels: &[Vec<i32>], chunk: &[usize], config: &CosegConfig) -> (Tensor, Forward) {
+        let (given, one_hot) = self.one_hot(labels, chunk, config.k);
+        let out = coseg_nn::tch::no_grad(|| {
+            refine_and_score(
+                &self.frozen,
+                &one_hot,
+                &self.points(chunk),
+                &|| self.repeated(chunk, config.k),
+                chunk,
+                config,
+            )
+        });
+        (given, out)
+    }
+
     /// The plans of the shapes `chunk` with every shape repeated `k` times (rows `b·K + k`):
     /// what the frozen prior refines the K maps of a minibatch in.
     fn repeated(&self, chunk: &[usize], k: usize) -> PlanBatch {
@@ -761,17 +768,7 @@ fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) 
     for pass in 0..SCORING_ORDERS {
         let order = epoch_order(config.schedule.seed, "scoring", pass, set.shapes.len());
         for chunk in minibatches(&order, minibatch) {
-            let (given, one_hot) = set.one_hot(labels, &chunk, config.k);
-            let out = coseg_nn::tch::no_grad(|| {
-                refine_and_score(
-                    &set.frozen,
-                    &one_hot,
-                    &set.points(&chunk),
-                    &|| set.repeated(&chunk, config.k),
-                    &chunk,
-                    config,
-                )
-            });
+            let (given, out) = set.score_fixed(labels, &chunk, config);
             sum = sum.plus(&out.terms);
             count += 1;
             // What the prior gives back of the labels, labelled as final labels are: each

@@ -43,12 +43,24 @@ fn prior_and_chairs(test: &str) -> (TrainedPrior, Dataset, tempfile::TempDir) {
     (prior, data, meshes)
 }
 
+/// The shipped coseg-fast preset.
+fn coseg_fast() -> CosegConfig {
+    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
+    CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap()
+}
+
+/// The chairs' ground truth per shape, and its number of labels.
+fn truth_and_k(data: &Dataset) -> (Vec<(String, Vec<i32>)>, usize) {
+    let truth = data.read_labelling("chair", Some("gt")).unwrap();
+    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
+    (truth, k)
+}
+
 #[test]
 fn restarts_keep_the_labelling_of_lowest_loss() {
     let (prior, data, _meshes) = prior_and_chairs("restarts-test");
 
-    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
-    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    let mut config = coseg_fast();
     config.schedule.restarts = 3;
     let options = CosegOptions { category: "chair".into(), epochs: Some(2), ..Default::default() };
     let result = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
@@ -85,11 +97,8 @@ fn restarts_keep_the_labelling_of_lowest_loss() {
 #[test]
 fn a_run_started_from_given_labels_is_fitted_to_them() {
     let (prior, data, _meshes) = prior_and_chairs("start-labels-test");
-    let truth = data.read_labelling("chair", Some("gt")).unwrap();
-    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
-
-    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
-    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    let (truth, k) = truth_and_k(&data);
+    let mut config = coseg_fast();
     // No epochs of the loss, and labels from the classifier's own maps (a prior trained for
     // one epoch would blur them): what the labels show is the fit.
     config.labels = coseg_cosegment::LabelSource::Proposals;
@@ -126,10 +135,8 @@ fn a_run_started_from_given_labels_is_fitted_to_them() {
 #[test]
 fn where_parts_lie_enters_the_loss_only_when_asked() {
     let (prior, data, _meshes) = prior_and_chairs("place-test");
-    let truth = data.read_labelling("chair", Some("gt")).unwrap();
-    let k = truth.iter().flat_map(|(_, l)| l.iter()).max().map_or(0, |&m| m as usize + 1);
-    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
-    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    let (truth, k) = truth_and_k(&data);
+    let mut config = coseg_fast();
     config.k = k;
     let loss = |place: Option<f64>| {
         let mut c = config.clone();
@@ -168,8 +175,7 @@ fn permutations(k: usize) -> Vec<Vec<usize>> {
 #[test]
 fn voted_restarts_give_each_point_the_label_most_restarts_agree_on() {
     let (prior, data, _meshes) = prior_and_chairs("vote-test");
-    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
-    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    let mut config = coseg_fast();
     config.schedule.restarts = 3;
     config.schedule.restart_choice = coseg_cosegment::RestartChoice::Vote;
     let options = CosegOptions { category: "chair".into(), epochs: Some(2), ..Default::default() };
@@ -265,8 +271,7 @@ fn labels_the_prior_gives_back_as_one_part_are_merged() {
             (id.clone(), row)
         })
         .collect();
-    let text = std::fs::read_to_string(repo().join("configs/coseg-fast.toml")).unwrap();
-    let mut config = CosegConfig::from_toml_str(&text, "coseg-fast.toml").unwrap();
+    let mut config = coseg_fast();
     config.k = k + 1;
     let merged = coseg_cosegment::merge_labels(&[&prior], &data, &config, "chair", &halves).unwrap();
     // A prior of one epoch on six chairs' components leaves most points unclaimed whatever
