@@ -148,7 +148,7 @@ fn where_parts_lie_enters_the_loss_only_when_asked() {
     assert!((without.total - zero.total).abs() < 1e-5, "{} against {}", without.total, zero.total);
     assert!((without.max_rank - weighted.max_rank).abs() > 1e-4, "{} against {}", without.max_rank, weighted.max_rank);
 
-    // And an optimisation runs with them, its loss the place-weighted one.
+    // And an optimisation runs with them through the classifier's own forward pass.
     config.loss.place = Some(1.0);
     let options = CosegOptions { category: "chair".into(), epochs: Some(1), ..Default::default() };
     let result = cosegment(&prior, &data, &config, &options, &mut |_| {}).unwrap();
