@@ -417,6 +417,10 @@ fn category_page(
                     "its most likely part given every run's label (Dawid and Skene's estimate, which learns from \
                      all points how each run names each part)"
                 }
+                coseg_dataflow::VoteMethod::ShapeMedoid => {
+                    "the label of the run that agrees most with the others on its shape, each shape's parts one \
+                     run's, named as Dawid and Skene's estimate names its points"
+                }
             },
             least_agreed: v.least_agreed.iter().map(|(id, a)| (id.clone(), number(Some(*a)))).collect(),
             merges: c.merges.iter().map(ToString::to_string).collect(),

@@ -30,6 +30,14 @@ pub enum VoteMethod {
     /// and Skene's vote").
     #[default]
     DawidSkene,
+    /// Per shape, the matched labelling that agrees most with the others on that shape (each
+    /// pair matched on the shape alone, as [`medoid`] matches them over the set), its parts
+    /// named as Dawid and Skene's estimate names that shape's points (matched on the shape).
+    /// A shape's parts are then one run's, whole, never a patchwork of several runs' where
+    /// they disagree. Over seven sets of six runs it averaged 1 − RI 0.063 against the
+    /// estimate's 0.082 on points, better on all seven (bench/README.md, "A shape's
+    /// medoid").
+    ShapeMedoid,
 }
 
 impl VoteMethod {
@@ -38,6 +46,7 @@ impl VoteMethod {
         match self {
             Self::Majority => "majority",
             Self::DawidSkene => "dawid-skene",
+            Self::ShapeMedoid => "shape-medoid",
         }
     }
 }
@@ -81,6 +90,32 @@ pub fn medoid(labellings: &[&Labelling], k: usize) -> Result<usize, StitchError>
     Ok(totals.iter().enumerate().fold(0, |best, (r, &total)| if total > totals[best] { r } else { best }))
 }
 
+/// The points of one shape on which two labellings of it agree, matched on that shape alone.
+fn agreeing_on_shape(a: &[i32], b: &[i32], k: usize, index: usize) -> Result<i64, StitchError> {
+    let (a, b) = (a.to_vec(), b.to_vec());
+    Ok(matching(std::slice::from_ref(&a), std::slice::from_ref(&b), k, index)?.1)
+}
+
+/// How far `labellings` agree shape by shape: over every pair of them and every shape, the
+/// share of the shape's points on which the two agree, each pair matched on the shape alone
+/// (so a run that names a shape's parts otherwise than over the set still agrees there). 1
+/// with fewer than two labellings. Runs that find a set's parts where they are end up alike;
+/// runs stuck in local optima each stick in their own (bench/README.md, "Runs that agree").
+pub fn shape_agreement(labellings: &[&Labelling], k: usize) -> Result<f64, StitchError> {
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for (a, first) in labellings.iter().enumerate() {
+        for (b, second) in labellings.iter().enumerate().skip(a + 1) {
+            check_alike(first, second, k, b)?;
+            for (x, y) in first.iter().zip(second.iter()) {
+                let agreeing = agreeing_on_shape(x, y, k, b)?;
+                sum += agreeing as f64 / x.len().max(1) as f64;
+                count += 1;
+            }
+        }
+    }
+    Ok(if count == 0 { 1.0 } else { sum / count as f64 })
+}
+
 /// The vote of `labellings`, in the first one's label space: each matched to the first, then
 /// per point one label by `method` (the majority's ties go to the first).
 pub fn vote(labellings: &[&Labelling], k: usize, method: VoteMethod) -> Result<Vec<Vec<i32>>, StitchError> {
@@ -103,7 +138,45 @@ pub fn vote(labellings: &[&Labelling], k: usize, method: VoteMethod) -> Result<V
     match method {
         VoteMethod::Majority => Ok(majority),
         VoteMethod::DawidSkene => Ok(dawid_skene(labellings, &maps, &majority, k)),
+        VoteMethod::ShapeMedoid => {
+            let consensus = dawid_skene(labellings, &maps, &majority, k);
+            shape_medoids(labellings, &maps, &consensus, k)
+        }
     }
+}
+
+/// Per shape, the labelling (matched by `maps`) that agrees on the most points with the
+/// others, each pair matched on that shape alone (ties to the earliest), its labels renamed
+/// by the matching of that shape onto `consensus`.
+fn shape_medoids(
+    labellings: &[&Labelling],
+    maps: &[Vec<usize>],
+    consensus: &[Vec<i32>],
+    k: usize,
+) -> Result<Vec<Vec<i32>>, StitchError> {
+    consensus
+        .iter()
+        .enumerate()
+        .map(|(shape, named)| {
+            // Labels and maps are in 0..k: checked by `vote`'s matching.
+            let matched: Vec<Vec<i32>> = labellings
+                .iter()
+                .zip(maps)
+                .map(|(labelling, map)| labelling[shape].iter().map(|&l| map[l as usize] as i32).collect())
+                .collect();
+            let mut totals = vec![0i64; matched.len()];
+            for a in 0..matched.len() {
+                for b in a + 1..matched.len() {
+                    let agreeing = agreeing_on_shape(&matched[a], &matched[b], k, b)?;
+                    totals[a] += agreeing;
+                    totals[b] += agreeing;
+                }
+            }
+            let best = totals.iter().enumerate().fold(0, |best, (r, &t)| if t > totals[best] { r } else { best });
+            let (rename, _) = matching(std::slice::from_ref(named), std::slice::from_ref(&matched[best]), k, best)?;
+            Ok(matched[best].iter().map(|&l| rename[l as usize] as i32).collect())
+        })
+        .collect()
 }
 
 /// Iterations of the estimate at most; it stops earlier once no part's share of any point
@@ -281,8 +354,45 @@ mod tests {
     }
 
     #[test]
+    fn a_shapes_medoid_keeps_one_runs_parts_where_the_point_vote_merges_them() {
+        // Shape 0: each run cuts a different one of three points from the rest, so every point
+        // has a majority for the rest's label and the point vote makes one part of the shape,
+        // which no run does. Shape 1: the runs agree (and fix the matching over the set).
+        let run0 = vec![vec![0, 1, 1], vec![0, 0, 1, 1]];
+        let run1 = vec![vec![1, 0, 1], vec![0, 0, 1, 1]];
+        let run2 = vec![vec![1, 1, 0], vec![0, 0, 1, 1]];
+        let runs: Vec<&Labelling> = vec![&run0, &run1, &run2];
+        let majority = vote(&runs, 2, VoteMethod::Majority).unwrap();
+        assert_eq!(majority[0], vec![1, 1, 1], "the point vote merges shape 0");
+        let medoids = vote(&runs, 2, VoteMethod::ShapeMedoid).unwrap();
+        // Every pair agrees on two of shape 0's points: the tie goes to the first run.
+        assert_eq!(medoids, run0);
+        // Shape 0: all three cut it alike, but the first (whose parts the others match over
+        // the set, by shape 1) names its two parts the other way round there: the vote's names.
+        let shape1 = [0; 5].into_iter().chain([1; 5]).collect::<Vec<i32>>();
+        let run0 = vec![vec![1, 1, 0, 0], shape1.clone()];
+        let run1 = vec![vec![0, 0, 1, 1], shape1.clone()];
+        let runs: Vec<&Labelling> = vec![&run0, &run1, &run1];
+        assert_eq!(vote(&runs, 2, VoteMethod::ShapeMedoid).unwrap(), run1);
+    }
+
+    #[test]
+    fn runs_agree_shape_by_shape_whatever_names_they_give_each_shape() {
+        let run0 = vec![vec![0, 0, 1, 1], vec![0, 1, 1, 1]];
+        // The same parts, named the other way round on the second shape only.
+        let renamed = vec![vec![0, 0, 1, 1], vec![1, 0, 0, 0]];
+        assert_eq!(shape_agreement(&[&run0, &renamed, &run0], 2).unwrap(), 1.0);
+        // One point of each shape elsewhere: 3 of 4 agree on each shape, with either run.
+        let moved = vec![vec![0, 1, 1, 1], vec![0, 0, 1, 1]];
+        assert_eq!(shape_agreement(&[&run0, &moved], 2).unwrap(), 0.75);
+        assert_eq!(shape_agreement(&[&run0, &run0, &moved], 2).unwrap(), (1.0 + 0.75 + 0.75) / 3.0);
+        assert_eq!(shape_agreement(&[&run0], 2).unwrap(), 1.0, "one run agrees with itself");
+        assert!(shape_agreement(&[&run0, &[vec![0, 0, 1, 2], vec![0, 1, 1, 1]]], 2).is_err());
+    }
+
+    #[test]
     fn a_vote_method_s_name_is_how_job_files_spell_it() {
-        for method in [VoteMethod::Majority, VoteMethod::DawidSkene] {
+        for method in [VoteMethod::Majority, VoteMethod::DawidSkene, VoteMethod::ShapeMedoid] {
             assert_eq!(serde_json::to_string(&method).unwrap(), format!("\"{}\"", method.name()));
         }
     }
