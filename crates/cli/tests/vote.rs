@@ -365,3 +365,45 @@ fn a_vote_over_poolings_co_segments_with_each_seed_s_prior_again_and_votes_every
     let md = std::fs::read_to_string(d.join("bench/benchmark.md")).unwrap();
     assert!(md.contains("chair, the 6 runs voted") && md.contains("| seed 7 (mean pooling) | 0."), "{md}");
 }
+
+#[test]
+fn a_vote_over_k_means_starts_votes_the_start_whose_runs_agree_most_shape_by_shape() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let out = d.join("job");
+    let text = format!("{}[vote]\nseeds = [3, 5, 7]\nkmeans_starts = [2]\n", common::tiny_job_text(&out, 10, ""));
+    let file = d.join("started.toml");
+    std::fs::write(&file, &text).unwrap();
+    let printed = common::ok(&["run", file.to_str().unwrap()]);
+    assert!(
+        printed.contains("vote chair: how far each start's runs agree shape by shape: the preset's start ")
+            && printed.contains(", a K-means start of 2 epochs ")
+            && printed.contains(" (voted)"),
+        "{printed}"
+    );
+    let layout = coseg_store::RunLayout::parse(out.to_str().unwrap()).unwrap();
+    let summary = coseg_dataflow::JobSummary::read(&layout).unwrap().unwrap();
+    let vote = summary.categories[0].vote.as_ref().unwrap();
+    let folders = |runs: &[coseg_dataflow::VoteRun]| runs.iter().map(|r| r.folder()).collect::<Vec<_>>();
+    assert_eq!(vote.starts.len(), 2, "{vote:?}");
+    assert_eq!(folders(&vote.starts[0].runs), ["3", "5", "7"]);
+    assert_eq!(folders(&vote.starts[1].runs), ["3-kmeans2", "5-kmeans2", "7-kmeans2"]);
+    assert_eq!(vote.starts[1].kmeans, Some(2));
+    // The start whose runs agree most is voted (ties to the preset's), and only its runs.
+    let best = if vote.starts[1].shape_agreement > vote.starts[0].shape_agreement { 1 } else { 0 };
+    assert!(vote.starts[best].voted && !vote.starts[1 - best].voted, "{vote:?}");
+    assert!(vote.starts.iter().all(|s| s.shape_agreement > 0.0 && s.shape_agreement <= 1.0), "{vote:?}");
+    assert_eq!(vote.runs, vote.starts[best].runs);
+    assert!(vote.runs.contains(&vote.medoid) && vote.agreement.len() == 3 && vote.ri_errors.len() == 3);
+    // The K-means runs take their seed's prior and make batches of their own.
+    for seed in [3, 5, 7] {
+        let started = out.join(format!("seeds/{seed}-kmeans2"));
+        assert!(started.join("batches/chair").exists() && !started.join("priors").exists(), "{}", started.display());
+    }
+    // The final labels are the voted start's runs' vote, as `coseg vote` gives it.
+    let runs: Vec<String> =
+        folders(&vote.runs).iter().map(|f| out.join(format!("seeds/{f}")).display().to_string()).collect();
+    let by_hand = d.join("by-hand");
+    common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand.to_str().unwrap()]);
+    assert_eq!(voted(&out), voted(&by_hand));
+}

@@ -10,7 +10,7 @@ use coseg_eval::{Elements, EvalOptions, EvalReport, PublishedTable, published_ke
 use coseg_store::{CategoryKey, Dataset, Location, RunLayout};
 use serde::Serialize;
 
-use crate::{Job, JobError, JobEvent, RunOptions, VoteMethod, VoteRun, run};
+use crate::{Job, JobError, JobEvent, RunOptions, VoteMethod, VoteRun, VoteSummary, run};
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchmarkCategory {
@@ -39,6 +39,8 @@ pub struct BenchmarkCategory {
     pub published: BTreeMap<String, f64>,
     /// With `[vote]`: every run the vote is of, scored as the vote is (its seed spread).
     pub vote_runs: Vec<VoteRunScore>,
+    /// With `[vote] kmeans_starts`: each start's runs and how far they agree (one is voted).
+    pub vote_starts: Vec<crate::VoteStart>,
     /// Each true part's IoU and the labels matched to it (the category-wide Hungarian map):
     /// what names a label after the part where the ground truth names its parts.
     pub parts: Vec<coseg_eval::PartIou>,
@@ -48,6 +50,8 @@ pub struct BenchmarkCategory {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct VoteRunScore {
     pub run: VoteRun,
+    /// Among the runs voted (not a start `[vote] kmeans_starts` left out).
+    pub voted: bool,
     pub ri_error: f64,
     /// 1 − RI on each of `[evaluate] also`'s elements, in its order (as the vote's).
     pub also: Vec<(Elements, f64)>,
@@ -156,7 +160,7 @@ pub fn run_benchmark(
         }
         let Some((name, score)) = report.categories.into_iter().next() else { continue };
         let mut vote_runs = Vec::new();
-        for &run in c.vote.iter().flat_map(|v| &v.runs) {
+        for run in c.vote.iter().flat_map(VoteSummary::every_run) {
             let run_layout = RunLayout::new(layout.seed_run(&run.folder()));
             let pred = Dataset::open(&run_layout.final_labels(&category_key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
@@ -169,6 +173,7 @@ pub fn run_benchmark(
             };
             vote_runs.push(VoteRunScore {
                 run,
+                voted: c.vote.as_ref().is_some_and(|v| v.runs.contains(&run)),
                 ri_error: ri_error(&report)?,
                 also: job
                     .evaluate
@@ -206,6 +211,7 @@ pub fn run_benchmark(
                 warnings: c.warnings.clone(),
                 published,
                 vote_runs,
+                vote_starts: c.vote.as_ref().map(|v| v.starts.clone()).unwrap_or_default(),
                 parts: score.per_part,
             },
         );
@@ -543,8 +549,9 @@ impl BenchmarkReport {
         for (name, c) in self.categories.iter().filter(|(_, c)| !c.vote_runs.is_empty()) {
             let _ = writeln!(
                 md,
-                "\n{name}, the {} runs voted (`[vote]`), each scored as the vote is:\n",
-                c.vote_runs.len()
+                "\n{name}, the {} runs {} (`[vote]`), each scored as the vote is:\n",
+                c.vote_runs.len(),
+                if c.vote_starts.is_empty() { "voted" } else { "of the vote's starts" }
             );
             let also: Vec<String> =
                 self.also.iter().map(|a| a.elements.describe(a.area_weighted).to_string()).collect();
@@ -552,14 +559,22 @@ impl BenchmarkReport {
             let _ = writeln!(md, "|---|---|{}", "---|".repeat(also.len()));
             for r in &c.vote_runs {
                 let cells: String = r.also.iter().map(|(_, v)| format!(" {v:.4} |")).collect();
-                let _ = writeln!(md, "| {} | {:.4} |{cells}", r.run, r.ri_error);
+                let left_out = if r.voted { "" } else { " (not voted)" };
+                let _ = writeln!(md, "| {}{left_out} | {:.4} |{cells}", r.run, r.ri_error);
             }
-            let each: Vec<f64> = c.vote_runs.iter().map(|r| r.ri_error).collect();
+            let each: Vec<f64> = c.vote_runs.iter().filter(|r| r.voted).map(|r| r.ri_error).collect();
             if let Some(spread) = Spread::of(&each) {
                 let _ = writeln!(
                     md,
-                    "\nThe runs' mean {:.4} (range {:.4}–{:.4}); their vote {:.4}.",
+                    "\nThe voted runs' mean {:.4} (range {:.4}–{:.4}); their vote {:.4}.",
                     spread.mean, spread.min, spread.max, c.ri_error
+                );
+            }
+            if !c.vote_starts.is_empty() {
+                let _ = writeln!(
+                    md,
+                    "\nHow far each start's runs agree shape by shape (the most agreeing voted): {}.",
+                    crate::VoteStart::describe_all(&c.vote_starts)
                 );
             }
         }
@@ -627,6 +642,7 @@ mod tests {
             warnings,
             published: BTreeMap::new(),
             vote_runs: Vec::new(),
+            vote_starts: Vec::new(),
             parts: Vec::new(),
         };
         (scored, AlsoScore { ri_error: faces, accuracy: None, miou: None, parts_per_shape: 3.0 })
@@ -652,7 +668,8 @@ mod tests {
     fn a_voted_job_s_report_scores_each_of_its_runs_beside_the_vote() {
         let (mut chairs, faces) = category(0.1, 0.18, Vec::new());
         let run = |pooling, ri_error, face| VoteRunScore {
-            run: VoteRun { seed: 0, pooling },
+            run: VoteRun { pooling, ..VoteRun::own(0) },
+            voted: true,
             ri_error,
             also: vec![(Elements::Faces, face)],
         };
@@ -664,7 +681,7 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("| seed 0 | 0.2000 | 0.2500 |\n| seed 0 (mean pooling) | 0.1500 | 0.2000 |"), "{md}");
-        assert!(md.contains("The runs' mean 0.1750 (range 0.1500–0.2000); their vote 0.1000."), "{md}");
+        assert!(md.contains("The voted runs' mean 0.1750 (range 0.1500–0.2000); their vote 0.1000."), "{md}");
         let plain = report(category(0.1, 0.18, Vec::new()), Vec::new()).markdown();
         assert!(!plain.contains("runs voted"), "{plain}");
         assert!(!plain.contains("named after"), "a truth without part names names no label: {plain}");

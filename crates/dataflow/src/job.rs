@@ -61,65 +61,97 @@ pub struct VoteStage {
     /// the other sets (bench/README.md, "Labels the priors say are one part (session 29)").
     #[serde(default = "merging")]
     pub merge: bool,
+    /// Every run again (each seed and pooling) from a K-means start of each of these many
+    /// epochs (`[schedule] kmeans_init_epochs`), under `OUT/seeds/<run>-kmeans<epochs>` with
+    /// the seed's own prior. The runs of each start (the preset's own among them) are a
+    /// group, and only the group whose runs agree most with each other shape by shape
+    /// (`coseg_stitch::ensemble::shape_agreement`, no ground truth) is voted. A K-means start
+    /// helps some categories and harms others (the Labeled PSB airplanes' vote 0.1129 →
+    /// 0.0900, their tables' 0.0113 → 0.0702), and on five benchmark sets the start whose runs
+    /// agreed more was the better one (bench/README.md, "Runs that agree").
+    #[serde(default)]
+    pub kmeans_starts: Vec<usize>,
 }
 
 fn merging() -> bool {
     true
 }
 
-/// One run of a `[vote]`: a seed, and the pooling it co-segments with when not its preset's
-/// (`[vote] poolings`). Read from a bare seed too, as summaries before poolings wrote it.
+/// One run of a `[vote]`: a seed, the pooling it co-segments with when not its preset's
+/// (`[vote] poolings`), and its K-means start when not its preset's (`[vote] kmeans_starts`).
+/// Read from a bare seed too, as summaries before poolings wrote it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(from = "VoteRunFile")]
 pub struct VoteRun {
     pub seed: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pooling: Option<coseg_cosegment::Pooling>,
+    /// The epochs of its K-means start (`[schedule] kmeans_init_epochs`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kmeans: Option<usize>,
 }
 
 #[derive(Deserialize)]
 #[serde(untagged)]
 enum VoteRunFile {
     Seed(u64),
-    Run { seed: u64, pooling: Option<coseg_cosegment::Pooling> },
+    Run { seed: u64, pooling: Option<coseg_cosegment::Pooling>, kmeans: Option<usize> },
 }
 
 impl From<VoteRunFile> for VoteRun {
     fn from(file: VoteRunFile) -> Self {
         match file {
-            VoteRunFile::Seed(seed) => Self { seed, pooling: None },
-            VoteRunFile::Run { seed, pooling } => Self { seed, pooling },
+            VoteRunFile::Seed(seed) => Self::own(seed),
+            VoteRunFile::Run { seed, pooling, kmeans } => Self { seed, pooling, kmeans },
         }
     }
 }
 
 impl VoteRun {
+    /// The seed's own run: the preset's pooling and start (the run whose prior the seed's
+    /// other runs take).
+    pub fn own(seed: u64) -> Self {
+        Self { seed, pooling: None, kmeans: None }
+    }
+
     /// Its folder under `OUT/seeds` (`coseg_store::RunLayout::seed_run`): the seed, then the
-    /// pooling when it is not the preset's.
+    /// pooling and the K-means start where they are not the preset's.
     pub fn folder(&self) -> String {
-        match self.pooling {
-            None => self.seed.to_string(),
-            Some(pooling) => format!("{}-{}", self.seed, pooling.name()),
-        }
+        let pooling = self.pooling.map(|p| format!("-{}", p.name())).unwrap_or_default();
+        let kmeans = self.kmeans.map(|e| format!("-kmeans{e}")).unwrap_or_default();
+        format!("{}{pooling}{kmeans}", self.seed)
     }
 }
 
 impl std::fmt::Display for VoteRun {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self.pooling {
-            None => write!(f, "seed {}", self.seed),
-            Some(pooling) => write!(f, "seed {} ({} pooling)", self.seed, pooling.name()),
+        let mut variants = Vec::new();
+        if let Some(pooling) = self.pooling {
+            variants.push(format!("{} pooling", pooling.name()));
+        }
+        if let Some(epochs) = self.kmeans {
+            variants.push(format!("K-means start of {epochs} epochs"));
+        }
+        match variants.is_empty() {
+            true => write!(f, "seed {}", self.seed),
+            false => write!(f, "seed {} ({})", self.seed, variants.join(", ")),
         }
     }
 }
 
 impl VoteStage {
-    /// Every run the vote makes: each seed's own, then each seed again per extra pooling.
+    /// Every run the vote makes: each seed's own, then each seed again per extra pooling;
+    /// all of those again per extra K-means start.
     pub fn runs(&self) -> Vec<VoteRun> {
-        let own = self.seeds.iter().map(|&seed| VoteRun { seed, pooling: None });
-        let extra =
-            self.poolings.iter().flat_map(|&p| self.seeds.iter().map(move |&seed| VoteRun { seed, pooling: Some(p) }));
-        own.chain(extra).collect()
+        let own = self.seeds.iter().map(|&seed| VoteRun::own(seed));
+        let extra = self
+            .poolings
+            .iter()
+            .flat_map(|&p| self.seeds.iter().map(move |&seed| VoteRun { pooling: Some(p), ..VoteRun::own(seed) }));
+        let start: Vec<VoteRun> = own.chain(extra).collect();
+        let again =
+            self.kmeans_starts.iter().flat_map(|&e| start.iter().map(move |r| VoteRun { kmeans: Some(e), ..*r }));
+        start.iter().copied().chain(again).collect()
     }
 }
 
@@ -323,6 +355,9 @@ pub struct CosegStage {
     /// How part descriptors pool a label's points instead of the preset's (`[loss] pooling`):
     /// what `[vote] poolings` varies.
     pub pooling: Option<coseg_cosegment::Pooling>,
+    /// A K-means start of this many epochs instead of the preset's (`[schedule]
+    /// kmeans_init_epochs`): what `[vote] kmeans_starts` varies.
+    pub kmeans_init_epochs: Option<usize>,
     /// Co-segment each category's batch 0 first and start every other batch from its
     /// trained classifier, so that all batches start in one label space (the stitch then
     /// confirms the labels instead of reconciling independent ones).
@@ -478,6 +513,15 @@ impl Job {
                     message: format!(
                         "[vote] seeds = {:?}: give three distinct seeds or more (a vote of two runs is the first of them)",
                         vote.seeds
+                    ),
+                });
+            }
+            if vote.kmeans_starts.contains(&0) || !all_distinct(&vote.kmeans_starts) {
+                return Err(JobError::Job {
+                    file,
+                    message: format!(
+                        "[vote] kmeans_starts = {:?}: give each start's epochs once, each at least 1",
+                        vote.kmeans_starts
                     ),
                 });
             }
@@ -666,11 +710,11 @@ mod tests {
         assert_eq!(json, r#"[{"seed":4,"pooling":"mean"}]"#);
         assert_eq!(serde_json::from_str::<Vec<VoteRun>>(&json).unwrap(), &runs[3..4]);
         let bare: Vec<VoteRun> = serde_json::from_str("[4, {\"seed\": 0}]").unwrap();
-        assert_eq!(bare, [VoteRun { seed: 4, pooling: None }, VoteRun { seed: 0, pooling: None }]);
+        assert_eq!(bare, [VoteRun::own(4), VoteRun::own(0)]);
         assert_eq!(runs[3].pooling, Some(Pooling::Mean));
         let old = r#"{"seeds": [3, 5, 7], "medoid_seed": 5, "agreement": [1, 1, 1], "ri_errors": [null, null, null]}"#;
         let old: crate::VoteSummary = serde_json::from_str(old).unwrap();
-        assert_eq!((old.runs.len(), old.medoid), (3, VoteRun { seed: 5, pooling: None }));
+        assert_eq!((old.runs.len(), old.medoid), (3, VoteRun::own(5)));
         // Summaries before the method was named were voted by the majority; a job votes by
         // Dawid and Skene's estimate unless it says otherwise.
         use crate::VoteMethod;
@@ -680,5 +724,33 @@ mod tests {
         assert_eq!(majority.vote.unwrap().method, VoteMethod::Majority);
         let unknown = parse(&format!("{text}method = \"mode\"\n")).unwrap_err().to_string();
         assert!(unknown.contains("job.toml") && unknown.contains("mode"), "{unknown}");
+    }
+
+    #[test]
+    fn a_vote_over_k_means_starts_runs_every_run_again_per_start() {
+        let text = format!("{}[vote]\nseeds = [4, 0, 9]\npoolings = [\"mean\"]\n", job_text("given = \"g\"", "coseg"));
+        let started = parse(&format!("{text}kmeans_starts = [15]\n")).unwrap();
+        let runs = started.vote.as_ref().unwrap().runs();
+        let folders: Vec<String> = runs.iter().map(VoteRun::folder).collect();
+        assert_eq!(
+            folders,
+            ["4", "0", "9", "4-mean", "0-mean", "9-mean"]
+                .iter()
+                .map(|f| f.to_string())
+                .chain(
+                    ["4-kmeans15", "0-kmeans15", "9-kmeans15", "4-mean-kmeans15", "0-mean-kmeans15", "9-mean-kmeans15"]
+                        .map(String::from)
+                )
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(runs[9].to_string(), "seed 4 (mean pooling, K-means start of 15 epochs)");
+        assert_eq!(runs[6].to_string(), "seed 4 (K-means start of 15 epochs)");
+        let json = serde_json::to_string(&runs[9..10]).unwrap();
+        assert_eq!(json, r#"[{"seed":4,"pooling":"mean","kmeans":15}]"#);
+        assert_eq!(serde_json::from_str::<Vec<VoteRun>>(&json).unwrap(), &runs[9..10]);
+        for bad in ["[0]", "[15, 15]"] {
+            let err = parse(&format!("{text}kmeans_starts = {bad}\n")).unwrap_err().to_string();
+            assert!(err.contains("job.toml") && err.contains("[vote] kmeans_starts"), "{err}");
+        }
     }
 }

@@ -48,7 +48,7 @@ pub use job::{
     PriorStage, ShapeOrder, SynthStage, VoteRun, VoteStage,
 };
 pub use run::{JobEvent, RunOptions, run};
-pub use stages::{CategorySummary, ModelSummary, VoteSummary};
+pub use stages::{CategorySummary, ModelSummary, VoteStart, VoteSummary};
 pub use vote::{RunsOfJob, Voted, vote_results};
 
 #[derive(Debug, thiserror::Error)]

@@ -15,7 +15,9 @@ use coseg_store::{
 
 use crate::run::run_once;
 use crate::stages::{VoteSummary, summarised, to_json};
-use crate::{Job, JobError, JobEvent, JobSummary, PriorSource, RunOptions, StageOutcome, VoteRun, VoteStage};
+use crate::{
+    Job, JobError, JobEvent, JobSummary, PriorSource, RunOptions, StageOutcome, VoteRun, VoteStage, VoteStart,
+};
 
 /// What a vote of one category did.
 #[derive(Debug, Clone, PartialEq)]
@@ -197,10 +199,18 @@ pub(crate) fn run_voted(
     on_event: Arc<dyn Fn(&JobEvent) + Send + Sync>,
 ) -> Result<JobSummary, JobError> {
     let layout = RunLayout::parse(&options.out.clone().unwrap_or_else(|| job.out.clone()))?;
-    let own_pooling = match job.cosegment.pooling {
-        Some(pooling) => pooling,
-        None => coseg_cosegment::CosegConfig::from_file(&job.cosegment.config)?.loss.pooling,
-    };
+    let preset = coseg_cosegment::CosegConfig::from_file(&job.cosegment.config)?;
+    let own_pooling = job.cosegment.pooling.unwrap_or(preset.loss.pooling);
+    let own_kmeans = job.cosegment.kmeans_init_epochs.unwrap_or(preset.schedule.kmeans_init_epochs);
+    if vote.kmeans_starts.contains(&own_kmeans) {
+        return Err(refused(
+            &job.name,
+            format!(
+                "[vote] kmeans_starts: {own_kmeans} epochs is the K-means start every seed's own run has already ({})",
+                job.cosegment.config.display()
+            ),
+        ));
+    }
     if vote.poolings.contains(&own_pooling) {
         return Err(refused(
             &job.name,
@@ -213,10 +223,11 @@ pub(crate) fn run_voted(
     }
     let run_job = |run: VoteRun| -> Job {
         let mut seeded = job.with_seed(run.seed);
-        if let Some(pooling) = run.pooling {
-            seeded.cosegment.pooling = Some(pooling);
+        if run != VoteRun::own(run.seed) {
+            seeded.cosegment.pooling = run.pooling.or(seeded.cosegment.pooling);
+            seeded.cosegment.kmeans_init_epochs = run.kmeans.or(seeded.cosegment.kmeans_init_epochs);
             // The seed's own run's prior: the runs of a seed differ in co-segmentation only.
-            let own = VoteRun { seed: run.seed, pooling: None };
+            let own = VoteRun::own(run.seed);
             seeded.prior.source =
                 PriorSource::Given { path: RunLayout::new(layout.seed_run(&own.folder())).priors_given() };
             // Both are how a prior the job trains is trained; this one is trained already.
@@ -242,7 +253,8 @@ pub(crate) fn run_voted(
     crate::run::size_rayon_pool(job, workers);
     let side_by_side = if options.cluster.processes > 1 { 1 } else { workers };
     let all_runs = vote.runs();
-    let (own_runs, other_runs): (Vec<VoteRun>, Vec<VoteRun>) = all_runs.iter().partition(|r| r.pooling.is_none());
+    let (own_runs, other_runs): (Vec<VoteRun>, Vec<VoteRun>) =
+        all_runs.iter().partition(|r| **r == VoteRun::own(r.seed));
     let mut runs = Vec::with_capacity(all_runs.len());
     for wave in own_runs.chunks(side_by_side).chain(other_runs.chunks(side_by_side)) {
         let each = (workers / wave.len()).max(1);
@@ -280,6 +292,15 @@ pub(crate) fn run_voted(
                 })
                 .collect::<Result<Vec<_>, _>>()?;
         let finals: Vec<Location> = run_layouts.iter().map(|l| l.final_labels(&key)).collect();
+        // With several starts, the runs of the one whose runs agree most are voted.
+        let starts = start_groups(&all_runs, &finals, name)?;
+        let chosen: Vec<usize> = match starts.iter().find(|s| s.voted) {
+            Some(start) => start.runs.iter().filter_map(|r| all_runs.iter().position(|a| a == r)).collect(),
+            None => (0..all_runs.len()).collect(),
+        };
+        let voted_runs: Vec<VoteRun> = chosen.iter().map(|&i| all_runs[i]).collect();
+        let per_run: Vec<&crate::CategorySummary> = chosen.iter().map(|&i| per_run[i]).collect();
+        let finals: Vec<Location> = chosen.iter().map(|&i| finals[i].clone()).collect();
         let final_at = layout.final_labels(&key);
         // A stitch record here is an earlier run's without [vote] into the same folder: it
         // describes no batch of the vote.
@@ -289,9 +310,7 @@ pub(crate) fn run_voted(
             let priors: Vec<Location> = vote
                 .seeds
                 .iter()
-                .map(|&seed| {
-                    own_prior(job, &RunLayout::new(layout.seed_run(&VoteRun { seed, pooling: None }.folder())), &key)
-                })
+                .map(|&seed| own_prior(job, &RunLayout::new(layout.seed_run(&VoteRun::own(seed).folder())), &key))
                 .collect::<Result<_, _>>()?;
             let merged = merge_voted(job, &priors, name, &dataset, &final_at)?;
             (merged.labels, merged.merges)
@@ -313,21 +332,56 @@ pub(crate) fn run_voted(
             merges,
             vote: Some(VoteSummary {
                 method: vote.method,
-                runs: all_runs.clone(),
-                medoid: all_runs[voted.medoid],
+                runs: voted_runs.clone(),
+                medoid: voted_runs[voted.medoid],
                 agreement: voted.agreement.clone(),
                 ri_errors: per_run.iter().map(|c| c.ri_error).collect(),
                 least_agreed: coseg_model::least_confident(voted.shape_agreement.clone()),
+                starts,
             }),
             ..summarised(name, &final_at, &dataset, &written)?
         };
-        let outcome = StageOutcome::Computed(format!("{}'s labels, {} runs", all_runs[voted.medoid], runs.len()));
+        let outcome =
+            StageOutcome::Computed(format!("{}'s labels, {} runs", voted_runs[voted.medoid], voted_runs.len()));
         on_event(&JobEvent::Stage { stage: format!("vote {name}"), outcome });
         categories.push(summary);
     }
     let summary = JobSummary { layout_version: RunLayout::VERSION, out: root, categories };
     layout.root().put(RunLayout::SUMMARY, to_json("vote", &summary)?.into())?;
     Ok(summary)
+}
+
+/// With `[vote] kmeans_starts`, the runs grouped by their start (the preset's first), each
+/// group's `coseg_stitch::ensemble::shape_agreement` over its final labels of `category`,
+/// and the group that agrees most marked voted (ties to the earlier); empty with one start.
+fn start_groups(runs: &[VoteRun], finals: &[Location], category: &str) -> Result<Vec<VoteStart>, JobError> {
+    let mut starts: Vec<VoteStart> = Vec::new();
+    for run in runs {
+        match starts.iter_mut().find(|s| s.kmeans == run.kmeans) {
+            Some(start) => start.runs.push(*run),
+            None => starts.push(VoteStart { kmeans: run.kmeans, runs: vec![*run], shape_agreement: 0.0, voted: false }),
+        }
+    }
+    if starts.len() < 2 {
+        return Ok(Vec::new());
+    }
+    for start in &mut starts {
+        let of_start: Vec<&Location> =
+            runs.iter().zip(finals).filter(|(r, _)| r.kmeans == start.kmeans).map(|(_, at)| at).collect();
+        let first = read_run(of_start[0], category, None)?;
+        let order: Vec<String> = first.shapes.iter().map(|s| s.shape_id.clone()).collect();
+        let mut labels = vec![first.labels];
+        for at in &of_start[1..] {
+            labels.push(read_run(at, category, Some(&order))?.labels);
+        }
+        let k = labels.iter().flatten().flatten().copied().max().unwrap_or(0).max(0) as usize + 1;
+        let labellings: Vec<&[Vec<i32>]> = labels.iter().map(Vec::as_slice).collect();
+        start.shape_agreement = coseg_stitch::ensemble::shape_agreement(&labellings, k)?;
+    }
+    let best = (0..starts.len())
+        .fold(0, |best, s| if starts[s].shape_agreement > starts[best].shape_agreement { s } else { best });
+    starts[best].voted = true;
+    Ok(starts)
 }
 
 /// `coseg vote --job`: the runs voted (run folders of `job`, e.g. `coseg benchmark --seeds`'

@@ -129,6 +129,15 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
             );
         }
     }
+    for (c, v) in summary.categories.iter().filter_map(|c| c.vote.as_ref().map(|v| (c, v))) {
+        if !v.starts.is_empty() {
+            println!(
+                "vote {}: how far each start's runs agree shape by shape: {}",
+                c.category,
+                coseg_dataflow::VoteStart::describe_all(&v.starts)
+            );
+        }
+    }
     for c in summary.categories.iter().filter(|c| !c.merges.is_empty()) {
         println!("merged {}: {}", c.category, super::describe_merges(&c.merges));
     }

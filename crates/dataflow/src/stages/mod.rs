@@ -102,6 +102,47 @@ pub struct VoteSummary {
     /// vote's), lowest first: the ones to check first.
     #[serde(default)]
     pub least_agreed: Vec<(String, f64)>,
+    /// With `[vote] kmeans_starts`: each start's runs, how far they agree shape by shape, and
+    /// whether they are the ones voted (`runs` above).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub starts: Vec<VoteStart>,
+}
+
+/// The runs of one start of a `[vote]` with `kmeans_starts`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VoteStart {
+    /// The epochs of its K-means start; none for the preset's own start.
+    pub kmeans: Option<usize>,
+    pub runs: Vec<crate::VoteRun>,
+    /// `coseg_stitch::ensemble::shape_agreement` of the runs' final labels.
+    pub shape_agreement: f64,
+    pub voted: bool,
+}
+
+impl VoteStart {
+    /// Each start and how far its runs agree, the voted one marked: "the preset's start
+    /// 0.8516, a K-means start of 15 epochs 0.8658 (voted)".
+    pub fn describe_all(starts: &[VoteStart]) -> String {
+        let each: Vec<String> = starts
+            .iter()
+            .map(|s| {
+                let start =
+                    s.kmeans.map_or("the preset's start".to_string(), |e| format!("a K-means start of {e} epochs"));
+                format!("{start} {:.4}{}", s.shape_agreement, if s.voted { " (voted)" } else { "" })
+            })
+            .collect();
+        each.join(", ")
+    }
+}
+
+impl VoteSummary {
+    /// Every run of the vote, the starts' that were not voted too.
+    pub fn every_run(&self) -> Vec<crate::VoteRun> {
+        match self.starts.is_empty() {
+            true => self.runs.clone(),
+            false => self.starts.iter().flat_map(|s| s.runs.iter().copied()).collect(),
+        }
+    }
 }
 
 fn majority() -> VoteMethod {
@@ -194,6 +235,12 @@ impl Presets {
             job.cosegment.seed.map(|s| seed_setting(s, "schedule", coseg_file)).transpose()?.into_iter().collect();
         if let Some(pooling) = job.cosegment.pooling {
             coseg_settings.push(("loss", "pooling", toml::Value::String(pooling.name().into())));
+        }
+        if let Some(epochs) = job.cosegment.kmeans_init_epochs {
+            let epochs = i64::try_from(epochs).map_err(|_| {
+                stage_error("cosegment", format!("a K-means start of {epochs} epochs is more than a preset holds"))
+            })?;
+            coseg_settings.push(("schedule", "kmeans_init_epochs", toml::Value::Integer(epochs)));
         }
         let coseg_text = with_settings(read_text(coseg_file)?, &coseg_settings, coseg_file)?;
         let coseg = CosegConfig::from_toml_str(&coseg_text, &job.cosegment.config.display().to_string())?;
