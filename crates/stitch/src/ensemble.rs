@@ -34,9 +34,10 @@ pub enum VoteMethod {
     /// pair matched on the shape alone, as [`medoid`] matches them over the set), its parts
     /// named as Dawid and Skene's estimate names that shape's points (matched on the shape).
     /// A shape's parts are then one run's, whole, never a patchwork of several runs' where
-    /// they disagree. Over seven sets of six runs it averaged 1 − RI 0.063 against the
-    /// estimate's 0.082 on points, better on all seven (bench/README.md, "A shape's
-    /// medoid").
+    /// they disagree. Over seven sets of six runs it averaged 1 − RI 0.063 on points against
+    /// a majority vote's 0.087, better on all seven, but against the jobs' own votes (this
+    /// estimate, then their merges) better on four, worse on two and on the COSEG chairs'
+    /// faces (bench/README.md, "Runs that agree (session 37)").
     ShapeMedoid,
 }
 
@@ -100,7 +101,7 @@ fn agreeing_on_shape(a: &[i32], b: &[i32], k: usize, index: usize) -> Result<i64
 /// share of the shape's points on which the two agree, each pair matched on the shape alone
 /// (so a run that names a shape's parts otherwise than over the set still agrees there). 1
 /// with fewer than two labellings. Runs that find a set's parts where they are end up alike;
-/// runs stuck in local optima each stick in their own (bench/README.md, "Runs that agree").
+/// runs stuck in local optima each stick in their own (bench/README.md, "Runs that agree (session 37)").
 pub fn shape_agreement(labellings: &[&Labelling], k: usize) -> Result<f64, StitchError> {
     let (mut sum, mut count) = (0.0f64, 0usize);
     for (a, first) in labellings.iter().enumerate() {
