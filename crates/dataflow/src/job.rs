@@ -67,8 +67,9 @@ pub struct VoteStage {
     /// group, and only the group whose runs agree most with each other shape by shape
     /// (`coseg_stitch::ensemble::shape_agreement`, no ground truth) is voted. A K-means start
     /// helps some categories and harms others (the Labeled PSB airplanes' vote 0.1129 →
-    /// 0.0900, their tables' 0.0113 → 0.0702), and on five benchmark sets the start whose runs
-    /// agreed more was the better one (bench/README.md, "Runs that agree (session 37)").
+    /// 0.0900, their tables' 0.0113 → 0.0702); on six benchmark sets the start whose runs
+    /// agreed more was the better one, or within 0.001 of it (bench/README.md, "Runs that
+    /// agree (session 37)").
     #[serde(default)]
     pub kmeans_starts: Vec<usize>,
 }
