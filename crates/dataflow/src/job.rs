@@ -50,7 +50,7 @@ pub struct VoteStage {
     #[serde(default)]
     pub poolings: Vec<coseg_cosegment::Pooling>,
     /// How each point's label is made of the runs' matched labels: Dawid and Skene's
-    /// estimate (the default) or the majority. Over the six benchmark sets' six-run votes the
+    /// estimate (the default), the majority, or each shape's medoid run. Over the six benchmark sets' six-run votes the
     /// estimate averaged 0.169 against the majority's 0.187: better by 0.008–0.063 on three
     /// sets, within 0.002 on the other three (bench/README.md, "Dawid and Skene's vote").
     #[serde(default)]
