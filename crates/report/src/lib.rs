@@ -220,6 +220,9 @@ struct VotePage {
     /// Labels merged after the vote because every seed's prior gives the two back as one
     /// part (`[vote] merge`), each as "label F into I".
     merges: Vec<String>,
+    /// With `[vote] kmeans_starts`: each start and how far its runs agree shape by shape, the
+    /// voted one marked; empty without.
+    starts: String,
 }
 
 /// What the category model (`[model]`) did, as the page shows it.
@@ -424,6 +427,7 @@ fn category_page(
             },
             least_agreed: v.least_agreed.iter().map(|(id, a)| (id.clone(), number(Some(*a)))).collect(),
             merges: c.merges.iter().map(ToString::to_string).collect(),
+            starts: coseg_dataflow::VoteStart::describe_all(&v.starts),
         }),
     })
 }
@@ -505,6 +509,7 @@ mod markup_tests {
                 method: "the label most runs gave it",
                 least_agreed: vec![("c&d".into(), number(Some(0.6)))],
                 merges: vec!["label 4 into 3".into()],
+                starts: "the preset's start 0.8000, a K-means start of 15 epochs 0.9000 (voted)".into(),
             }),
         };
         let html = markup("out/<run>", 64, &[page]).unwrap();
@@ -529,7 +534,11 @@ mod markup_tests {
         assert!(
             html.contains("each point took the label most runs gave it, in the labels of seed 4 (mean pooling)'s run")
                 && html.contains("seed 4 0.9000 / –.")
-                && html.contains("The runs agree least on c&amp;d (0.6000)"),
+                && html.contains("The runs agree least on c&amp;d (0.6000)")
+                && html.contains(
+                    "shape by shape are voted (and listed here): the preset&#x27;s start 0.8000, a K-means start of \
+                     15 epochs 0.9000 (voted)."
+                ),
             "{html}"
         );
     }
