@@ -108,24 +108,18 @@ fn read_run(at: &Location, category: &str, order: Option<&[String]>) -> Result<R
     Ok(RunLabels { url, labels, records, shapes })
 }
 
-/// Votes the labels of `category` in `results` (datasets of predicted labels over the same
-/// shapes and points, such as a job's `final/<category>`) into a dataset at `out`: the medoid's
-/// shapes and records, each point's label the vote's by `method`, in the medoid's label space.
-pub fn vote_results(
-    results: &[Location],
-    category: &str,
-    out: &Location,
-    method: VoteMethod,
-) -> Result<Voted, JobError> {
-    let Some((first, rest)) = results.split_first() else {
-        return Err(refused(out.url(), "a vote needs results".into()));
-    };
-    let reference = read_run(first, category, None)?;
-    let order: Vec<String> = reference.shapes.iter().map(|s| s.shape_id.clone()).collect();
-    let mut runs = vec![reference];
-    for at in rest {
-        let run = read_run(at, category, Some(&order))?;
-        if let Some(a) = runs[0].shapes.iter().zip(&run.shapes).find(|(a, b)| a.points != b.points).map(|(a, _)| a) {
+/// The labels of `category` in each of `results` (at least one), in the first's order of
+/// shapes, each over the first's points, and K (one more than the highest label).
+fn read_runs(results: &[Location], category: &str) -> Result<(Vec<RunLabels>, usize), JobError> {
+    let mut runs: Vec<RunLabels> = Vec::with_capacity(results.len());
+    let mut order: Option<Vec<String>> = None;
+    for at in results {
+        let run = read_run(at, category, order.as_deref())?;
+        order.get_or_insert_with(|| run.shapes.iter().map(|s| s.shape_id.clone()).collect());
+        if let Some(a) = runs
+            .first()
+            .and_then(|first| first.shapes.iter().zip(&run.shapes).find(|(a, b)| a.points != b.points).map(|(a, _)| a))
+        {
             return Err(refused(
                 &run.url,
                 format!(
@@ -137,6 +131,23 @@ pub fn vote_results(
         runs.push(run);
     }
     let k = runs.iter().flat_map(|r| r.labels.iter().flatten()).copied().max().unwrap_or(0).max(0) as usize + 1;
+    Ok((runs, k))
+}
+
+/// Votes the labels of `category` in `results` (datasets of predicted labels over the same
+/// shapes and points, such as a job's `final/<category>`) into a dataset at `out`: the medoid's
+/// shapes and records, each point's label the vote's by `method`, in the medoid's label space.
+pub fn vote_results(
+    results: &[Location],
+    category: &str,
+    out: &Location,
+    method: VoteMethod,
+) -> Result<Voted, JobError> {
+    if results.is_empty() {
+        return Err(refused(out.url(), "a vote needs results".into()));
+    }
+    let (mut runs, k) = read_runs(results, category)?;
+    let order: Vec<String> = runs[0].shapes.iter().map(|s| s.shape_id.clone()).collect();
     let labellings: Vec<&[Vec<i32>]> = runs.iter().map(|r| r.labels.as_slice()).collect();
     let medoid = coseg_stitch::ensemble::medoid(&labellings, k)?;
     let mut ordered = vec![labellings[medoid]];
@@ -366,16 +377,10 @@ fn start_groups(runs: &[VoteRun], finals: &[Location], category: &str) -> Result
         return Ok(Vec::new());
     }
     for start in &mut starts {
-        let of_start: Vec<&Location> =
-            runs.iter().zip(finals).filter(|(r, _)| r.kmeans == start.kmeans).map(|(_, at)| at).collect();
-        let first = read_run(of_start[0], category, None)?;
-        let order: Vec<String> = first.shapes.iter().map(|s| s.shape_id.clone()).collect();
-        let mut labels = vec![first.labels];
-        for at in &of_start[1..] {
-            labels.push(read_run(at, category, Some(&order))?.labels);
-        }
-        let k = labels.iter().flatten().flatten().copied().max().unwrap_or(0).max(0) as usize + 1;
-        let labellings: Vec<&[Vec<i32>]> = labels.iter().map(Vec::as_slice).collect();
+        let of_start: Vec<Location> =
+            runs.iter().zip(finals).filter(|(r, _)| r.kmeans == start.kmeans).map(|(_, at)| at.clone()).collect();
+        let (of_start, k) = read_runs(&of_start, category)?;
+        let labellings: Vec<&[Vec<i32>]> = of_start.iter().map(|r| r.labels.as_slice()).collect();
         start.shape_agreement = coseg_stitch::ensemble::shape_agreement(&labellings, k)?;
     }
     let best = (0..starts.len())
