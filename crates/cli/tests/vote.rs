@@ -406,4 +406,25 @@ fn a_vote_over_k_means_starts_votes_the_start_whose_runs_agree_most_shape_by_sha
     let by_hand = d.join("by-hand");
     common::ok(&["vote", &runs[0], &runs[1], &runs[2], "--out", by_hand.to_str().unwrap()]);
     assert_eq!(voted(&out), voted(&by_hand));
+    // The K-means runs voted by hand as the job would merge them: they have no prior of their
+    // own, so `--job` takes their seeds' (it refused them before).
+    let started: Vec<String> = folders(&vote.starts[1].runs)
+        .iter()
+        .map(|f| format!("{}/", out.join(format!("seeds/{f}")).display()))
+        .collect();
+    let of_job = d.join("k-means-by-hand");
+    let printed = common::ok(&[
+        "vote",
+        &started[0],
+        &started[1],
+        &started[2],
+        "--job",
+        file.to_str().unwrap(),
+        "--out",
+        of_job.to_str().unwrap(),
+    ]);
+    assert!(!voted(&of_job).is_empty(), "{printed}");
+    if vote.starts[1].voted {
+        assert_eq!(voted(&out), voted(&of_job));
+    }
 }

@@ -122,6 +122,14 @@ impl VoteRun {
         let kmeans = self.kmeans.map(|e| format!("-kmeans{e}")).unwrap_or_default();
         format!("{}{pooling}{kmeans}", self.seed)
     }
+
+    /// For a voted job's run folder under `OUT/seeds` (`folder`'s names, e.g. `4-kmeans15`),
+    /// the folder of its seed's own run, whose prior it took; `None` for a seed's own run or
+    /// a name that is not a run's.
+    pub fn own_folder_of(folder: &str) -> Option<String> {
+        let (seed, _variant) = folder.split_once('-')?;
+        seed.parse::<u64>().ok().map(|seed| Self::own(seed).folder())
+    }
 }
 
 impl std::fmt::Display for VoteRun {
@@ -749,6 +757,12 @@ mod tests {
         let json = serde_json::to_string(&runs[9..10]).unwrap();
         assert_eq!(json, r#"[{"seed":4,"pooling":"mean","kmeans":15}]"#);
         assert_eq!(serde_json::from_str::<Vec<VoteRun>>(&json).unwrap(), &runs[9..10]);
+        // Every run but a seed's own names the folder of the seed's own run (whose prior it took).
+        for (run, folder) in runs.iter().zip(&folders) {
+            let own = (run.pooling.is_some() || run.kmeans.is_some()).then(|| run.seed.to_string());
+            assert_eq!(VoteRun::own_folder_of(folder), own, "{folder}");
+        }
+        assert_eq!(VoteRun::own_folder_of("seed-1"), None);
         for bad in ["[0]", "[15, 15]"] {
             let err = parse(&format!("{text}kmeans_starts = {bad}\n")).unwrap_err().to_string();
             assert!(err.contains("job.toml") && err.contains("[vote] kmeans_starts"), "{err}");

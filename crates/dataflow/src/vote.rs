@@ -391,9 +391,10 @@ fn start_groups(runs: &[VoteRun], finals: &[Location], category: &str) -> Result
 
 /// `coseg vote --job`: the runs voted (run folders of `job`, e.g. `coseg benchmark --seeds`'
 /// `DIR/seed-S/run` or a voted job's `seeds/<run>`) and the priors that merge their vote of
-/// one category as the job's `[vote] merge` does: those of the runs that have their own (a
-/// voted job's other poolings took a seed's; one given prior counts once). Found before
-/// anything is voted, so runs that are not the job's are refused with nothing written.
+/// one category as the job's `[vote] merge` does: those of the runs that have their own, and
+/// for a voted job's other poolings and starts, which took their seed's, the prior of the
+/// seed's own run beside them (`seeds/<seed>`; one prior counts once). Found before anything
+/// is voted, so runs that are not the job's are refused with nothing written.
 #[derive(Debug, Clone)]
 pub struct RunsOfJob {
     priors: Vec<Location>,
@@ -414,7 +415,10 @@ impl RunsOfJob {
                         .into(),
                 ));
             }
-            let at = own_prior(job, &layout, &key)?;
+            let mut at = own_prior(job, &layout, &key)?;
+            if let (false, Some(own)) = (at.exists(coseg_prior::CHECKPOINT_FILE)?, seed_run_beside(run)) {
+                at = own_prior(job, &RunLayout::parse(&own)?, &key)?;
+            }
             if at.exists(coseg_prior::CHECKPOINT_FILE)? && !priors.iter().any(|p| p.url() == at.url()) {
                 priors.push(at);
             }
@@ -435,6 +439,13 @@ impl RunsOfJob {
     ) -> Result<coseg_cosegment::MergedLabels, JobError> {
         merge_voted(job, &self.priors, category, &Dataset::open(&self.dataset)?, final_at)
     }
+}
+
+/// For a voted job's run folder that took its seed's prior (`OUT/seeds/4-kmeans15`), the
+/// seed's own run beside it (`OUT/seeds/4`).
+fn seed_run_beside(run: &str) -> Option<String> {
+    let (parent, folder) = run.trim_end_matches('/').rsplit_once('/')?;
+    VoteRun::own_folder_of(folder).map(|own| format!("{parent}/{own}"))
 }
 
 /// Where `run`'s prior for `key` is: the one the job gives it, or the one it trained.

@@ -16,7 +16,8 @@ pub struct VoteArgs {
     /// The job the results are runs of (each result then a run folder, as `coseg benchmark
     /// --seeds` writes them): the vote's labels are merged where every run's own prior says two
     /// are one part, as the job's `[vote] merge` does (or `coseg benchmark --seeds`' vote, for a
-    /// job without `[vote]`). Without it nothing is merged.
+    /// job without `[vote]`); a voted job's runs of other poolings or starts (`seeds/4-kmeans15`)
+    /// count their seed's prior (`seeds/4`). Without it nothing is merged.
     #[arg(long)]
     job: Option<std::path::PathBuf>,
 }
