@@ -209,12 +209,16 @@ impl JobSettings {
 
 /// What this host computes and copies per second: the figures every speed claim is read
 /// beside, since the development hosts differ by 2–3× (`coseg-bench host`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct HostFigures {
     /// libtorch single-precision matrix multiply (2048 × 2048), at 1 and 2 threads.
     pub sgemm_gflops: [f64; 2],
     /// A 256 MiB buffer copied in memory.
     pub copy_gb_per_s: f64,
+    /// How the host's kernels round, at one thread (`coseg_nn::Runtime::numerics`): hosts
+    /// that print different ones give one job different labels, so quality figures from them
+    /// differ by more than the code does.
+    pub numerics: String,
 }
 
 impl HostFigures {
@@ -240,6 +244,7 @@ impl HostFigures {
                 .fold(f64::INFINITY, f64::min);
             *slot = 2.0 * (n as f64).powi(3) / best / 1e9;
         }
+        let numerics = coseg_nn::Runtime::cpu(1).numerics().unwrap_or_else(|e| format!("not computed ({e})"));
         coseg_nn::tch::set_num_threads(before);
         let bytes = 256usize << 20;
         let source = vec![1u8; bytes];
@@ -252,14 +257,14 @@ impl HostFigures {
                 start.elapsed().as_secs_f64()
             })
             .fold(f64::INFINITY, f64::min);
-        Self { sgemm_gflops, copy_gb_per_s: bytes as f64 / best / 1e9 }
+        Self { sgemm_gflops, copy_gb_per_s: bytes as f64 / best / 1e9, numerics }
     }
 
-    /// The two lines printed at the top of every `coseg-bench` report.
+    /// The lines printed at the top of every `coseg-bench` report.
     pub fn lines(&self) -> String {
         format!(
-            "host: sgemm {:.0} GFLOP/s at 1 thread, {:.0} at 2 (libtorch, 2048 × 2048)\nhost: memory copy {:.1} GB/s (256 MiB)",
-            self.sgemm_gflops[0], self.sgemm_gflops[1], self.copy_gb_per_s
+            "host: sgemm {:.0} GFLOP/s at 1 thread, {:.0} at 2 (libtorch, 2048 × 2048)\nhost: memory copy {:.1} GB/s (256 MiB)\nhost: libtorch numerics {}",
+            self.sgemm_gflops[0], self.sgemm_gflops[1], self.copy_gb_per_s, self.numerics
         )
     }
 }

@@ -19,9 +19,9 @@ struct Args {
 
 #[derive(Subcommand)]
 enum Bench {
-    /// This host's sgemm GFLOP/s (1 and 2 threads, through libtorch) and memory copy GB/s:
-    /// the calibration every report starts with, so that figures from two hosts can be read
-    /// side by side.
+    /// This host's sgemm GFLOP/s (1 and 2 threads, through libtorch), memory copy GB/s and
+    /// libtorch numerics fingerprint: the calibration every report starts with, so that
+    /// figures from two hosts can be read side by side.
     Host,
     /// Meshes per second per core: 2,048 points from a 30k-face mesh.
     Sampling {

@@ -25,6 +25,27 @@ fn help_and_libtorch_work_without_environment() {
 }
 
 #[test]
+fn the_numerics_fingerprint_repeats_itself_and_changes_with_the_kernels() {
+    let fingerprint = |compatible: bool| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_coseg"));
+        command.args(["env"]);
+        if compatible {
+            // MKL's slowest, most portable code path (no FMA): other bits than any host's own.
+            command.env("MKL_CBWR", "COMPATIBLE");
+        }
+        let out = command.output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        let line = stdout.lines().find(|l| l.starts_with("libtorch numerics: ")).unwrap().to_string();
+        line.split_whitespace().nth(2).unwrap().to_string()
+    };
+    let own = fingerprint(false);
+    assert_eq!(own.len(), 16, "{own}");
+    assert_eq!(fingerprint(false), own);
+    assert_ne!(fingerprint(true), own);
+}
+
+#[test]
 fn synth_ingest_and_read_with_pyarrow() {
     let dir = tempfile::tempdir().unwrap();
     let raw = dir.path().join("raw");

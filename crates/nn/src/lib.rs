@@ -105,6 +105,64 @@ impl Runtime {
             openmp: tch::utils::has_openmp(),
         })
     }
+
+    /// A fingerprint of how this host's libtorch and MKL round: the bits of a fixed
+    /// computation made of the kernels the networks and the loss use (matrix products, a 1×1
+    /// convolution, batch norm, ReLU, max-pool, softmax and its gradient, elementwise
+    /// functions, an SVD, distances), hashed. The same code, data and seeds give the same
+    /// labels to the digit on one host, but other labels where the kernels round otherwise:
+    /// on one AVX-512 host the demo gave 0.0628 / 0.1154 with its own kernels and 0.1320 /
+    /// 0.0744 with `MKL_CBWR=AVX2` (of these kernels, only the SVD's bits changed;
+    /// bench/README.md, session 39). Runs whose fingerprints differ are not expected to give
+    /// the same labels; equal ones make it likely, not certain (a kernel outside the set can
+    /// still differ). It depends on the thread count, as the computations do.
+    pub fn numerics(&self) -> Result<String, NnError> {
+        let wave = |n: i64, step: f64| (Tensor::arange(n, (Kind::Float, self.device)) * step).sin();
+        let mut computed = Vec::new();
+        let weights = wave(64 * 131, 0.37).reshape([64, 131]);
+        computed.push(weights.matmul(&wave(131 * 2048, 0.011).reshape([131, 2048])));
+        let square = wave(1024 * 1024, 0.0007).reshape([1024, 1024]);
+        computed.push(square.matmul(&square));
+        let kernel = wave(128 * 64, 0.23).reshape([128, 64, 1, 1]).set_requires_grad(true);
+        let grouped = wave(4 * 64 * 512 * 32, 0.0013).reshape([4, 64, 512, 32]);
+        let convolved = grouped.conv2d(&kernel, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+        let normalised = convolved.batch_norm(
+            None::<Tensor>,
+            None::<Tensor>,
+            None::<Tensor>,
+            None::<Tensor>,
+            true,
+            0.1,
+            1e-5,
+            false,
+        );
+        let pooled = normalised.relu().amax(3, false);
+        let log_soft = pooled.log_softmax(1, Kind::Float);
+        (log_soft.square().mean(Kind::Float) + pooled.exp().mean(Kind::Float)).backward();
+        computed.extend([pooled.detach(), log_soft.detach(), kernel.grad()]);
+        let values = wave(8 * 300 * 2048, 0.00091).reshape([8, 300, 2048]);
+        computed.extend([
+            values.sigmoid(),
+            values.tanh(),
+            (values.abs() + 1e-3).log().sqrt(),
+            values.softmax(1, Kind::Float),
+            values.sum_dim_intlist(2, false, Kind::Float),
+        ]);
+        computed.push(wave(24 * 128, 0.31).reshape([24, 128]).svd(true, true).1);
+        let cloud = wave(8 * 2048 * 3, 0.017).reshape([8, 2048, 3]);
+        computed.push(Tensor::cdist(&cloud, &cloud.narrow(1, 0, 512), 2.0, None));
+        let features = wave(8 * 512 * 64, 0.05).reshape([8, 512, 64]);
+        computed.push(features.bmm(&features.transpose(1, 2)));
+        // FNV-1a over every value's bits, in order.
+        let mut hash = 0xcbf2_9ce4_8422_2325u64;
+        for tensor in &computed {
+            let bits = Vec::<f32>::try_from(&tensor.flatten(0, -1).contiguous())?;
+            for byte in bits.iter().flat_map(|v| v.to_bits().to_le_bytes()) {
+                hash = (hash ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        Ok(format!("{hash:016x}"))
+    }
 }
 
 #[cfg(test)]
@@ -115,6 +173,14 @@ mod tests {
     fn libtorch_computes_with_the_requested_threads() {
         let report = Runtime::cpu(2).self_check().unwrap();
         assert_eq!(report.threads, 2);
+    }
+
+    #[test]
+    fn the_numerics_fingerprint_repeats_itself() {
+        let runtime = Runtime::cpu(1);
+        let first = runtime.numerics().unwrap();
+        assert_eq!(first.len(), 16);
+        assert_eq!(runtime.numerics().unwrap(), first);
     }
 
     #[test]
