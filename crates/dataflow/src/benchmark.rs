@@ -81,6 +81,10 @@ pub struct BenchmarkReport {
     pub elements: Elements,
     pub area_weighted: bool,
     pub job_seconds: f64,
+    /// How this host's kernels round (`coseg_nn::Runtime::numerics`, as `coseg env` prints
+    /// it): a figure from a host that prints another is a draw of other roundings, not of
+    /// other code (bench/README.md, session 39).
+    pub numerics: String,
     pub categories: BTreeMap<String, BenchmarkCategory>,
     /// The same labels scored on `[evaluate] also`'s elements, in its order.
     pub also: Vec<AlsoScored>,
@@ -221,10 +225,21 @@ pub fn run_benchmark(
         elements: eval.elements,
         area_weighted: weighted(eval.elements),
         job_seconds,
+        numerics: host_numerics(),
         categories,
         also,
         tables,
     })
+}
+
+/// This host's numerics fingerprint, computed on a thread of its own (a runtime sets its
+/// calling thread's libtorch thread count).
+fn host_numerics() -> String {
+    std::thread::spawn(|| coseg_nn::Runtime::cpu(1).numerics())
+        .join()
+        .map_err(|panic| coseg_nn::panic_message(&*panic))
+        .and_then(|computed| computed.map_err(|e| e.to_string()))
+        .unwrap_or_else(|e| format!("not computed ({e})"))
 }
 
 /// The lowest, mean and highest value of one figure over a benchmark's seeds.
@@ -397,8 +412,10 @@ impl SeededBenchmark {
         let _ = writeln!(
             md,
             "Each seed is one whole run of the job, the seed its co-segmentation's and, where the job trains \
-             its prior, the prior's training seed. Scored on {on}; the runs took {} s.\n",
-            seconds.join(" / ")
+             its prior, the prior's training seed. Scored on {on}; the runs took {} s. libtorch numerics {} \
+             (`coseg env`): a host that prints another rounds otherwise and may give other labels.\n",
+            seconds.join(" / "),
+            first.numerics
         );
         let range = |s: &Spread| format!("{:.4} – {:.4}", s.min, s.max);
         let mean = |s: Option<Spread>| s.map_or("–".to_string(), |s| format!("{:.4}", s.mean));
@@ -512,7 +529,11 @@ impl BenchmarkReport {
         let mut md = String::new();
         let on = self.elements.describe(self.area_weighted);
         let _ = writeln!(md, "# Benchmark {}\n", self.name);
-        let _ = writeln!(md, "Scored on {on}; the job took {:.1} s.\n", self.job_seconds);
+        let _ = writeln!(
+            md,
+            "Scored on {on}; the job took {:.1} s. libtorch numerics {} (`coseg env`): a host that prints another rounds otherwise and may give other labels.\n",
+            self.job_seconds, self.numerics
+        );
         let _ = writeln!(
             md,
             "| category | 1 − RI | accuracy | mIoU | accuracy (vote) | mIoU (vote) | labels used | parts per shape | shapes | batches | consistency | low overlaps |"
@@ -654,6 +675,7 @@ mod tests {
             elements: Elements::Points,
             area_weighted: false,
             job_seconds: 10.0,
+            numerics: "69c8322a2b5c8faa".into(),
             categories: BTreeMap::from([("chairs".to_string(), chairs.0)]),
             also: vec![AlsoScored {
                 elements: Elements::Faces,
@@ -682,6 +704,7 @@ mod tests {
         );
         assert!(md.contains("| seed 0 | 0.2000 | 0.2500 |\n| seed 0 (mean pooling) | 0.1500 | 0.2000 |"), "{md}");
         assert!(md.contains("The voted runs' mean 0.1750 (range 0.1500–0.2000); their vote 0.1000."), "{md}");
+        assert!(md.contains("the job took 10.0 s. libtorch numerics 69c8322a2b5c8faa (`coseg env`)"), "{md}");
         let plain = report(category(0.1, 0.18, Vec::new()), Vec::new()).markdown();
         assert!(!plain.contains("runs voted"), "{plain}");
         assert!(!plain.contains("named after"), "a truth without part names names no label: {plain}");
