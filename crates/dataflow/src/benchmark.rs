@@ -232,14 +232,16 @@ pub fn run_benchmark(
     })
 }
 
-/// This host's numerics fingerprint, computed on a thread of its own (a runtime sets its
-/// calling thread's libtorch thread count).
+/// This host's numerics fingerprint for a report (`coseg_nn::host_numerics`).
 fn host_numerics() -> String {
-    std::thread::spawn(|| coseg_nn::Runtime::cpu(1).numerics())
-        .join()
-        .map_err(|panic| coseg_nn::panic_message(&*panic))
-        .and_then(|computed| computed.map_err(|e| e.to_string()))
-        .unwrap_or_else(|e| format!("not computed ({e})"))
+    coseg_nn::host_numerics().unwrap_or_else(|e| format!("not computed ({e})"))
+}
+
+/// The reports' sentence naming the host's numerics fingerprint.
+fn numerics_sentence(numerics: &str) -> String {
+    format!(
+        "libtorch numerics {numerics} (`coseg env`): a host that prints another rounds otherwise and may give other labels."
+    )
 }
 
 /// The lowest, mean and highest value of one figure over a benchmark's seeds.
@@ -412,10 +414,9 @@ impl SeededBenchmark {
         let _ = writeln!(
             md,
             "Each seed is one whole run of the job, the seed its co-segmentation's and, where the job trains \
-             its prior, the prior's training seed. Scored on {on}; the runs took {} s. libtorch numerics {} \
-             (`coseg env`): a host that prints another rounds otherwise and may give other labels.\n",
+             its prior, the prior's training seed. Scored on {on}; the runs took {} s. {}\n",
             seconds.join(" / "),
-            first.numerics
+            numerics_sentence(&first.numerics)
         );
         let range = |s: &Spread| format!("{:.4} – {:.4}", s.min, s.max);
         let mean = |s: Option<Spread>| s.map_or("–".to_string(), |s| format!("{:.4}", s.mean));
@@ -531,8 +532,9 @@ impl BenchmarkReport {
         let _ = writeln!(md, "# Benchmark {}\n", self.name);
         let _ = writeln!(
             md,
-            "Scored on {on}; the job took {:.1} s. libtorch numerics {} (`coseg env`): a host that prints another rounds otherwise and may give other labels.\n",
-            self.job_seconds, self.numerics
+            "Scored on {on}; the job took {:.1} s. {}\n",
+            self.job_seconds,
+            numerics_sentence(&self.numerics)
         );
         let _ = writeln!(
             md,

@@ -416,10 +416,12 @@ impl RunsOfJob {
                 ));
             }
             let mut at = own_prior(job, &layout, &key)?;
-            if let (false, Some(own)) = (at.exists(coseg_prior::CHECKPOINT_FILE)?, seed_run_beside(run)) {
+            let mut trained = at.exists(coseg_prior::CHECKPOINT_FILE)?;
+            if !trained && let Some(own) = seed_run_beside(run) {
                 at = own_prior(job, &RunLayout::parse(&own)?, &key)?;
+                trained = at.exists(coseg_prior::CHECKPOINT_FILE)?;
             }
-            if at.exists(coseg_prior::CHECKPOINT_FILE)? && !priors.iter().any(|p| p.url() == at.url()) {
+            if trained && !priors.iter().any(|p| p.url() == at.url()) {
                 priors.push(at);
             }
             dataset.get_or_insert_with(|| layout.dataset());

@@ -49,6 +49,8 @@ pub enum NnError {
     Torch(#[from] tch::TchError),
     #[error("libtorch self-check computed {got}, expected {expected}")]
     SelfCheck { got: f64, expected: f64 },
+    #[error("libtorch panicked: {0}")]
+    Panicked(String),
 }
 
 /// The libtorch settings of one worker. libtorch's thread pool is process-wide, so a job
@@ -116,6 +118,9 @@ impl Runtime {
     /// bench/README.md, session 39). Runs whose fingerprints differ are not expected to give
     /// the same labels; equal ones make it likely, not certain (a kernel outside the set can
     /// still differ). It depends on the thread count, as the computations do.
+    ///
+    /// Callers that report the host use [`host_numerics`], which computes it as a job's tasks
+    /// compute, at one thread.
     pub fn numerics(&self) -> Result<String, NnError> {
         let wave = |n: i64, step: f64| (Tensor::arange(n, (Kind::Float, self.device)) * step).sin();
         let mut computed = Vec::new();
@@ -165,6 +170,15 @@ impl Runtime {
     }
 }
 
+/// This host's [`Runtime::numerics`] at one thread, as a job's tasks compute by default
+/// (`[compute] threads_per_task`), on a thread of its own: a runtime sets its calling
+/// thread's libtorch thread count, which the caller's is left at.
+pub fn host_numerics() -> Result<String, NnError> {
+    std::thread::spawn(|| Runtime::cpu(1).numerics())
+        .join()
+        .map_err(|panic| NnError::Panicked(panic_message(&*panic)))?
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,6 +195,7 @@ mod tests {
         let first = runtime.numerics().unwrap();
         assert_eq!(first.len(), 16);
         assert_eq!(runtime.numerics().unwrap(), first);
+        assert_eq!(host_numerics().unwrap(), first, "the host's is the one-thread fingerprint");
     }
 
     #[test]

@@ -12,9 +12,8 @@ pub fn run(args: EnvArgs) -> anyhow::Result<()> {
     let report = coseg_nn::Runtime::cpu(threads).self_check().context("libtorch self-check failed")?;
     println!("coseg {}", env!("CARGO_PKG_VERSION"));
     println!("libtorch: ok (CPU, {} threads, MKL {}, OpenMP {})", report.threads, report.mkl, report.openmp);
-    // At one thread, as a job's tasks compute (`[compute] threads_per_task`): where two hosts
-    // print different fingerprints, the same job gives them different labels.
-    let numerics = coseg_nn::Runtime::cpu(1).numerics().context("libtorch numerics check failed")?;
+    // Where two hosts print different fingerprints, the same job gives them different labels.
+    let numerics = coseg_nn::host_numerics().context("libtorch numerics check failed")?;
     println!(
         "libtorch numerics: {numerics} (one thread; a host that prints another rounds otherwise: its labels may differ)"
     );
