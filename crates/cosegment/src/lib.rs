@@ -34,6 +34,15 @@ pub use run::{
     recalibrate_batch_norm, write_result,
 };
 
+/// What the co-segmentation computes beyond its presets' text: a new value whenever a change
+/// of the code gives the same presets, data and seeds other labels. A job keys its batches by
+/// it, so a job rerun by a newer coseg co-segments them again instead of stitching labels of
+/// two versions together.
+///
+/// History: `portable-rank` (the loss's singular values computed the same way on every host,
+/// `coseg_nn::top_singular_values`; before it, libtorch's SVD, unnamed).
+pub const LABELS_REVISION: &str = "portable-rank";
+
 #[derive(Debug, thiserror::Error)]
 pub enum CosegError {
     #[error("{file}: {message}")]

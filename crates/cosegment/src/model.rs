@@ -105,15 +105,14 @@ pub struct FrozenPrior<'a> {
 }
 
 fn rank_of(m: &Tensor, rank: Rank) -> Tensor {
-    // `svd(some, compute_uv)`: gradients need the vectors (tch's linalg_svdvals passes a
-    // driver string the CPU backend rejects).
-    // Non-finite descriptors (a diverging run) make the SVD fail: the rank is then NaN, which
-    // the loop reports and stops on.
-    let Ok((_, s, _)) = m.f_svd(true, true) else {
+    // The host's SVD (MKL) rounds by the host's instruction set, and the co-segmentation
+    // carries its last bits into other labels (bench/README.md, session 39): the values and
+    // vectors come from `coseg_nn::top_singular_values`, the same bits on every host.
+    // Non-finite descriptors (a diverging run) have no SVD: the rank is then NaN, which the
+    // loop reports and stops on.
+    let Ok([s1, s2]) = coseg_nn::top_singular_values(m) else {
         return Tensor::from(f32::NAN);
     };
-    let s1 = s.get(0);
-    let s2 = if s.size()[0] > 1 { s.get(1) } else { s1.zeros_like() };
     match rank {
         Rank::Sigma2 => s2,
         Rank::Ratio => s2 / (s1 + 1e-8),
@@ -338,6 +337,18 @@ mod tests {
         let w = Tensor::from_slice(&[0.0f32, 1.0, -2.0, 1.0]);
         let mixed = Tensor::cat(&[same, Tensor::stack(&[&w * 1.0, &w * 1.5], 0)], 0);
         assert!(rank_of(&mixed, Rank::Ratio).double_value(&[]) > 0.3);
+    }
+
+    #[test]
+    fn the_rank_is_computed_apart_from_the_hosts_kernels() {
+        // σ2 of a 16 × 134 matrix (a minibatch's descriptors of one label) is the f64
+        // computation's, rounded once: not libtorch's SVD, whose bits depend on MKL's path.
+        let m = (Tensor::arange(16 * 134, (Kind::Float, coseg_nn::tch::Device::Cpu)) * 0.013).sin().view([16, 134]);
+        let values: Vec<f64> = Vec::<f32>::try_from(m.view([-1])).unwrap().into_iter().map(f64::from).collect();
+        let pairs = coseg_nn::top_singular_pairs(&values, 16, 134, 2);
+        assert_eq!(rank_of(&m, Rank::Sigma2).double_value(&[]), f64::from(pairs[1].value as f32));
+        let ratio = (pairs[1].value as f32) / (pairs[0].value as f32 + 1e-8);
+        assert_eq!(rank_of(&m, Rank::Ratio).double_value(&[]), f64::from(ratio));
     }
 
     #[test]

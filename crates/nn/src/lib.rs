@@ -13,10 +13,12 @@ pub mod pointnet;
 mod batch_norm;
 mod init;
 mod optim;
+mod singular;
 mod weights;
 pub use batch_norm::{BATCH_NORM_MOMENTUM, batch_norm_config, recompute_batch_norm_statistics};
 pub use init::{seeded_dropout, seeded_init};
 pub use optim::Adam;
+pub use singular::{SingularPair, top_singular_pairs, top_singular_values};
 pub use weights::{WeightMismatch, load_archive_exact, load_exact};
 
 use tch::{Device, Kind, Tensor};
@@ -51,6 +53,10 @@ pub enum NnError {
     SelfCheck { got: f64, expected: f64 },
     #[error("libtorch panicked: {0}")]
     Panicked(String),
+    #[error("a matrix of shape {got:?} where {expected} was expected")]
+    Shape { expected: &'static str, got: Vec<i64> },
+    #[error("a matrix holds a NaN or an infinity")]
+    NonFinite,
 }
 
 /// The libtorch settings of one worker. libtorch's thread pool is process-wide, so a job
@@ -111,13 +117,16 @@ impl Runtime {
     /// A fingerprint of how this host's libtorch and MKL round: the bits of a fixed
     /// computation made of the kernels the networks and the loss use (matrix products, a 1×1
     /// convolution, batch norm, ReLU, max-pool, softmax and its gradient, elementwise
-    /// functions, an SVD, distances), hashed. The same code, data and seeds give the same
-    /// labels to the digit on one host, but other labels where the kernels round otherwise:
-    /// on one AVX-512 host the demo gave 0.0628 / 0.1154 with its own kernels and 0.1320 /
-    /// 0.0744 with `MKL_CBWR=AVX2` (of these kernels, only the SVD's bits changed;
-    /// bench/README.md, session 39). Runs whose fingerprints differ are not expected to give
-    /// the same labels; equal ones make it likely, not certain (a kernel outside the set can
-    /// still differ). It depends on the thread count, as the computations do.
+    /// functions, the loss's singular values and their gradient, distances), hashed. The same
+    /// code, data and seeds give the same labels to the digit on one host, but other labels
+    /// where the kernels round otherwise: on one AVX-512 host the demo gave 0.0628 / 0.1154
+    /// with its own kernels and 0.1320 / 0.0744 with `MKL_CBWR=AVX2`, because MKL's SVD
+    /// rounded otherwise (bench/README.md, session 39). The loss has since computed its
+    /// singular values itself ([`top_singular_values`]), and that host gives one fingerprint
+    /// and one set of labels under every `MKL_CBWR` path but `COMPATIBLE` (session 40). Runs
+    /// whose fingerprints differ are not expected to give the same labels; equal ones make it
+    /// likely, not certain (a kernel outside the set can still differ). It depends on the
+    /// thread count, as the computations do.
     ///
     /// Callers that report the host use [`host_numerics`], which computes it as a job's tasks
     /// compute, at one thread.
@@ -153,7 +162,12 @@ impl Runtime {
             values.softmax(1, Kind::Float),
             values.sum_dim_intlist(2, false, Kind::Float),
         ]);
-        computed.push(wave(24 * 128, 0.31).reshape([24, 128]).svd(true, true).1);
+        // The loss's rank: its values are computed apart from libtorch, so what is hashed is
+        // the product that carries its gradient back.
+        let descriptors = wave(24 * 128, 0.31).reshape([24, 128]).set_requires_grad(true);
+        let [first, second] = top_singular_values(&descriptors)?;
+        (&second / (&first + 1e-8)).backward();
+        computed.extend([first.detach().view([1]), second.detach().view([1]), descriptors.grad()]);
         let cloud = wave(8 * 2048 * 3, 0.017).reshape([8, 2048, 3]);
         computed.push(Tensor::cdist(&cloud, &cloud.narrow(1, 0, 512), 2.0, None));
         let features = wave(8 * 512 * 64, 0.05).reshape([8, 512, 64]);

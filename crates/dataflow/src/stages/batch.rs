@@ -30,6 +30,7 @@ impl Stages {
             ids.join(","),
             format!("dataset:{}", self.dataset_key()?),
             format!("threads per task:{}", self.job.compute.threads_per_task),
+            format!("labels revision:{}", coseg_cosegment::LABELS_REVISION),
         ];
         if let (true, Some(warm)) = (self.warm_started(index), self.job.cosegment.warm_start.clone()) {
             let (_, first_key, _) = self.batch_location(category, 0)?;
