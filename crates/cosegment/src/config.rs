@@ -21,6 +21,11 @@ pub struct CosegConfig {
     /// sampled from point clouds are left as they are.
     #[serde(default)]
     pub regions: usize,
+    /// Two labels whose points are each other's mirror image across the shapes' plane of
+    /// symmetry are made one (`crate::merge_mirrored_labels`): a left and a right wing are one
+    /// part. Off by default (the authors have no such step).
+    #[serde(default)]
+    pub merge_mirrored: bool,
     #[serde(default)]
     pub ablation: Ablation,
 }

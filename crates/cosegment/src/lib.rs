@@ -19,6 +19,7 @@
 
 mod config;
 mod kmeans;
+mod mirror;
 mod model;
 mod run;
 
@@ -27,6 +28,7 @@ pub use config::{
     RestartChoice, Schedule, Sharpen, USED_LABEL_SHARE,
 };
 pub use kmeans::{Baseline, baseline, kmeans};
+pub use mirror::{MIRRORED_SHARE, MirroredMerge, merge_mirrored_labels, symmetry_plane};
 pub use model::{LossTerms, PartClassifier};
 pub use run::{
     BatchResultFile, CLASSIFIER_FILE, CosegEvent, CosegOptions, CosegResult, LabelMerge, LabelStat, LabellingScore,

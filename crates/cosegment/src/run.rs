@@ -12,7 +12,7 @@ use coseg_store::{
 use serde::Serialize;
 
 use crate::model::{Forward, FrozenPrior, LossTerms, PartClassifier, forward, refine_and_score};
-use crate::{CosegConfig, CosegError, LabelSource, RestartChoice};
+use crate::{CosegConfig, CosegError, LabelSource, MirroredMerge, RestartChoice, merge_mirrored_labels};
 
 #[derive(Debug, Clone, Default)]
 pub struct CosegOptions {
@@ -100,6 +100,10 @@ pub struct CosegResult {
     /// The labels are the restarts' vote (`RestartChoice::Vote`), in `seed`'s label space.
     #[serde(default)]
     pub restarts_voted: bool,
+    /// Labels made one as mirror images (`CosegConfig::merge_mirrored`), in the classifier's
+    /// label numbers (before `label_stats` renumbered them).
+    #[serde(default)]
+    pub mirrored: Vec<MirroredMerge>,
     /// The trained classifier (empty for the baselines, which have none).
     #[serde(skip)]
     pub classifier: Vec<u8>,
@@ -413,7 +417,13 @@ pub fn cosegment(
     let Attempt { labels, epoch_losses, stopped, classifier } = attempt;
     let voted_any = voted.is_some();
     let labels = regions.make_whole(&shapes, voted.unwrap_or(labels))?;
+    let (labels, mirrored) =
+        if config.merge_mirrored { merge_mirrored_labels(&shapes, labels, config.k) } else { (labels, Vec::new()) };
+    for merge in &mirrored {
+        tracing::info!(into = merge.into, from = merge.from, share = merge.share, "mirror-image labels made one");
+    }
     let mut result = CosegResult::from_labels(&config.name, category, shapes, labels, config.k, seed, started);
+    result.mirrored = mirrored;
     result.epoch_losses = epoch_losses;
     result.stopped = stopped;
     result.restarts = restart_scores;
@@ -933,6 +943,7 @@ impl CosegResult {
             init: None,
             restarts: Vec::new(),
             restarts_voted: false,
+            mirrored: Vec::new(),
             classifier: Vec::new(),
         }
     }

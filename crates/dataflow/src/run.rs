@@ -693,6 +693,7 @@ mod tests {
             model: None,
             vote: None,
             merges: Vec::new(),
+            mirrored_batches: 0,
         };
         let batch = |c: &str, index: usize, skipped: bool| {
             done(Task::Batch { category: c.into(), index, batches: 2, slot: index }, Report::Batch { skipped })

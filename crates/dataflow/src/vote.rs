@@ -340,6 +340,7 @@ pub(crate) fn run_voted(
             consistency: medoid.consistency,
             low_overlaps: medoid.low_overlaps,
             model: medoid.model.clone(),
+            mirrored_batches: medoid.mirrored_batches,
             merges,
             vote: Some(VoteSummary {
                 method: vote.method,

@@ -186,6 +186,8 @@ struct CategoryPage {
     shapes: usize,
     batches: usize,
     batches_reused: usize,
+    /// Batches whose mirror-image labels were made one (`merge_mirrored`).
+    mirrored_batches: usize,
     labels_used: usize,
     consistency: String,
     low_overlaps: usize,
@@ -391,6 +393,7 @@ fn category_page(
         shapes: c.shapes,
         batches: c.batches,
         batches_reused: c.batches_reused,
+        mirrored_batches: c.mirrored_batches,
         labels_used: c.labels_used,
         consistency: number(Some(c.consistency)),
         low_overlaps: c.low_overlaps,
@@ -473,6 +476,7 @@ mod markup_tests {
             shapes: 1,
             batches: 1,
             batches_reused: 0,
+            mirrored_batches: 1,
             labels_used: 1,
             consistency: number(Some(1.0)),
             low_overlaps: 0,
@@ -519,6 +523,7 @@ mod markup_tests {
             "{html}"
         );
         assert!(html.contains("&lt;script&gt;alert(1)&lt;"), "{html}");
+        assert!(html.contains("In 1 of 1 batches two labels were each other's mirror image"), "{html}");
         assert!(html.contains("&amp; &lt;b&gt;") && html.contains("a&lt;b") && html.contains("&lt;run&gt;"));
         assert!(html.contains("<polyline") && html.contains("(sampled points)") && html.contains("given, not trained"));
         assert_eq!(html.matches("<img ").count(), 1);

@@ -141,6 +141,12 @@ pub fn run(args: RunArgs, progress: &crate::progress::Progress) -> anyhow::Resul
     for c in summary.categories.iter().filter(|c| !c.merges.is_empty()) {
         println!("merged {}: {}", c.category, super::describe_merges(&c.merges));
     }
+    for c in summary.categories.iter().filter(|c| c.mirrored_batches > 0) {
+        println!(
+            "mirror images {}: two labels made one (a left and a right copy of a part) in {} of {} batches",
+            c.category, c.mirrored_batches, c.batches
+        );
+    }
     for c in &summary.categories {
         for warning in &c.warnings {
             eprintln!("WARNING {}: {warning}", c.category);

@@ -77,6 +77,10 @@ pub struct CategorySummary {
     /// (`[cosegment] merge_labels`).
     #[serde(default)]
     pub merges: Vec<coseg_cosegment::LabelMerge>,
+    /// Batches in which two labels were made one as mirror images (a left and a right wing;
+    /// `merge_mirrored` in the co-segmentation preset).
+    #[serde(default)]
+    pub mirrored_batches: usize,
 }
 
 /// A category's vote (`[vote]`): which run named the labels, and how far each agrees.

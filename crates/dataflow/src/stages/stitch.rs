@@ -8,10 +8,13 @@ impl Stages {
         let plan = self.plan(category)?;
         let mut batch_labels = Vec::with_capacity(plan.batches.len());
         let mut keys = Vec::with_capacity(plan.batches.len());
+        let mut mirrored_batches = 0;
         for index in 0..plan.batches.len() {
             let (ids, batch_key, at) = self.batch_location(category, index)?;
             batch_labels.push(read_batch(&at, category, &ids)?);
             keys.push(batch_key);
+            let result = coseg_cosegment::BatchResultFile::read(&at)?;
+            mirrored_batches += usize::from(result.is_some_and(|file| !file.result.mirrored.is_empty()));
         }
         let final_at = self.layout.final_labels(&CategoryKey::of(category));
         let fixed: Vec<Option<Vec<usize>>> = match StitchFile::read(&final_at)? {
@@ -33,7 +36,7 @@ impl Stages {
         };
         record.write(&final_at)?;
         let labels: HashMap<String, Vec<i32>> = plan.shape_ids.iter().cloned().zip(stitched.labels).collect();
-        self.write_final(category, &record, &labels, &[])
+        Ok(CategorySummary { mirrored_batches, ..self.write_final(category, &record, &labels, &[])? })
     }
 
     /// Joins the stitched labels and those the category's model gave the shapes outside the
@@ -144,6 +147,7 @@ pub(crate) fn summarised(
         model: None,
         vote: None,
         merges: Vec::new(),
+        mirrored_batches: 0,
     })
 }
 
