@@ -29,6 +29,9 @@ pub struct BenchmarkCategory {
     pub truth_shapes: usize,
     pub missing: Vec<String>,
     pub batches: usize,
+    /// Batches that made two mirror-image labels one (`merge_mirrored`); with `[vote]`, the
+    /// batches of the run that names the vote's labels.
+    pub mirrored_batches: usize,
     pub consistency: f64,
     pub low_overlaps: usize,
     /// Wall time of the job that produced it (all its categories), seconds.
@@ -209,6 +212,7 @@ pub fn run_benchmark(
                 truth_shapes: score.truth_shapes,
                 missing: score.missing,
                 batches: c.batches,
+                mirrored_batches: c.mirrored_batches,
                 consistency: c.consistency,
                 low_overlaps: c.low_overlaps,
                 job_seconds,
@@ -565,6 +569,15 @@ impl BenchmarkReport {
             for warning in &c.warnings {
                 let _ = writeln!(md, "\n**WARNING {name}: {warning}**\n");
             }
+            if c.mirrored_batches > 0 {
+                let _ = writeln!(
+                    md,
+                    "\n{name}: in {} of {} batches{} two labels were each other's mirror image and were made one (`merge_mirrored`).\n",
+                    c.mirrored_batches,
+                    c.batches,
+                    if c.vote_runs.is_empty() { "" } else { " of the run that names the vote's labels" }
+                );
+            }
         }
         for (name, c) in &self.categories {
             write_matched_parts(&mut md, name, "label", &c.parts);
@@ -659,6 +672,7 @@ mod tests {
             truth_shapes: 22,
             missing: Vec::new(),
             batches: 1,
+            mirrored_batches: 0,
             consistency: 1.0,
             low_overlaps: 0,
             job_seconds: 10.0,
@@ -698,7 +712,12 @@ mod tests {
             also: vec![(Elements::Faces, face)],
         };
         chairs.vote_runs = vec![run(None, 0.2, 0.25), run(Some(coseg_cosegment::Pooling::Mean), 0.15, 0.2)];
+        chairs.mirrored_batches = 1;
         let md = report((chairs, faces), Vec::new()).markdown();
+        assert!(
+            md.contains("chairs: in 1 of 1 batches of the run that names the vote's labels two labels were each other's mirror image"),
+            "{md}"
+        );
         assert!(
             md.contains("chairs, the 2 runs voted (`[vote]`)")
                 && md.contains("| run | 1 − RI | on mesh faces |\n|---|---|---|\n"),
@@ -709,6 +728,7 @@ mod tests {
         assert!(md.contains("the job took 10.0 s. libtorch numerics 69c8322a2b5c8faa (`coseg env`)"), "{md}");
         let plain = report(category(0.1, 0.18, Vec::new()), Vec::new()).markdown();
         assert!(!plain.contains("runs voted"), "{plain}");
+        assert!(!plain.contains("mirror image"), "{plain}");
         assert!(!plain.contains("named after"), "a truth without part names names no label: {plain}");
     }
 
