@@ -47,7 +47,7 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, epochs:
     config.training.shapes_per_batch = Some(shapes);
     coseg_nn::Runtime::cpu_or_all_cores(None);
     let (dataset, plan_seconds) =
-        sphere_dataset("bench-prior-step", shapes * STEPS_PER_EPOCH, batch / shapes, &config)?;
+        sphere_dataset("bench-prior-step", shapes * STEPS_PER_EPOCH, batch / shapes, &config, None)?;
     let out = Location::parse("memory://bench-prior-step/prior")?;
     let options = coseg_prior::TrainOptions {
         category: "sphere".into(),
@@ -64,21 +64,31 @@ pub fn prior_step(preset: &std::path::Path, batch: usize, shapes: usize, epochs:
 
 /// A dataset of `shapes` spheres (category "sphere") sampled to the preset's point count, each
 /// with one human segmentation that gives `parts` training samples: `parts` bands of equal
-/// area along y, or for `parts = 1` a cap too small to train on and the rest. Returns it and
-/// the total seconds spent computing the shapes' grouping plans.
+/// area along y, or for `parts = 1` a cap too small to train on and the rest. With
+/// `mesh_file`, the sphere is written there as an OFF mesh and every shape is its sample (the
+/// co-segmentation's `regions` read the shapes' meshes); without, the shapes name no file.
+/// Returns it and the total seconds spent computing the shapes' grouping plans.
 pub fn sphere_dataset(
     name: &str,
     shapes: usize,
     parts: usize,
     config: &coseg_prior::PriorConfig,
+    mesh_file: Option<&std::path::Path>,
 ) -> anyhow::Result<(coseg_store::Dataset, f64)> {
     use coseg_store::{Dataset, DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord};
     let root = Location::parse(&format!("memory://{name}/data"))?;
     let mut writer = DatasetWriter::create(&root)?;
-    let mesh = coseg_geometry::Shape::Mesh(sphere_mesh(20_000));
+    let sphere = sphere_mesh(20_000);
+    if let Some(file) = mesh_file {
+        let faces: Vec<Vec<u32>> = sphere.triangles().iter().map(|t| t.to_vec()).collect();
+        coseg_ingest::formats::off::write_off(file, sphere.vertices(), &faces)?;
+    }
+    let face_count = sphere.face_count();
+    let mesh = coseg_geometry::Shape::Mesh(sphere);
     let mut plan_seconds = 0.0;
     for i in 0..shapes {
-        let points = coseg_geometry::sample_shape(&mesh, config.points, i as u64)?.points;
+        let sampled = coseg_geometry::sample_shape(&mesh, config.points, i as u64)?;
+        let points = sampled.points;
         let started = std::time::Instant::now();
         coseg_prior::GroupingPlan::compute(&points, config)?;
         plan_seconds += started.elapsed().as_secs_f64();
@@ -91,8 +101,18 @@ pub fn sphere_dataset(
             })
             .collect();
         let mut record = ShapeRecord::example("sphere", &format!("s{i}"));
-        record.element_count = config.points as u32;
-        record.source_index = vec![0; config.points];
+        match mesh_file {
+            Some(file) => {
+                record.source_uri = file.display().to_string();
+                record.source_element = sampled.source_element.as_str().into();
+                record.element_count = face_count as u32;
+                record.source_index = sampled.source_index;
+            }
+            None => {
+                record.element_count = config.points as u32;
+                record.source_index = vec![0; config.points];
+            }
+        }
         record.points = points;
         writer.add_shape(record)?;
         writer.add_segmentation(SegmentationRecord {
@@ -122,7 +142,10 @@ pub fn coseg_run(
     let prior_config = coseg_prior::PriorConfig::from_file(prior_preset)?;
     let config = coseg_cosegment::CosegConfig::from_file(coseg_preset)?;
     coseg_nn::Runtime::cpu_or_all_cores(None);
-    let (dataset, _) = sphere_dataset("bench-coseg", shapes, 2, &prior_config)?;
+    // The shipped presets make the labels whole over each mesh's regions, which reads it.
+    let meshes = tempfile::tempdir()?;
+    let mesh_file = meshes.path().join("sphere.off");
+    let (dataset, _) = sphere_dataset("bench-coseg", shapes, 2, &prior_config, Some(&mesh_file))?;
     let vs = coseg_nn::tch::nn::VarStore::new(coseg_nn::tch::Device::Cpu);
     let network = coseg_prior::PartPrior::new(&vs.root(), &prior_config);
     coseg_nn::seeded_init(&vs, 0);
@@ -266,5 +289,20 @@ impl HostFigures {
             "host: sgemm {:.0} GFLOP/s at 1 thread, {:.0} at 2 (libtorch, 2048 × 2048)\nhost: memory copy {:.1} GB/s (256 MiB)\nhost: libtorch numerics {}",
             self.sgemm_gflops[0], self.sgemm_gflops[1], self.copy_gb_per_s, self.numerics
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_co_segmentation_benchmark_runs_the_shipped_preset() {
+        // coseg-fast makes its labels whole over each mesh's regions, so the spheres must
+        // name a mesh that can be read (they named none, and the runner failed on it).
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let (per_step, total, steps) =
+            super::coseg_run(&root.join("configs/prior-fast.toml"), &root.join("configs/coseg-fast.toml"), 2, 1)
+                .unwrap();
+        assert_eq!(steps, 1, "two shapes, one epoch, one minibatch");
+        assert!(per_step.is_nan() && total > 0.0, "one step has no median after the first: {per_step} {total}");
     }
 }
