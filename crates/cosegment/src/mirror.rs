@@ -21,7 +21,7 @@ use crate::USED_LABEL_SHARE;
 /// airplanes' two wing labels, at most 0.125 for every other pair (the demo's chairs and
 /// tables at three generator seeds, the COSEG chairs and tele-aliens, the Labeled PSB
 /// airplanes, chairs and tables, the ShapeNet caps); per batch, the airplanes' runs' wing
-/// labels scored 0.76–0.90.
+/// labels scored 0.71–0.90 (two runs then merged a second pair at 0.60, over 4 and 5 shapes).
 pub const MIRRORED_SHARE: f64 = 0.5;
 
 /// Two labels of a set made one because they are mirror images: `from`'s points are `into`'s.
