@@ -63,16 +63,27 @@ fn reflect(mut p: Point3, axis: usize, plane: f32) -> Point3 {
     p
 }
 
-/// Per used label of one shape, the share of its points whose mirror image's nearest point
-/// carries each other label: `shares[a][b]`, over labels `0..k`.
-fn mirror_shares(shape: &ShapeRecord, labels: &[i32], k: usize) -> (Vec<bool>, Vec<Vec<f64>>) {
+/// Per point of `shape`, the point nearest its mirror image across the shape's plane of
+/// symmetry: what the labels are compared through (it does not depend on them, so it is
+/// found once per shape however many merges follow).
+fn mirror_points(shape: &ShapeRecord) -> Vec<usize> {
     let grid = SpatialGrid::new(&shape.points, 0.05);
     let (axis, plane) = symmetry_plane(&shape.points, &grid);
+    shape
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, &point)| grid.nearest(reflect(point, axis, plane), 1).first().map_or(i, |&(n, _)| n as usize))
+        .collect()
+}
+
+/// Per label of one shape (`0..k`), whether it is used, and the share of its points whose
+/// mirror image (`mirrors`, from [`mirror_points`]) carries each other label: `shares[a][b]`.
+fn mirror_shares(mirrors: &[usize], labels: &[i32], k: usize) -> (Vec<bool>, Vec<Vec<f64>>) {
     let mut counts = vec![0usize; k];
     let mut landed = vec![vec![0usize; k]; k];
-    for (&point, &label) in shape.points.iter().zip(labels) {
-        let Some(&(nearest, _)) = grid.nearest(reflect(point, axis, plane), 1).first() else { continue };
-        let (from, to) = (label as usize, labels[nearest as usize] as usize);
+    for (&mirror, &label) in mirrors.iter().zip(labels) {
+        let (from, to) = (label as usize, labels[mirror] as usize);
         counts[from] += 1;
         landed[from][to] += 1;
     }
@@ -94,10 +105,11 @@ pub fn merge_mirrored_labels(
     mut labels: Vec<Vec<i32>>,
     k: usize,
 ) -> (Vec<Vec<i32>>, Vec<MirroredMerge>) {
+    let mirrors: Vec<Vec<usize>> = shapes.iter().map(mirror_points).collect();
     let mut merges = Vec::new();
     loop {
         let per_shape: Vec<(Vec<bool>, Vec<Vec<f64>>)> =
-            shapes.iter().zip(&labels).map(|(shape, labels)| mirror_shares(shape, labels, k)).collect();
+            mirrors.iter().zip(&labels).map(|(mirrors, labels)| mirror_shares(mirrors, labels, k)).collect();
         let mut best: Option<MirroredMerge> = None;
         for into in 0..k {
             for from in into + 1..k {
