@@ -268,7 +268,7 @@ impl HostFigures {
             *slot = 2.0 * (n as f64).powi(3) / best / 1e9;
         }
         coseg_nn::tch::set_num_threads(before);
-        let numerics = coseg_nn::host_numerics().unwrap_or_else(|e| format!("not computed ({e})"));
+        let numerics = coseg_nn::host_numerics_or_reason();
         let bytes = 256usize << 20;
         let source = vec![1u8; bytes];
         let mut target = vec![0u8; bytes];

@@ -229,16 +229,11 @@ pub fn run_benchmark(
         elements: eval.elements,
         area_weighted: weighted(eval.elements),
         job_seconds,
-        numerics: host_numerics(),
+        numerics: coseg_nn::host_numerics_or_reason(),
         categories,
         also,
         tables,
     })
-}
-
-/// This host's numerics fingerprint for a report (`coseg_nn::host_numerics`).
-fn host_numerics() -> String {
-    coseg_nn::host_numerics().unwrap_or_else(|e| format!("not computed ({e})"))
 }
 
 /// The reports' sentence naming the host's numerics fingerprint.

@@ -193,6 +193,12 @@ pub fn host_numerics() -> Result<String, NnError> {
         .map_err(|panic| NnError::Panicked(panic_message(&*panic)))?
 }
 
+/// [`host_numerics`] for a report, which goes on without it: the fingerprint, or why it was
+/// not computed.
+pub fn host_numerics_or_reason() -> String {
+    host_numerics().unwrap_or_else(|e| format!("not computed ({e})"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
