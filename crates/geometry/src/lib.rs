@@ -42,7 +42,9 @@ pub use groups::DisjointSets;
 pub use mesh::{PointCloud, Shape, SourceElement, TriangleMesh};
 pub use neighbors::{SpatialGrid, ball_query, interpolation_weights, knn};
 pub use normalize::Normalization;
-pub use oversegment::{majority_per_region, oversegment, whole_valley_free_pieces};
+pub use oversegment::{
+    majority_per_region, oversegment, oversegment_to_cost, settle_disputed, whole_valley_free_pieces,
+};
 pub use rng::{SeededRng, derive_seed};
 pub use sample::{SampledShape, SurfacePoints, oversampling_count, sample_shape, sample_surface};
 

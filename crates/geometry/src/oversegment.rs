@@ -23,6 +23,26 @@ const FLAT_SEPARATION: f64 = 0.01;
 /// 0.273 against 0.210) and about the same on the aliens (0.288 against 0.297).
 /// A mesh of more connected components than a count keeps one region per component.
 pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts: &[usize]) -> Vec<Vec<u32>> {
+    merge_regions(mesh, adjacency, region_counts, None).0
+}
+
+/// The regions [`oversegment`] has when its cheapest merge would first cost more than
+/// `max_cost` (labels `0..n` by first face, as there): a scale set by how deep the valleys
+/// are rather than by a count, so a mesh of many valley-bounded pieces (an alien's limbs)
+/// keeps more regions than one of few (a vase). A cost is a mean `1 − cos` fold times the
+/// square root of the smaller region's share of the surface.
+pub fn oversegment_to_cost(mesh: &TriangleMesh, adjacency: &FaceAdjacency, max_cost: f64) -> Vec<u32> {
+    merge_regions(mesh, adjacency, &[], Some(max_cost)).1.unwrap_or_default()
+}
+
+/// The merges of [`oversegment`], snapshotted at each of `region_counts` and, with
+/// `max_cost`, before the first merge that costs more.
+fn merge_regions(
+    mesh: &TriangleMesh,
+    adjacency: &FaceAdjacency,
+    region_counts: &[usize],
+    max_cost: Option<f64>,
+) -> (Vec<Vec<u32>>, Option<Vec<u32>>) {
     let faces = mesh.face_count();
     let mut area = mesh.face_areas();
     let total_area: f64 = area.iter().sum::<f64>().max(f64::MIN_POSITIVE);
@@ -68,7 +88,8 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
         }
     };
     snapshot(&mut regions_of, regions, &mut next, &mut out);
-    while next < wanted.len() {
+    let mut at_cost: Option<Vec<u32>> = None;
+    while next < wanted.len() || (max_cost.is_some() && at_cost.is_none()) {
         let Some(Reverse(candidate)) = heap.pop() else { break };
         let (a, b) = (candidate.a as usize, candidate.b as usize);
         if !regions_of.is_root(a)
@@ -77,6 +98,12 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
             || version[b] != candidate.versions[1]
         {
             continue;
+        }
+        if at_cost.is_none() && max_cost.is_some_and(|max| candidate.cost > max) {
+            at_cost = Some(regions_of.labels());
+            if next == wanted.len() {
+                break;
+            }
         }
         // Merge the region of fewer neighbours into the other: each merge then costs the
         // smaller map.
@@ -113,7 +140,8 @@ pub fn oversegment(mesh: &TriangleMesh, adjacency: &FaceAdjacency, region_counts
             labels.clone_from(&finest);
         }
     }
-    out
+    let at_cost = max_cost.map(|_| at_cost.unwrap_or_else(|| finest.clone()));
+    (out, at_cost)
 }
 
 /// The least fold, in radians, that counts as a valley when a piece is asked whether it has
@@ -168,18 +196,44 @@ pub fn majority_per_region(labels: &[i32], regions: &[u32]) -> Result<Vec<i32>, 
     if labels.len() != regions.len() {
         return Err(format!("{} labels for {} points", labels.len(), regions.len()));
     }
-    let mut votes: HashMap<u32, HashMap<i32, usize>> = HashMap::new();
-    for (&region, &label) in regions.iter().zip(labels) {
-        *votes.entry(region).or_default().entry(label).or_default() += 1;
+    let winner = majorities(regions.iter().copied().zip(labels.iter().copied()));
+    Ok(regions.iter().zip(labels).map(|(r, &label)| winner.get(r).copied().unwrap_or(label)).collect())
+}
+
+/// Per region, the label most of the `(region, label)` pairs give it, a tie the smaller.
+fn majorities(votes: impl Iterator<Item = (u32, i32)>) -> HashMap<u32, i32> {
+    let mut counts: HashMap<u32, HashMap<i32, usize>> = HashMap::new();
+    for (region, label) in votes {
+        *counts.entry(region).or_default().entry(label).or_default() += 1;
     }
-    let winner: HashMap<u32, i32> = votes
+    counts
         .into_iter()
-        .map(|(region, counts)| {
-            let best = counts.into_iter().max_by_key(|&(label, n)| (n, Reverse(label))).map_or(0, |(label, _)| label);
-            (region, best)
+        .filter_map(|(region, counts)| {
+            counts.into_iter().max_by_key(|&(label, n)| (n, Reverse(label))).map(|(label, _)| (region, label))
         })
-        .collect();
-    Ok(regions.iter().map(|r| winner[r]).collect())
+        .collect()
+}
+
+/// Each disputed point's label (`disputed`, one flag per point) replaced by the majority
+/// label of its region's undisputed points, a tie the smaller label; a region of disputed
+/// points alone keeps its labels, and so does every undisputed point. Where several
+/// labellings disagree (a vote's runs), the points they agree on say which part a
+/// valley-bounded region is, and the rest follow them instead of splitting the region.
+///
+/// # Errors
+/// A different number of labels, regions and flags.
+pub fn settle_disputed(labels: &[i32], regions: &[u32], disputed: &[bool]) -> Result<Vec<i32>, String> {
+    if labels.len() != regions.len() || labels.len() != disputed.len() {
+        return Err(format!("{} labels for {} points and {} flags", labels.len(), regions.len(), disputed.len()));
+    }
+    let undisputed = regions.iter().zip(labels).zip(disputed).filter(|(_, d)| !**d);
+    let winner = majorities(undisputed.map(|((&region, &label), _)| (region, label)));
+    Ok(labels
+        .iter()
+        .zip(regions)
+        .zip(disputed)
+        .map(|((&label, region), &d)| if d { winner.get(region).copied().unwrap_or(label) } else { label })
+        .collect())
 }
 
 /// A candidate merge of regions `a < b`, valid while both keep the versions it was made at.
@@ -257,9 +311,8 @@ mod tests {
     }
 
     /// A strip of four unit quads: a ridge (`D` folds down), two coplanar floor quads
-    /// (`A`, `B`) and a valley (`C` rises as a wall). Only the valley separates.
-    #[test]
-    fn valleys_separate_regions_before_ridges_and_flat_seams() {
+    /// (`A`, `B`) and a valley (`C` rises as a wall), faces `A, B, C, D`.
+    fn strip() -> TriangleMesh {
         let quads: [[Point3; 4]; 4] = [
             [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
             [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [2.0, 1.0, 0.0], [1.0, 1.0, 0.0]],
@@ -281,11 +334,45 @@ mod tests {
                     .collect()
             })
             .collect();
-        let mesh = TriangleMesh::from_polygons(vertices, &faces).unwrap();
+        TriangleMesh::from_polygons(vertices, &faces).unwrap()
+    }
+
+    /// Only the valley separates.
+    #[test]
+    fn valleys_separate_regions_before_ridges_and_flat_seams() {
+        let mesh = strip();
         let adjacency = FaceAdjacency::of(&mesh);
         let [three, two] = <[Vec<u32>; 2]>::try_from(oversegment(&mesh, &adjacency, &[3, 2])).unwrap();
         assert_eq!(three, vec![0, 0, 1, 2], "the flat seam goes first (a tie with the ridge, by index)");
         assert_eq!(two, vec![0, 0, 1, 0], "then the ridge; the valley stays");
+    }
+
+    #[test]
+    fn merging_to_a_cost_stops_before_the_first_merge_that_costs_more() {
+        let mesh = strip();
+        let adjacency = FaceAdjacency::of(&mesh);
+        // The seam and the ridge cost 0.01 × √(1/4) = 0.005, the valley (1 + 0.01) × √(1/4).
+        assert_eq!(oversegment_to_cost(&mesh, &adjacency, 0.001), vec![0, 1, 2, 3], "nothing is that cheap");
+        assert_eq!(oversegment_to_cost(&mesh, &adjacency, 0.1), vec![0, 0, 1, 0], "all but the valley");
+        assert_eq!(oversegment_to_cost(&mesh, &adjacency, 1.0), vec![0, 0, 0, 0], "the valley too");
+        assert_eq!(
+            oversegment_to_cost(&mesh, &adjacency, 0.1),
+            oversegment(&mesh, &adjacency, &[2]).swap_remove(0),
+            "the merges are the counts' own"
+        );
+    }
+
+    #[test]
+    fn disputed_points_take_their_regions_undisputed_majority() {
+        let regions = [0, 0, 0, 0, 1, 1, 2, 2];
+        let labels = [1, 1, 2, 0, 3, 0, 2, 1];
+        let disputed = [false, false, true, true, false, false, true, true];
+        // Region 0: the two undisputed 1s settle both disputed points; region 1 has no disputed
+        // point (its tie would go to 0); region 2 has no undisputed point and keeps its labels.
+        assert_eq!(settle_disputed(&labels, &regions, &disputed).unwrap(), vec![1, 1, 1, 1, 3, 0, 2, 1]);
+        let tie = settle_disputed(&[2, 1, 0], &[0, 0, 0], &[false, false, true]).unwrap();
+        assert_eq!(tie, vec![2, 1, 1], "a tie goes to the smaller label");
+        assert!(settle_disputed(&labels, &regions, &disputed[..7]).is_err());
     }
 
     #[test]
