@@ -428,3 +428,85 @@ fn a_vote_over_k_means_starts_votes_the_start_whose_runs_agree_most_shape_by_sha
         assert_eq!(voted(&out), voted(&of_job));
     }
 }
+
+/// Two unit boxes apart as one OFF mesh of 24 triangles: faces 0–11 the first box, 12–23
+/// the second, each box a region of its own (no valley anywhere).
+fn two_boxes(path: &Path) {
+    let mut off = String::from("OFF\n16 24 0\n");
+    for shift in [0.0, 3.0] {
+        for i in 0..8 {
+            let c = |bit: usize| if i & bit == 0 { 0.0 } else { 1.0 };
+            off.push_str(&format!("{} {} {}\n", c(1) + shift, c(2), c(4)));
+        }
+    }
+    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    for base in [0, 8] {
+        for q in quads {
+            off.push_str(&format!("3 {} {} {}\n", q[0] + base, q[1] + base, q[2] + base));
+            off.push_str(&format!("3 {} {} {}\n", q[0] + base, q[2] + base, q[3] + base));
+        }
+    }
+    std::fs::write(path, off).unwrap();
+}
+
+/// A result at `root` labelling one shape `a` of 8 points on the mesh at `mesh`: points 0–3
+/// on the first box, 4–7 on the second.
+fn result_on_mesh(root: &Path, mesh: &Path, labels: [i32; 8]) -> String {
+    let at = Location::parse(root.join("final/chair").to_str().unwrap()).unwrap();
+    let mut w = DatasetWriter::create(&at).unwrap();
+    let mut s = ShapeRecord::example("chair", "a");
+    s.points = (0..8).map(|i| [i as f32 * 0.1, 0.0, 0.0]).collect();
+    s.source_index = vec![0, 2, 4, 6, 12, 14, 16, 18];
+    s.element_count = 24;
+    s.source_uri = mesh.display().to_string();
+    w.add_shape(s).unwrap();
+    w.add_segmentation(SegmentationRecord {
+        category: "chair".into(),
+        shape_id: "a".into(),
+        segmentation_id: "stitched".into(),
+        kind: SegmentationKind::Predicted,
+        point_labels: labels.to_vec(),
+        element_labels: None,
+        label_names: None,
+        provenance: None,
+    })
+    .unwrap();
+    w.commit(Manifest::default()).unwrap();
+    root.display().to_string()
+}
+
+#[test]
+fn a_point_the_results_dispute_takes_the_label_its_regions_undisputed_points_have() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mesh = d.join("boxes.off");
+    two_boxes(&mesh);
+    // Point 7 is labelled 0, 2 and 1 by the three: the vote gives it the medoid's (the
+    // first's) 0, which one result of three gives it. The second box's other points are 1 in
+    // every result, so their region settles it to 1.
+    let results = [[0, 0, 0, 0, 1, 1, 1, 0], [0, 0, 0, 0, 1, 1, 1, 2], [0, 0, 0, 0, 1, 1, 1, 1]];
+    let results: Vec<String> =
+        results.iter().enumerate().map(|(i, l)| result_on_mesh(&d.join(format!("s{i}")), &mesh, *l)).collect();
+    let vote = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["vote"];
+        args.extend(results.iter().map(String::as_str));
+        args.extend(["--method", "majority", "--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        common::ok(&args)
+    };
+    let kept = d.join("kept");
+    let printed = vote(&kept, &["--keep-disputed"]);
+    assert!(printed.contains("| – (--keep-disputed) |"), "{printed}");
+    assert_eq!(voted(&kept), vec![("a".to_string(), vec![0, 0, 0, 0, 1, 1, 1, 0])]);
+    let settled = d.join("settled");
+    let printed = vote(&settled, &[]);
+    assert!(printed.contains("| – (no --job) | 1 |"), "one point settled: {printed}");
+    assert_eq!(voted(&settled), vec![("a".to_string(), vec![0, 0, 0, 0, 1, 1, 1, 1])]);
+
+    // A disputed point's mesh that cannot be read is an error naming it.
+    std::fs::remove_file(&mesh).unwrap();
+    let run =
+        common::coseg(&["vote", &results[0], &results[1], &results[2], "--out", d.join("gone").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("boxes.off"), "{err}");
+}

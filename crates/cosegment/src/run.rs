@@ -455,6 +455,22 @@ impl PointRegions {
         if regions == 0 {
             return Ok(Self { per_shape: None });
         }
+        Self::read_cut(shapes, |mesh, adjacency| {
+            coseg_geometry::oversegment(mesh, adjacency, &[regions]).swap_remove(0)
+        })
+    }
+
+    /// Reads and cuts every shape's source mesh into the regions it has where merging them
+    /// would first cost more than `max_cost` (`coseg_geometry::oversegment_to_cost`): as many
+    /// regions as its valleys make, a cloud's points each a region of their own.
+    pub fn read_to_cost(shapes: &[ShapeRecord], max_cost: f64) -> Result<Self, CosegError> {
+        Self::read_cut(shapes, |mesh, adjacency| coseg_geometry::oversegment_to_cost(mesh, adjacency, max_cost))
+    }
+
+    fn read_cut(
+        shapes: &[ShapeRecord],
+        cut: impl Fn(&coseg_geometry::TriangleMesh, &coseg_geometry::FaceAdjacency) -> Vec<u32>,
+    ) -> Result<Self, CosegError> {
         let each = shapes.iter().map(|shape| {
             let failed = |message: String| CosegError::Regions {
                 shape: shape.shape_id.clone(),
@@ -466,8 +482,7 @@ impl PointRegions {
                 return Ok((0..shape.points.len() as u32).collect());
             };
             let adjacency = coseg_geometry::FaceAdjacency::of(&mesh);
-            let cut = coseg_geometry::oversegment(&mesh, &adjacency, &[regions]).swap_remove(0);
-            let face_regions = coseg_geometry::whole_valley_free_pieces(&adjacency, &cut);
+            let face_regions = coseg_geometry::whole_valley_free_pieces(&adjacency, &cut(&mesh, &adjacency));
             shape
                 .source_index
                 .iter()
@@ -505,6 +520,35 @@ impl PointRegions {
                 // The store checks one face per point on reading, and the classifier labels
                 // every point: a mismatch here is coseg's own.
                 coseg_geometry::majority_per_region(&labels, regions)
+                    .map_err(|message| CosegError::Internal(format!("shape '{}': {message}", shape.shape_id)))
+            })
+            .collect()
+    }
+
+    /// `labels` (per shape, in the order read) with each `disputed` point's label its
+    /// region's undisputed majority (`coseg_geometry::settle_disputed`). Unchanged for
+    /// `regions = 0`.
+    pub fn settle(
+        &self,
+        shapes: &[ShapeRecord],
+        labels: Vec<Vec<i32>>,
+        disputed: &[Vec<bool>],
+    ) -> Result<Vec<Vec<i32>>, CosegError> {
+        let Some(regions) = &self.per_shape else { return Ok(labels) };
+        if regions.len() != labels.len() || disputed.len() != labels.len() {
+            return Err(CosegError::Internal(format!(
+                "labels of {} shapes, regions of {}, disputes of {}",
+                labels.len(),
+                regions.len(),
+                disputed.len()
+            )));
+        }
+        shapes
+            .iter()
+            .zip(labels)
+            .zip(regions.iter().zip(disputed))
+            .map(|((shape, labels), (regions, disputed))| {
+                coseg_geometry::settle_disputed(&labels, regions, disputed)
                     .map_err(|message| CosegError::Internal(format!("shape '{}': {message}", shape.shape_id)))
             })
             .collect()

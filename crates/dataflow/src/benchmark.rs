@@ -375,6 +375,10 @@ impl SeededBenchmark {
             let priors: Vec<Location> =
                 layouts.iter().map(|l| crate::vote::own_prior(job, l, &key)).collect::<Result<_, _>>()?;
             let merges = crate::vote::merge_voted(job, &priors, category, &truth, &into.final_labels(&key))?.merges;
+            // Settled as a job's `[vote]` settles, unless its `[vote] settle = false`.
+            if job.vote.as_ref().is_none_or(|v| v.settle) {
+                crate::vote::settle_voted(&into.final_labels(&key), &finals, category)?;
+            }
             let pred = Dataset::open(&into.final_labels(&key))?;
             let (report, also_reports) = scored(job, &pred, &truth)?;
             let Some(score) = report.categories.into_values().next() else { continue };

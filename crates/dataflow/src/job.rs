@@ -72,9 +72,20 @@ pub struct VoteStage {
     /// agree (session 37)").
     #[serde(default)]
     pub kmeans_starts: Vec<usize>,
+    /// Settle the points the job's runs dispute: where fewer than half of all its runs (every
+    /// start's, voted or not) give a point the vote's label, the point takes the label of its
+    /// valley-bounded region's undisputed points (`crate::vote::SETTLING_COST`); on unless
+    /// `false`. Measured on eight benchmark sets' twelve-run votes (bench/README.md,
+    /// "Disputed points settled by their regions (session 43)").
+    #[serde(default = "settling")]
+    pub settle: bool,
 }
 
 fn merging() -> bool {
+    true
+}
+
+fn settling() -> bool {
     true
 }
 

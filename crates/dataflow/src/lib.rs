@@ -49,7 +49,7 @@ pub use job::{
 };
 pub use run::{JobEvent, RunOptions, run};
 pub use stages::{CategorySummary, ModelSummary, VoteStart, VoteSummary};
-pub use vote::{RunsOfJob, Voted, vote_results};
+pub use vote::{RunsOfJob, SETTLING_COST, Settled, Voted, settle_voted, vote_results};
 
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {

@@ -35,6 +35,18 @@ pub struct Voted {
     pub shape_agreement: Vec<(String, f64)>,
 }
 
+/// The merge cost up to which a vote's regions are grown before disputed points are settled
+/// over them (`coseg_geometry::oversegment_to_cost`): 7–31 regions per mesh on the benchmark
+/// sets (median per set), coarser than a co-segmentation's 64, which already made every
+/// run's labels whole. Chosen among three costs with throwaway scripts on the kept votes of
+/// eight benchmark sets, on points, all twelve runs as witnesses: 0.0025 / 0.005 / 0.01 gained
+/// 0.0068 / 0.0091 / 0.0058 on average; 0.01 lost 0.02 on the COSEG tele-aliens, 0.005 at
+/// worst 0.0004 (the Labeled PSB chairs). Counts of 8 / 16 / 32 regions per mesh instead
+/// gained 0.0097 / 0.0060 / 0.0051, 8 losing 0.0012 at worst: about the same as this cost,
+/// which lets an alien keep 31 regions where an airplane has 7 (bench/README.md, "Disputed
+/// points settled by their regions (session 43)").
+pub const SETTLING_COST: f64 = 0.005;
+
 /// One result's labels of one category, in the order of the first result's shapes.
 struct RunLabels {
     url: String,
@@ -195,6 +207,67 @@ pub fn vote_results(
     Ok(Voted { category: category.to_string(), shapes: order.len(), medoid, agreement, shape_agreement })
 }
 
+/// The labels of `category` at `final_at` (a vote's, merged or not) with the points fewer
+/// than half of `witnesses` agree on settled: each takes the majority label of its
+/// valley-bounded region's undisputed points ([`SETTLING_COST`],
+/// `coseg_cosegment::PointRegions::settle`). The witnesses are results over the same shapes
+/// and points (the voted runs, or all of a job's runs where one start's are voted), each
+/// matched to the vote over the whole category. Rewrites `final_at` where a label changed;
+/// returns every shape's labels and how many points changed. Only the meshes of shapes with a
+/// disputed point are read.
+pub fn settle_voted(final_at: &Location, witnesses: &[Location], category: &str) -> Result<Settled, JobError> {
+    let vote = read_run(final_at, category, None)?;
+    let order: Vec<String> = vote.shapes.iter().map(|s| s.shape_id.clone()).collect();
+    let mut agreeing: Vec<Vec<usize>> = vote.labels.iter().map(|l| vec![0; l.len()]).collect();
+    let max_label = |labels: &[Vec<i32>]| labels.iter().flatten().map(|&l| l.max(0) as usize + 1).max().unwrap_or(0);
+    for at in witnesses {
+        let witness = read_run(at, category, Some(&order))?;
+        if let Some(shape) = vote.shapes.iter().zip(&witness.shapes).find(|(a, b)| a.points != b.points).map(|(a, _)| a)
+        {
+            return Err(refused(
+                &witness.url,
+                format!("shape '{}' has other points than in {}: not a run of one dataset", shape.shape_id, vote.url),
+            ));
+        }
+        let k = max_label(&witness.labels).max(max_label(&vote.labels));
+        let (map, _) = coseg_stitch::ensemble::matching(&vote.labels, &witness.labels, k, 0)?;
+        for ((counts, theirs), ours) in agreeing.iter_mut().zip(&witness.labels).zip(&vote.labels) {
+            for ((count, &t), &o) in counts.iter_mut().zip(theirs).zip(ours) {
+                // Labels in 0..k: checked by the matching.
+                *count += usize::from(map[t as usize] as i32 == o);
+            }
+        }
+    }
+    let disputed: Vec<Vec<bool>> =
+        agreeing.iter().map(|counts| counts.iter().map(|&c| 2 * c < witnesses.len()).collect()).collect();
+    let at: Vec<usize> = (0..vote.shapes.len()).filter(|&s| disputed[s].contains(&true)).collect();
+    let some: Vec<ShapeRecord> = at.iter().map(|&s| vote.shapes[s].clone()).collect();
+    let regions = coseg_cosegment::PointRegions::read_to_cost(&some, SETTLING_COST)?;
+    let settled = regions.settle(
+        &some,
+        at.iter().map(|&s| vote.labels[s].clone()).collect(),
+        &at.iter().map(|&s| disputed[s].clone()).collect::<Vec<_>>(),
+    )?;
+    let mut labels = vote.labels;
+    let mut changed = 0;
+    for (&s, settled) in at.iter().zip(settled) {
+        changed += settled.iter().zip(&labels[s]).filter(|(a, b)| a != b).count();
+        labels[s] = settled;
+    }
+    let labels: Vec<(String, Vec<i32>)> = order.into_iter().zip(labels).collect();
+    if changed > 0 {
+        rewrite_labels(final_at, category, &labels)?;
+    }
+    Ok(Settled { labels, changed })
+}
+
+/// What [`settle_voted`] did: every shape's labels after it, and how many points changed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settled {
+    pub labels: Vec<(String, Vec<i32>)>,
+    pub changed: usize,
+}
+
 /// A job with `[vote]`: the job run once per seed, each a whole run under `OUT/seeds/<seed>`
 /// (keyed, resumed and reused as any run), and once more per seed and `[vote] poolings`
 /// under `OUT/seeds/<seed>-<pooling>` with the seed's own run's prior; then every category's
@@ -302,16 +375,16 @@ pub(crate) fn run_voted(
                     })
                 })
                 .collect::<Result<Vec<_>, _>>()?;
-        let finals: Vec<Location> = run_layouts.iter().map(|l| l.final_labels(&key)).collect();
+        let all_finals: Vec<Location> = run_layouts.iter().map(|l| l.final_labels(&key)).collect();
         // With several starts, the runs of the one whose runs agree most are voted.
-        let starts = start_groups(&all_runs, &finals, name)?;
+        let starts = start_groups(&all_runs, &all_finals, name)?;
         let chosen: Vec<usize> = match starts.iter().find(|s| s.voted) {
             Some(start) => start.runs.iter().filter_map(|r| all_runs.iter().position(|a| a == r)).collect(),
             None => (0..all_runs.len()).collect(),
         };
         let voted_runs: Vec<VoteRun> = chosen.iter().map(|&i| all_runs[i]).collect();
         let per_run: Vec<&crate::CategorySummary> = chosen.iter().map(|&i| per_run[i]).collect();
-        let finals: Vec<Location> = chosen.iter().map(|&i| finals[i].clone()).collect();
+        let finals: Vec<Location> = chosen.iter().map(|&i| all_finals[i].clone()).collect();
         let final_at = layout.final_labels(&key);
         // A stitch record here is an earlier run's without [vote] into the same folder: it
         // describes no batch of the vote.
@@ -333,6 +406,13 @@ pub(crate) fn run_voted(
                 .collect();
             (written, Vec::new())
         };
+        // After the merge: a merged label's points are disputed by the runs that keep it apart.
+        let (written, settled) = if vote.settle {
+            let settled = settle_voted(&final_at, &all_finals, name)?;
+            (settled.labels, settled.changed)
+        } else {
+            (written, 0)
+        };
         let medoid = per_run[voted.medoid];
         let summary = crate::CategorySummary {
             batches: medoid.batches,
@@ -350,11 +430,16 @@ pub(crate) fn run_voted(
                 ri_errors: per_run.iter().map(|c| c.ri_error).collect(),
                 least_agreed: coseg_model::least_confident(voted.shape_agreement.clone()),
                 starts,
+                settled,
             }),
             ..summarised(name, &final_at, &dataset, &written)?
         };
-        let outcome =
-            StageOutcome::Computed(format!("{}'s labels, {} runs", voted_runs[voted.medoid], voted_runs.len()));
+        let outcome = StageOutcome::Computed(format!(
+            "{}'s labels, {} runs, {} disputed points settled",
+            voted_runs[voted.medoid],
+            voted_runs.len(),
+            settled
+        ));
         on_event(&JobEvent::Stage { stage: format!("vote {name}"), outcome });
         categories.push(summary);
     }
@@ -489,7 +574,16 @@ pub(crate) fn merge_voted(
     if merged.merges.is_empty() {
         return Ok(merged);
     }
-    let labels: HashMap<&str, &Vec<i32>> = merged.labels.iter().map(|(id, l)| (id.as_str(), l)).collect();
+    drop(voted);
+    rewrite_labels(final_at, category, &merged.labels)?;
+    Ok(merged)
+}
+
+/// The dataset at `final_at` written again with each listed shape's point labels replaced.
+fn rewrite_labels(final_at: &Location, category: &str, rows: &[(String, Vec<i32>)]) -> Result<(), JobError> {
+    let voted = Dataset::open(final_at)?;
+    let records = voted.read_segmentations(category)?;
+    let labels: HashMap<&str, &Vec<i32>> = rows.iter().map(|(id, l)| (id.as_str(), l)).collect();
     let produced_by = voted.manifest().produced_by.clone();
     let shapes = voted.read_shapes(category)?;
     drop(voted);
@@ -508,7 +602,7 @@ pub(crate) fn merge_voted(
         writer.add_shape(shape)?;
     }
     writer.commit(Manifest { produced_by, ..Manifest::default() })?;
-    Ok(merged)
+    Ok(())
 }
 
 /// A run's events, named by its seed and pooling (runs side by side interleave theirs).

@@ -20,6 +20,11 @@ pub struct VoteArgs {
     /// count their seed's prior (`seeds/4`). Without it nothing is merged.
     #[arg(long)]
     job: Option<std::path::PathBuf>,
+    /// Leave the points the results dispute as voted: by default a point fewer than half of
+    /// the results give the vote's label takes the label of its valley-bounded region's
+    /// undisputed points, as a job's `[vote] settle` does.
+    #[arg(long)]
+    keep_disputed: bool,
 }
 
 /// The folder name of a `final/<category>` location.
@@ -33,7 +38,7 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
     let out = Location::parse(&args.out)?;
     let job = args.job.as_deref().map(coseg_dataflow::Job::from_file).transpose()?;
     println!(
-        "| category | shapes | results | medoid | agreement with the vote, per result | shapes they agree on least | merged |\n|---|---|---|---|---|---|---|"
+        "| category | shapes | results | medoid | agreement with the vote, per result | shapes they agree on least | merged | points settled |\n|---|---|---|---|---|---|---|---|"
     );
     for first in &results[0] {
         let name = folder(first);
@@ -59,9 +64,14 @@ pub fn run(args: VoteArgs) -> anyhow::Result<()> {
             _ if job.is_some() => "– (the job's `[vote] merge = false`)".to_string(),
             _ => "– (no --job)".to_string(),
         };
+        let settled = if args.keep_disputed {
+            "– (--keep-disputed)".to_string()
+        } else {
+            coseg_dataflow::settle_voted(&final_at, &locations, &category)?.changed.to_string()
+        };
         let agreement: Vec<String> = voted.agreement.iter().map(|a| format!("{a:.3}")).collect();
         println!(
-            "| {category} | {} | {} | {} | {} | {} | {merged} |",
+            "| {category} | {} | {} | {} | {} | {} | {merged} | {settled} |",
             voted.shapes,
             locations.len(),
             args.results[voted.medoid],

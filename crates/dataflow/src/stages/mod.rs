@@ -110,6 +110,10 @@ pub struct VoteSummary {
     /// whether they are the ones voted (`runs` above).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub starts: Vec<VoteStart>,
+    /// How many points the runs disputed took another label from their regions' undisputed
+    /// points (`[vote] settle`; 0 where off, and in summaries from before it).
+    #[serde(default)]
+    pub settled: usize,
 }
 
 /// The runs of one start of a `[vote]` with `kmeans_starts`.
