@@ -169,11 +169,10 @@ pub fn vote_results(
     let mut agreement = Vec::with_capacity(labellings.len());
     let mut agreeing_per_shape = vec![0usize; voted.len()];
     for (i, l) in labellings.iter().enumerate() {
-        let (map, agreeing) = coseg_stitch::ensemble::matching(&voted, l, k, i)?;
+        let (agrees, agreeing) = agreeing_points(&voted, l, k, i)?;
         agreement.push(agreeing as f64 / points.max(1) as f64);
-        for ((count, theirs), ours) in agreeing_per_shape.iter_mut().zip(l.iter()).zip(&voted) {
-            // Labels in 0..k: checked by the matching.
-            *count += theirs.iter().zip(ours).filter(|&(&t, &o)| map[t as usize] as i32 == o).count();
+        for (count, agrees) in agreeing_per_shape.iter_mut().zip(&agrees) {
+            *count += agrees.iter().filter(|&&a| a).count();
         }
     }
     let shape_agreement: Vec<(String, f64)> = order
@@ -216,25 +215,16 @@ pub fn vote_results(
 /// returns every shape's labels and how many points changed. Only the meshes of shapes with a
 /// disputed point are read.
 pub fn settle_voted(final_at: &Location, witnesses: &[Location], category: &str) -> Result<Settled, JobError> {
-    let vote = read_run(final_at, category, None)?;
+    let results: Vec<Location> = std::iter::once(final_at.clone()).chain(witnesses.iter().cloned()).collect();
+    let (mut runs, k) = read_runs(&results, category)?;
+    let vote = runs.remove(0);
     let order: Vec<String> = vote.shapes.iter().map(|s| s.shape_id.clone()).collect();
     let mut agreeing: Vec<Vec<usize>> = vote.labels.iter().map(|l| vec![0; l.len()]).collect();
-    let max_label = |labels: &[Vec<i32>]| labels.iter().flatten().map(|&l| l.max(0) as usize + 1).max().unwrap_or(0);
-    for at in witnesses {
-        let witness = read_run(at, category, Some(&order))?;
-        if let Some(shape) = vote.shapes.iter().zip(&witness.shapes).find(|(a, b)| a.points != b.points).map(|(a, _)| a)
-        {
-            return Err(refused(
-                &witness.url,
-                format!("shape '{}' has other points than in {}: not a run of one dataset", shape.shape_id, vote.url),
-            ));
-        }
-        let k = max_label(&witness.labels).max(max_label(&vote.labels));
-        let (map, _) = coseg_stitch::ensemble::matching(&vote.labels, &witness.labels, k, 0)?;
-        for ((counts, theirs), ours) in agreeing.iter_mut().zip(&witness.labels).zip(&vote.labels) {
-            for ((count, &t), &o) in counts.iter_mut().zip(theirs).zip(ours) {
-                // Labels in 0..k: checked by the matching.
-                *count += usize::from(map[t as usize] as i32 == o);
+    for (i, witness) in runs.iter().enumerate() {
+        let (agrees, _) = agreeing_points(&vote.labels, &witness.labels, k, i + 1)?;
+        for (counts, agrees) in agreeing.iter_mut().zip(agrees) {
+            for (count, agrees) in counts.iter_mut().zip(agrees) {
+                *count += usize::from(agrees);
             }
         }
     }
@@ -259,6 +249,25 @@ pub fn settle_voted(final_at: &Location, witnesses: &[Location], category: &str)
         rewrite_labels(final_at, category, &labels)?;
     }
     Ok(Settled { labels, changed })
+}
+
+/// Per shape and point, whether `other` (its labels matched into `reference`'s over the
+/// whole set, `coseg_stitch::ensemble::matching`) gives the reference's label, and how many
+/// points do.
+fn agreeing_points(
+    reference: &[Vec<i32>],
+    other: &[Vec<i32>],
+    k: usize,
+    index: usize,
+) -> Result<(Vec<Vec<bool>>, i64), JobError> {
+    let (map, agreeing) = coseg_stitch::ensemble::matching(reference, other, k, index)?;
+    // Labels in 0..k: checked by the matching.
+    let agrees = other
+        .iter()
+        .zip(reference)
+        .map(|(theirs, ours)| theirs.iter().zip(ours).map(|(&t, &o)| map[t as usize] as i32 == o).collect())
+        .collect();
+    Ok((agrees, agreeing))
 }
 
 /// What [`settle_voted`] did: every shape's labels after it, and how many points changed.
