@@ -273,6 +273,44 @@ fn a_job_with_a_vote_runs_each_seed_and_votes_them_into_its_final_labels() {
     let summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
     assert_eq!(summary.categories[0].vote.as_ref().unwrap().method, coseg_dataflow::VoteMethod::Majority);
 
+    // `[vote] settle = false` keeps the points the runs dispute as the vote gave them, as
+    // `coseg vote --keep-disputed` does; settled (the default), as many points moved as the
+    // summary counts. These chairs are boxes whose runs agree within each box, so nothing is
+    // settled here (0 points): this checks the key is read and reaches the vote, and
+    // `a_point_the_results_dispute_takes_the_label_its_regions_undisputed_points_have` checks
+    // what settling moves.
+    let settled_labels = voted(&out);
+    let settled = summary.categories[0].vote.as_ref().unwrap().settled;
+    let kept_file = d.join("kept.toml");
+    std::fs::write(&kept_file, format!("{text}method = \"majority\"\nsettle = false\n")).unwrap();
+    let kept_printed = common::ok(&["run", kept_file.to_str().unwrap()]);
+    assert!(kept_printed.contains("| chair | 14 | 5 (5) |"), "the runs reused: {kept_printed}");
+    let by_hand_kept = d.join("by-hand-kept");
+    common::ok(&[
+        "vote",
+        &runs[0],
+        &runs[1],
+        &runs[2],
+        "--out",
+        by_hand_kept.to_str().unwrap(),
+        "--method",
+        "majority",
+        "--keep-disputed",
+    ]);
+    let kept = voted(&out);
+    assert_eq!(kept, voted(&by_hand_kept));
+    let kept_summary = coseg_dataflow::JobSummary::read(&layout(&out)).unwrap().unwrap();
+    assert_eq!(kept_summary.categories[0].vote.as_ref().unwrap().settled, 0);
+    let moved: usize = kept
+        .iter()
+        .zip(&settled_labels)
+        .map(|((a, kept), (b, settled))| {
+            assert_eq!(a, b);
+            kept.iter().zip(settled).filter(|(k, s)| k != s).count()
+        })
+        .sum();
+    assert_eq!(moved, settled, "points moved against points settled");
+
     // Two workers run two seeds side by side, one worker each; one worker runs them one after
     // the other: the same labels.
     let alone = d.join("one-worker");
