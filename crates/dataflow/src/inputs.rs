@@ -126,7 +126,10 @@ pub(crate) fn files_fingerprint(path: &str) -> Result<String, JobError> {
     collect(Path::new(path), Path::new(path), &mut buffer, &mut entries)?;
     entries.sort();
     let count = entries.len();
-    Ok(format!("{count} files, {}", key(&entries.iter().map(String::as_str).collect::<Vec<_>>())))
+    // "by content" tells a rerun of outputs recorded by modification times (before session
+    // 47) why their input stages are made again once: `files 22 files, … → 22 files by
+    // content, …`.
+    Ok(format!("{count} files by content, {}", key(&entries.iter().map(String::as_str).collect::<Vec<_>>())))
 }
 
 fn collect(root: &Path, dir: &Path, buffer: &mut [u8], out: &mut Vec<String>) -> Result<(), JobError> {
@@ -192,7 +195,7 @@ mod tests {
         let path = dir.path().to_str().unwrap();
         std::fs::write(dir.path().join("a.off"), "1").unwrap();
         let one = files_fingerprint(path).unwrap();
-        assert!(one.starts_with("1 files"), "{one}");
+        assert!(one.starts_with("1 files by content, "), "{one}");
         assert_eq!(files_fingerprint(path).unwrap(), one);
         std::fs::write(dir.path().join("a.off"), "12").unwrap();
         let two = files_fingerprint(path).unwrap();
