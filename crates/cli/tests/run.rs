@@ -231,17 +231,13 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
     assert!(again.contains("| chair | 6 | 2 (2) |"), "{again}");
     // The input files written again with the same bytes (a copy of the data, new modification
     // times): the same inputs, nothing made again.
-    let raw = out.join("raw/coseg");
-    let mut files = vec![raw.clone()];
-    while let Some(at) = files.pop() {
-        if at.is_dir() {
-            files.extend(std::fs::read_dir(&at).unwrap().map(|e| e.unwrap().path()));
-        } else {
-            let bytes = std::fs::read(&at).unwrap();
-            std::fs::write(&at, bytes).unwrap();
-            let file = std::fs::File::options().write(true).open(&at).unwrap();
-            file.set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(86_400)).unwrap();
-        }
+    let raw = common::walk(&out.join("raw/coseg"));
+    assert!(!raw.is_empty());
+    for at in raw {
+        let bytes = std::fs::read(&at).unwrap();
+        std::fs::write(&at, bytes).unwrap();
+        let file = std::fs::File::options().write(true).open(&at).unwrap();
+        file.set_modified(std::time::UNIX_EPOCH + std::time::Duration::from_secs(86_400)).unwrap();
     }
     let copied = ok_with_log(&["run", &six]);
     for stage in ["synth", "ingest", "prior chair"] {

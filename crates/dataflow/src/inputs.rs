@@ -132,19 +132,15 @@ pub(crate) fn files_fingerprint(path: &str) -> Result<String, JobError> {
     Ok(format!("{count} files by content, {}", key(&entries.iter().map(String::as_str).collect::<Vec<_>>())))
 }
 
-fn collect(root: &Path, dir: &Path, buffer: &mut [u8], out: &mut Vec<String>) -> Result<(), JobError> {
-    let io = |source| JobError::Io { file: dir.display().to_string(), source };
-    if !dir.is_dir() {
-        out.push(describe(root, dir, buffer)?);
+/// The entries of the file at `path`, or of every file below the folder at `path`.
+fn collect(root: &Path, path: &Path, buffer: &mut [u8], out: &mut Vec<String>) -> Result<(), JobError> {
+    let io = |source| JobError::Io { file: path.display().to_string(), source };
+    if !path.is_dir() {
+        out.push(describe(root, path, buffer)?);
         return Ok(());
     }
-    for entry in std::fs::read_dir(dir).map_err(io)? {
-        let path = entry.map_err(io)?.path();
-        if path.is_dir() {
-            collect(root, &path, buffer, out)?;
-        } else {
-            out.push(describe(root, &path, buffer)?);
-        }
+    for entry in std::fs::read_dir(path).map_err(io)? {
+        collect(root, &entry.map_err(io)?.path(), buffer, out)?;
     }
     Ok(())
 }
