@@ -307,15 +307,6 @@ fn seeds_set_by_the_job_retrain_the_prior_and_recompute_the_batches_under_their_
     assert!(!refused.status.success() && stderr.contains("given.toml") && stderr.contains("[prior] seed"), "{stderr}");
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let path = entry.unwrap().path();
-        let target = to.join(path.file_name().unwrap());
-        if path.is_dir() { copy_tree(&path, &target) } else { std::fs::copy(&path, &target).map(|_| ()).unwrap() }
-    }
-}
-
 /// A category without inconsistent segmentations of its own is co-segmented with another
 /// category's prior (`[prior] category`, as the COSEG tele-aliens and MeshCNN vases jobs do),
 /// trained by the job or given.
@@ -359,9 +350,9 @@ fn a_category_named_with_spaces_capitals_and_accents_is_filed_under_one_key() {
     ok(&["synth", "--out", raw.to_str().unwrap(), "--categories", "chair", "--shapes", "6"]);
     let name = "Four Leg Sièges";
     let key = "four-leg-si-ges";
-    copy_tree(&raw.join("coseg/chair"), &dir.path().join("input").join(name));
+    common::copy_tree(&raw.join("coseg/chair"), &dir.path().join("input").join(name));
     // `{category}` in a job's paths is the key.
-    copy_tree(&raw.join("components/chair"), &dir.path().join("components").join(key));
+    common::copy_tree(&raw.join("components/chair"), &dir.path().join("components").join(key));
     let out = dir.path().join("job");
     let text = common::tiny_job_text(&out, 6, "")
         .replace("[synth]\ncategories = [\"chair\"]\nshapes = 6\n", "")

@@ -84,19 +84,6 @@ fn ok(server: &S3Server, args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.path().is_dir() {
-            copy_tree(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 #[test]
 fn ingest_writes_to_and_reads_from_s3() {
     let Some(binary) = s3s_fs() else { return };
@@ -130,7 +117,7 @@ fn ingest_writes_to_and_reads_from_s3() {
     assert!(staged.is_empty(), "{staged:?}");
 
     // Read: a collection on S3 → local dataset, identical to ingesting it from disk.
-    copy_tree(&raw.join("coseg/chair"), &server.root.path().join("bucket/raw/chair"));
+    common::copy_tree(&raw.join("coseg/chair"), &server.root.path().join("bucket/raw/chair"));
     let local_out = work.path().join("from-s3");
     ok(
         &server,

@@ -15,6 +15,16 @@ pub fn walk(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// Copies the folder `from` to `to`, every file below it.
+pub fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let path = entry.unwrap().path();
+        let target = to.join(path.file_name().unwrap());
+        if path.is_dir() { copy_tree(&path, &target) } else { std::fs::copy(&path, &target).map(|_| ()).unwrap() }
+    }
+}
+
 /// Runs the built `coseg` binary.
 pub fn coseg(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_coseg"))
