@@ -273,6 +273,55 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
     assert!(text.contains("| chair | 8 | 2 (0) |"), "{text}");
 }
 
+/// One category of a folder that holds two (as the MeshCNN jobs each take one set of a folder
+/// of three, and the PSB's prior data one category of many): the dataset and the prior data
+/// are made from that category's files alone, and a change to the other's is no reason to
+/// make either again.
+#[test]
+fn a_change_to_another_categorys_files_makes_nothing_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("job");
+    let text = common::tiny_job_text(&out, 6, "")
+        .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
+        .replace("points = 256\n", "points = 256\ncategories = [\"chair\"]\n")
+        .replace(
+            "format = \"components\"\npath = \"{out}/raw/components/{category}\"",
+            "format = \"coseg\"\npath = \"{out}/raw/coseg\"\ngeometric_parts = [3]",
+        );
+    let file = dir.path().join("one.toml");
+    std::fs::write(&file, &text).unwrap();
+    let job = file.to_str().unwrap();
+    let first = ok_with_log(&["run", job]);
+    assert!(first.contains("| chair | 6 | 2 (0) |"), "{first}");
+    let prior_data = coseg_store::Dataset::open(
+        &RunLayout::parse(out.to_str().unwrap()).unwrap().prior_data(&CategoryKey::of("chair")),
+    )
+    .unwrap();
+    assert_eq!(prior_data.categories(), vec!["chair".to_string()], "the prior's data holds its category only");
+
+    // A table's labels changed: nothing the chairs are made from.
+    let relabel = |category: &str| {
+        let seg = out.join("raw/coseg").join(category).join("gt/0.seg");
+        let labels = std::fs::read_to_string(&seg).unwrap();
+        let first = labels.lines().next().unwrap().to_string();
+        let other = if first.trim() == "1" { "2" } else { "1" };
+        std::fs::write(&seg, labels.replacen(&first, other, 1)).unwrap();
+    };
+    relabel("table");
+    let again = ok_with_log(&["run", job]);
+    for stage in ["ingest", "prior chair"] {
+        assert!(again.contains(&format!("{stage}: reused")), "{stage}:\n{again}");
+    }
+    assert!(again.contains("| chair | 6 | 2 (2) |"), "{again}");
+
+    // A chair's labels changed: the dataset is made again, and the prior's data, which holds
+    // the chairs' records (their cuts, and the labels training leaves out).
+    relabel("chair");
+    let changed = ok_with_log(&["run", job]);
+    assert!(changed.contains("ingest: done (its inputs changed: files 13 files by content"), "{changed}");
+    assert!(changed.contains("prior chair: done (its inputs changed: data"), "{changed}");
+}
+
 #[test]
 fn seeds_set_by_the_job_retrain_the_prior_and_recompute_the_batches_under_their_own_keys() {
     let dir = tempfile::tempdir().unwrap();

@@ -170,6 +170,9 @@ pub struct SourceShape {
     /// The benchmark split (`train`, `val`, `test`) where the collection defines one.
     pub split: Option<String>,
     loader: Loader,
+    /// Files of the collection that discovery read for this shape's records (a set's part
+    /// names, ShapeNet's index and splits), beside the ones its loader reads.
+    collection_files: Vec<PathBuf>,
 }
 
 fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, IngestError> {
@@ -251,7 +254,11 @@ fn discover_coseg(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
                 kind: SegmentationKind::GroundTruth,
                 names: names.clone(),
             };
-            out.push(SourceShape::labelled_mesh(&category, file, gt, label, "ground-truth file is missing"));
+            let mut shape = SourceShape::labelled_mesh(&category, file, gt, label, "ground-truth file is missing");
+            if names.is_some() {
+                shape.collection_files.push(names_file.clone());
+            }
+            out.push(shape);
         }
     }
     Ok(out)
@@ -370,7 +377,8 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     if !index.is_file() {
         return Err(IngestError::layout(input, "no ShapeNet part collection here (no synsetoffset2category.txt)"));
     }
-    let splits = read_shapenet_splits(&input.join("train_test_split"))?;
+    let (splits, split_files) = read_shapenet_splits(&input.join("train_test_split"))?;
+    let collection_files: Vec<PathBuf> = std::iter::once(index.clone()).chain(split_files).collect();
     let mut out = Vec::new();
     for (name, synset) in read_synset_names(&index)? {
         let dir = input.join(&synset);
@@ -392,23 +400,27 @@ fn discover_shapenet(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
         }
         for shape in out.iter_mut().filter(|s| s.category == name) {
             shape.split = splits.get(&(synset.clone(), shape.shape_id.clone())).cloned();
+            shape.collection_files = collection_files.clone();
         }
     }
     Ok(out)
 }
 
 /// `train_test_split/shuffled_<split>_file_list.json`: JSON lists of
-/// `"shape_data/<synset>/<id>"`. Returns (synset, id) → split; empty when there is no folder.
-pub fn read_shapenet_splits(dir: &Path) -> Result<std::collections::HashMap<(String, String), String>, IngestError> {
-    let mut splits = std::collections::HashMap::new();
+/// `"shape_data/<synset>/<id>"`. Returns (synset, id) → split, empty when there is no folder,
+/// and the files read.
+pub fn read_shapenet_splits(dir: &Path) -> Result<(ShapenetSplits, Vec<PathBuf>), IngestError> {
+    let mut splits = ShapenetSplits::new();
+    let mut read = Vec::new();
     if !dir.is_dir() {
-        return Ok(splits);
+        return Ok((splits, read));
     }
     for file in list_dir(dir)?.into_iter().filter(|f| extension(f) == "json") {
         let name = stem(&file);
         let Some(split) = name.strip_prefix("shuffled_").and_then(|n| n.strip_suffix("_file_list")) else {
             continue;
         };
+        read.push(file.clone());
         let text = crate::text::read_text(&file)?;
         let entries: Vec<String> = serde_json::from_str(&text).map_err(|e| {
             IngestError::parse(
@@ -424,8 +436,11 @@ pub fn read_shapenet_splits(dir: &Path) -> Result<std::collections::HashMap<(Str
             }
         }
     }
-    Ok(splits)
+    Ok((splits, read))
 }
+
+/// ShapeNet part's split of each shape: (synset, id) → `train`, `val` or `test`.
+pub type ShapenetSplits = std::collections::HashMap<(String, String), String>;
 
 fn discover_complementme(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
     let dirs = set_folders(
@@ -520,7 +535,30 @@ fn discover_meshes(input: &Path) -> Result<Vec<SourceShape>, IngestError> {
 
 impl SourceShape {
     fn new(category: &str, shape_id: String, uri: String, loader: Loader) -> Self {
-        Self { category: category.to_string(), shape_id, uri, split: None, loader }
+        Self { category: category.to_string(), shape_id, uri, split: None, loader, collection_files: Vec::new() }
+    }
+
+    /// Every file this shape's records are made from: its mesh or cloud, its label files and
+    /// the collection's files read for it, so that a job can tell whether its dataset is
+    /// still what its inputs make (a file of another category's shapes is not among them).
+    /// An invalid shape names the file it lacks or cannot use.
+    pub fn files(&self) -> Vec<PathBuf> {
+        let mut files = match &self.loader {
+            Loader::Invalid { path, .. } => vec![path.clone()],
+            Loader::Mesh { file, labels } => std::iter::once(file.clone())
+                .chain(labels.iter().map(|l| match l {
+                    LabelFile::Seg { file, .. } | LabelFile::LabelsTxt { file } | LabelFile::Eseg { file } => {
+                        file.clone()
+                    }
+                }))
+                .collect(),
+            Loader::ShapenetV0 { pts, seg } => std::iter::once(pts.clone()).chain(seg.clone()).collect(),
+            Loader::ShapenetNormal { txt } => vec![txt.clone()],
+            Loader::ComplementMe { data, .. } => data.files(),
+            Loader::Components { files } => files.clone(),
+        };
+        files.extend(self.collection_files.iter().cloned());
+        files
     }
 
     /// A mesh whose one label file sits beside it; a missing label file makes the shape

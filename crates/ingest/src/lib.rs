@@ -32,7 +32,7 @@ pub mod formats;
 mod text;
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use coseg_geometry::{derive_seed, sample_shape};
 use coseg_store::{DatasetWriter, Location, Manifest, SegmentationKind, SegmentationRecord, ShapeRecord, SkippedInput};
@@ -107,14 +107,9 @@ pub struct IngestSummary {
 /// stays flat however large the collection is.
 const CHUNK: usize = 32;
 
-/// Reads one collection into a dataset at `out` (see `coseg_store::Dataset`).
-pub fn ingest(
-    format: Format,
-    input: &Path,
-    out: &Location,
-    options: &IngestOptions,
-    progress: &mut dyn FnMut(IngestProgress),
-) -> Result<IngestSummary, IngestError> {
+/// The shapes of a collection that `ingest` reads with these options (its categories and
+/// split), in the order it reads them; none is an error saying what the collection has.
+pub fn select(format: Format, input: &Path, options: &IngestOptions) -> Result<Vec<SourceShape>, IngestError> {
     let mut sources = discover(format, input)?;
     if !options.categories.is_empty() {
         let available: Vec<String> = {
@@ -147,6 +142,28 @@ pub fn ingest(
     if sources.is_empty() {
         return Err(IngestError::layout(input, format!("no {} shapes found", format.name())));
     }
+    Ok(sources)
+}
+
+/// Every file the shapes `ingest` would read with these options are made from, sorted: what
+/// a job fingerprints to tell whether its dataset is still what its inputs make. Files of
+/// categories or splits it leaves out are not among them.
+pub fn source_files(format: Format, input: &Path, options: &IngestOptions) -> Result<Vec<PathBuf>, IngestError> {
+    let mut files: Vec<PathBuf> = select(format, input, options)?.iter().flat_map(SourceShape::files).collect();
+    files.sort();
+    files.dedup();
+    Ok(files)
+}
+
+/// Reads one collection into a dataset at `out` (see `coseg_store::Dataset`).
+pub fn ingest(
+    format: Format,
+    input: &Path,
+    out: &Location,
+    options: &IngestOptions,
+    progress: &mut dyn FnMut(IngestProgress),
+) -> Result<IngestSummary, IngestError> {
+    let sources = select(format, input, options)?;
     progress(IngestProgress::Found(sources.len()));
     let mut writer = DatasetWriter::create(out)?;
     let mut summary = IngestSummary { points: options.points, ..Default::default() };
@@ -291,6 +308,82 @@ pub fn sample_source(
 mod tests {
     use super::*;
     use coseg_store::Dataset;
+
+    /// Writes `files` (path under `root`, contents).
+    fn write_files(root: &Path, files: &[(&str, &str)]) {
+        for (name, text) in files {
+            let file = root.join(name);
+            std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+            std::fs::write(file, text).unwrap();
+        }
+    }
+
+    fn names_under(root: &Path, files: Vec<PathBuf>) -> Vec<String> {
+        files.iter().map(|f| f.strip_prefix(root).unwrap().display().to_string()).collect()
+    }
+
+    #[test]
+    fn a_selection_is_made_from_its_own_shapes_files_and_the_collection_files_read_for_them() {
+        let options = IngestOptions { categories: vec!["chair".into()], ..IngestOptions::default() };
+        let chairs = |format: Format, root: &Path| source_files(format, root, &options).unwrap();
+        // The PSB: models 101 (a chair) and 141 (a table) in one off/ and seg/.
+        let psb = tempfile::tempdir().unwrap();
+        let r = psb.path();
+        write_files(
+            r,
+            &[
+                ("off/101.off", "OFF"),
+                ("off/141.off", "OFF"),
+                ("seg/101/101_0.seg", "0"),
+                ("seg/101/101_1.seg", "0"),
+                ("seg/141/141_0.seg", "0"),
+                ("README", ""),
+            ],
+        );
+        assert_eq!(names_under(r, chairs(Format::Psb, r)), ["off/101.off", "seg/101/101_0.seg", "seg/101/101_1.seg"]);
+        // A COSEG set: its part names are read for every shape of it.
+        let coseg = tempfile::tempdir().unwrap();
+        let r = coseg.path();
+        write_files(
+            r,
+            &[
+                ("chair/shapes/1.off", "OFF"),
+                ("chair/gt/1.seg", "0"),
+                ("chair/part_names.txt", "1 back\n"),
+                ("table/shapes/1.off", "OFF"),
+                ("table/gt/1.seg", "0"),
+            ],
+        );
+        assert_eq!(
+            names_under(r, chairs(Format::Coseg, r)),
+            ["chair/gt/1.seg", "chair/part_names.txt", "chair/shapes/1.off"]
+        );
+        // ShapeNet part: the index and the splits are read for every shape.
+        let shapenet = tempfile::tempdir().unwrap();
+        let r = shapenet.path();
+        write_files(
+            r,
+            &[
+                ("synsetoffset2category.txt", "Chair\t03001627\nTable\t04379243\n"),
+                ("train_test_split/shuffled_train_file_list.json", "[\"shape_data/03001627/a\"]"),
+                ("03001627/points/a.pts", "0 0 0\n"),
+                ("03001627/points_label/a.seg", "1\n"),
+                ("04379243/points/b.pts", "0 0 0\n"),
+            ],
+        );
+        assert_eq!(
+            names_under(r, chairs(Format::ShapenetPart, r)),
+            [
+                "03001627/points/a.pts",
+                "03001627/points_label/a.seg",
+                "synsetoffset2category.txt",
+                "train_test_split/shuffled_train_file_list.json"
+            ]
+        );
+        // A shape whose label file is missing names the file it lacks.
+        std::fs::remove_file(coseg.path().join("chair/gt/1.seg")).unwrap();
+        assert!(chairs(Format::Coseg, coseg.path()).contains(&coseg.path().join("chair/gt/1.seg")));
+    }
 
     /// An L-shaped bracket: a floor slab and a wall rising from its far end, one closed
     /// mesh, so the only valley runs where the wall meets the floor.

@@ -36,7 +36,7 @@ impl Stages {
         Ok(Inputs::from([
             ("format".into(), i.format.name().to_string()),
             ("path".into(), input.to_string()),
-            ("files".into(), files_fingerprint(input)?),
+            ("files".into(), sources_fingerprint(i.format, input, &self.input_options())?),
             ("points".into(), i.points.to_string()),
             ("categories".into(), if i.categories.is_empty() { "all".into() } else { i.categories.join(",") }),
         ]))

@@ -34,7 +34,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::files::StitchFile;
 use crate::inputs::{
-    Inputs, StageOutcome, files_fingerprint, inputs_key, key, make_ready, record, recorded_key, remake_unless_current,
+    Inputs, StageOutcome, inputs_key, key, make_ready, record, recorded_key, remake_unless_current, sources_fingerprint,
 };
 use crate::{Job, JobError, PartCount, PriorSource, ShapeOrder};
 

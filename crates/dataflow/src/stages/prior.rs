@@ -29,10 +29,33 @@ impl Stages {
                 let prior_data_at = self.layout.prior_data(&key_name);
                 let input = self.job.expand(path, &self.out_dir, key_name.as_str());
                 let points = self.presets.prior.points;
+                // Only the prior's category is read (of the PSB's, or the MeshCNN folder's
+                // sets): its data is not made again when another category's files change.
+                let wanted = self.job.prior.category.as_deref().unwrap_or(category);
+                let mut found: Vec<String> = coseg_ingest::discover(format, Path::new(&input))?
+                    .into_iter()
+                    .map(|shape| shape.category)
+                    .collect();
+                found.dedup();
+                let prior_category =
+                    found.iter().find(|c| coseg_prior::same_category(c, wanted)).cloned().ok_or_else(|| {
+                        stage_error(
+                            "prior",
+                            format!("{input}: no category '{wanted}' (categories found: {})", found.join(", ")),
+                        )
+                    })?;
+                let options = IngestOptions {
+                    points,
+                    geometric_parts: geometric_parts.clone(),
+                    categories: vec![prior_category.clone()],
+                    ..IngestOptions::default()
+                };
                 let mut data_inputs = Inputs::from([
                     ("format".into(), format.name().to_string()),
                     ("path".into(), input.clone()),
-                    ("files".into(), files_fingerprint(&input)?),
+                    // The category's files name the category (the prior's own inputs name
+                    // it too): the demo's data, one category to a folder, keeps its key.
+                    ("files".into(), sources_fingerprint(format, &input, &options)?),
                     ("points".into(), points.to_string()),
                 ]);
                 // Only when asked for: the keys of jobs without them stay what they were.
@@ -41,17 +64,10 @@ impl Stages {
                     data_inputs.insert("geometric parts".into(), counts.join(","));
                 }
                 remake_unless_current(&prior_data_at, "prior data", &data_inputs, || {
-                    let options =
-                        IngestOptions { points, geometric_parts: geometric_parts.clone(), ..IngestOptions::default() };
                     ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                     Ok(())
                 })?;
                 let prior_data = Dataset::open(&prior_data_at)?;
-                let wanted = self.job.prior.category.as_deref().unwrap_or(category);
-                let prior_category =
-                    prior_data.categories().into_iter().find(|c| coseg_prior::same_category(c, wanted)).ok_or_else(
-                        || stage_error("prior", format!("{}: no category '{wanted}'", prior_data_at.url())),
-                    )?;
                 // Epochs are not an input: training resumes, or goes on to more epochs.
                 let inputs = Inputs::from([
                     ("preset".into(), key(&[&self.presets.prior_text])),

@@ -120,6 +120,11 @@ impl ComplementMe {
         Ok(Self { dir: dir.to_path_buf(), points, points_per_component: shape[1] as usize, positions, shapes })
     }
 
+    /// The synset's files, which every one of its shapes is read from.
+    pub fn files(&self) -> Vec<PathBuf> {
+        [POINT_CLOUDS, POSITIONS, LABELS].iter().map(|name| self.dir.join(name)).collect()
+    }
+
     pub fn shape_ids(&self) -> impl Iterator<Item = &str> {
         self.shapes.keys().map(String::as_str)
     }
