@@ -465,6 +465,28 @@ fn added_shapes_join_as_new_batches_and_old_labels_keep_their_ids() {
     assert!(again.contains("| chair | 14 | 5 (5) |"), "{again}");
     assert_eq!(final_labels(&out), after);
 
+    // Two more chairs put in the folder since: added the next time it is, not left out by
+    // the ingest of what it held before.
+    common::synth_chairs_from(dir.path(), 14, 16);
+    let more = ok(&["run", file, "--add", add_dir.to_str().unwrap()]);
+    assert!(more.contains("| chair | 16 |"), "{more}");
+    let after = final_labels(&out);
+    assert_eq!(after.len(), 16);
+
+    // An added chair changed in place (another chair's mesh and labels under its name): its
+    // batches describe what it was, so the add is refused by name and nothing is lost.
+    for (sub, ext) in [("shapes", "off"), ("gt", "seg")] {
+        std::fs::copy(extra.join(format!("coseg/chair/{sub}/15.{ext}")), add_dir.join(format!("chair/{sub}/10.{ext}")))
+            .unwrap();
+    }
+    let changed = coseg(&["run", file, "--add", add_dir.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&changed.stderr);
+    assert!(!changed.status.success() && err.contains("shape '10' of chair has changed since it joined"), "{err}");
+    assert_eq!(final_labels(&out), after, "a refused add loses nothing");
+    for (sub, ext) in [("shapes", "off"), ("gt", "seg")] {
+        std::fs::remove_file(add_dir.join(format!("chair/{sub}/10.{ext}"))).unwrap();
+    }
+
     // A shape whose id the category already has from another file is refused by name.
     let clash = dir.path().join("clash/chair");
     for (sub, ext) in [("shapes", "off"), ("gt", "seg")] {

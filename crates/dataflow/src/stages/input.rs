@@ -79,10 +79,14 @@ impl Stages {
     /// folder again is a no-op, a shape id that the category has from another source is an
     /// error.
     pub(super) fn merge_added(&mut self, url: &str) -> Result<bool, JobError> {
+        // Made again when the folder's files are not the ones it was ingested from: shapes
+        // put in the folder since are then added too, not left out by an earlier ingest.
         let added_at = self.layout.added(&key(&[url]));
-        if !added_at.exists("_manifest.json")? {
+        let inputs = self.ingest_inputs(url)?;
+        remake_unless_current(&added_at, "add", &inputs, || {
             ingest(self.job.input.format, Path::new(url), &added_at, &self.input_options(), &mut |_| {})?;
-        }
+            Ok(())
+        })?;
         let added = Dataset::open(&added_at)?;
         let at = self.dataset_at();
         let dataset = Dataset::open(&at)?;
@@ -95,7 +99,20 @@ impl Stages {
             let mut new_shapes = Vec::new();
             for shape in added.read_shapes(&category)? {
                 match old_shapes.iter().find(|s| s.shape_id == shape.shape_id) {
-                    Some(old) if old.source_uri == shape.source_uri => {}
+                    // Added before, from the same file as it is now.
+                    Some(old) if *old == shape => {}
+                    // Its batches were co-segmented from what it was: replacing it would
+                    // leave them describing another shape.
+                    Some(old) if old.source_uri == shape.source_uri => {
+                        return Err(stage_error(
+                            "add",
+                            format!(
+                                "{}: shape '{}' of {name} has changed since it joined the job; a changed \
+                                 shape needs the job run again into a new output (or its own new id)",
+                                shape.source_uri, shape.shape_id
+                            ),
+                        ));
+                    }
                     Some(old) => {
                         return Err(stage_error(
                             "add",
