@@ -273,6 +273,13 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
     assert!(text.contains("| chair | 8 | 2 (0) |"), "{text}");
 }
 
+/// The tiny job over six of the generator's chairs and six of its tables, ingesting `category`.
+fn one_of_two_categories(out: &Path, category: &str) -> String {
+    common::tiny_job_text(out, 6, "")
+        .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
+        .replace("points = 256\n", &format!("points = 256\ncategories = [\"{category}\"]\n"))
+}
+
 /// One category of a folder that holds two (as the MeshCNN jobs each take one set of a folder
 /// of three, and the PSB's prior data one category of many): the dataset and the prior data
 /// are made from that category's files alone, and a change to the other's is no reason to
@@ -281,13 +288,10 @@ fn a_rerun_with_other_inputs_makes_them_again_and_says_why() {
 fn a_change_to_another_categorys_files_makes_nothing_again() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("job");
-    let text = common::tiny_job_text(&out, 6, "")
-        .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
-        .replace("points = 256\n", "points = 256\ncategories = [\"chair\"]\n")
-        .replace(
-            "format = \"components\"\npath = \"{out}/raw/components/{category}\"",
-            "format = \"coseg\"\npath = \"{out}/raw/coseg\"\ngeometric_parts = [3]",
-        );
+    let text = one_of_two_categories(&out, "chair").replace(
+        "format = \"components\"\npath = \"{out}/raw/components/{category}\"",
+        "format = \"coseg\"\npath = \"{out}/raw/coseg\"\ngeometric_parts = [3]",
+    );
     let file = dir.path().join("one.toml");
     std::fs::write(&file, &text).unwrap();
     let job = file.to_str().unwrap();
@@ -363,9 +367,7 @@ fn seeds_set_by_the_job_retrain_the_prior_and_recompute_the_batches_under_their_
 fn a_cross_category_prior_co_segments_the_other_category() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("job");
-    let text = common::tiny_job_text(&out, 6, "")
-        .replace("categories = [\"chair\"]", "categories = [\"chair\", \"table\"]")
-        .replace("points = 256\n", "points = 256\ncategories = [\"table\"]\n")
+    let text = one_of_two_categories(&out, "table")
         .replace("{out}/raw/components/{category}\"", "{out}/raw/components/chair\"\ncategory = \"chair\"");
     let file = dir.path().join("cross.toml");
     std::fs::write(&file, &text).unwrap();
