@@ -392,6 +392,8 @@ fn a_cross_category_prior_co_segments_the_other_category() {
     let err = common::coseg(&["run", file.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&err.stderr);
     assert!(!err.status.success() && stderr.contains("a prior of 'chair', not of 'table'"), "{stderr}");
+    // The stage is named once.
+    assert!(stderr.contains("error: stage prior table: ") && !stderr.contains("stage prior: "), "{stderr}");
 }
 
 #[test]

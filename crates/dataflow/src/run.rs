@@ -83,6 +83,15 @@ enum Task {
     },
 }
 
+/// A failed task's message: its error, less a `stage …:` that the task's own name, which the
+/// job's error puts first, already says (`stage prior chair: stage prior: …` read twice).
+fn failure_message(task: &Task, error: JobError) -> String {
+    match error {
+        JobError::Stage { stage, message } if task.describe().starts_with(stage.as_str()) => message,
+        other => other.to_string(),
+    }
+}
+
 impl Task {
     fn route(&self) -> u64 {
         match self {
@@ -467,7 +476,7 @@ fn work(
                                 // A panicking task would leave the other workers waiting for
                                 // this one forever: it becomes a failed outcome instead.
                                 let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                                    perform(&mut stages.borrow_mut(), &task).map_err(|e| e.to_string())
+                                    perform(&mut stages.borrow_mut(), &task).map_err(|e| failure_message(&task, e))
                                 }))
                                 .unwrap_or_else(|panic| Err(format!("panicked: {}", coseg_nn::panic_message(&*panic))));
                                 if let Err(message) = &result {
