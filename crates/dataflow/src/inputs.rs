@@ -125,15 +125,15 @@ pub(crate) fn sources_fingerprint(format: Format, input: &str, options: &IngestO
     files_fingerprint(root, &files)
 }
 
-/// The fingerprint of `files` (each a file or a folder of them) named by their paths under
-/// `root`; a missing file counts as missing, for the stage that reads it to report.
+/// The fingerprint of `files` named by their paths under `root`; a missing file counts as
+/// missing, for the stage that reads it to report.
 fn files_fingerprint(root: &Path, files: &[PathBuf]) -> Result<String, JobError> {
     let mut entries = Vec::new();
     // One read buffer for every file, not a fresh megabyte per file.
     let mut buffer = vec![0u8; 1 << 20];
     for file in files {
         if file.exists() {
-            collect(root, file, &mut buffer, &mut entries)?;
+            entries.push(describe(root, file, &mut buffer)?);
         } else {
             entries.push(format!("{}\u{1e}missing", relative(root, file)));
         }
@@ -148,19 +148,6 @@ fn files_fingerprint(root: &Path, files: &[PathBuf]) -> Result<String, JobError>
 
 fn relative(root: &Path, path: &Path) -> String {
     path.strip_prefix(root).unwrap_or(path).display().to_string()
-}
-
-/// The entries of the file at `path`, or of every file below the folder at `path`.
-fn collect(root: &Path, path: &Path, buffer: &mut [u8], out: &mut Vec<String>) -> Result<(), JobError> {
-    let io = |source| JobError::Io { file: path.display().to_string(), source };
-    if !path.is_dir() {
-        out.push(describe(root, path, buffer)?);
-        return Ok(());
-    }
-    for entry in std::fs::read_dir(path).map_err(io)? {
-        collect(root, &entry.map_err(io)?.path(), buffer, out)?;
-    }
-    Ok(())
 }
 
 /// One file's entry of the fingerprint: its path under `root`, its size and its contents' hash

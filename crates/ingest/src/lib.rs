@@ -112,11 +112,7 @@ const CHUNK: usize = 32;
 pub fn select(format: Format, input: &Path, options: &IngestOptions) -> Result<Vec<SourceShape>, IngestError> {
     let mut sources = discover(format, input)?;
     if !options.categories.is_empty() {
-        let available: Vec<String> = {
-            let mut c: Vec<String> = sources.iter().map(|s| s.category.clone()).collect();
-            c.dedup();
-            c
-        };
+        let available = category_names(&sources);
         sources.retain(|s| options.categories.iter().any(|c| c.eq_ignore_ascii_case(&s.category)));
         if sources.is_empty() {
             return Err(IngestError::layout(
@@ -143,6 +139,13 @@ pub fn select(format: Format, input: &Path, options: &IngestOptions) -> Result<V
         return Err(IngestError::layout(input, format!("no {} shapes found", format.name())));
     }
     Ok(sources)
+}
+
+/// The categories of `sources` (as `discover` orders them), each once.
+pub fn category_names(sources: &[SourceShape]) -> Vec<String> {
+    let mut names: Vec<String> = sources.iter().map(|s| s.category.clone()).collect();
+    names.dedup();
+    names
 }
 
 /// Every file the shapes `ingest` would read with these options are made from, sorted: what

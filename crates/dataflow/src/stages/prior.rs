@@ -32,11 +32,7 @@ impl Stages {
                 // Only the prior's category is read (of the PSB's, or the MeshCNN folder's
                 // sets): its data is not made again when another category's files change.
                 let wanted = self.job.prior.category.as_deref().unwrap_or(category);
-                let mut found: Vec<String> = coseg_ingest::discover(format, Path::new(&input))?
-                    .into_iter()
-                    .map(|shape| shape.category)
-                    .collect();
-                found.dedup();
+                let found = coseg_ingest::category_names(&coseg_ingest::discover(format, Path::new(&input))?);
                 let prior_category =
                     found.iter().find(|c| coseg_prior::same_category(c, wanted)).cloned().ok_or_else(|| {
                         stage_error(
