@@ -106,6 +106,25 @@ enum Bench {
         #[arg(long)]
         another_category: bool,
     },
+    /// Fixed labels of one set moved region by region while the co-segmentation loss falls
+    /// (`coseg_cosegment::descend_over_regions`), written as a dataset of `predicted` labels.
+    RegionDescent {
+        #[arg(long)]
+        prior: String,
+        #[arg(long)]
+        data: String,
+        #[arg(long)]
+        category: String,
+        #[arg(long)]
+        config: PathBuf,
+        /// `DATASET[#SEGMENTATION]`.
+        #[arg(long)]
+        labels: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        sweeps: usize,
+    },
     /// (internal) One co-segmentation run; prints `s_per_step total_s steps peak_kib`.
     CosegOnce { prior: PathBuf, config: PathBuf, shapes: usize, epochs: usize },
     /// (internal) Ingest one folder and print the peak resident memory.
@@ -280,6 +299,9 @@ fn main() -> anyhow::Result<()> {
         Bench::GroupLoss { prior, data, category, config, labels, permuted, another_category } => {
             group_loss(&prior, &data, &category, &config, &labels, &permuted, another_category)?;
         }
+        Bench::RegionDescent { prior, data, category, config, labels, out, sweeps } => {
+            region_descent(&prior, &data, &category, &config, &labels, &out, sweeps)?;
+        }
         Bench::JobScale { shapes, processes, prior, coseg, epochs, batch, overlap } => {
             let settings = coseg_bench::JobSettings { prior, coseg, epochs, batch, overlap };
             job_scale(&shapes, processes, &settings)?;
@@ -350,6 +372,66 @@ fn group_loss(
             t.total, t.group, t.max_rank, t.min_pair_rank, t.completeness, score.kept
         );
     }
+    Ok(())
+}
+
+fn region_descent(
+    prior: &str,
+    data: &str,
+    category: &str,
+    config: &Path,
+    labels: &str,
+    out: &Path,
+    sweeps: usize,
+) -> anyhow::Result<()> {
+    let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
+    let prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
+    let dataset = coseg_store::Dataset::open(&Location::existing(data)?)?;
+    let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
+    let rows = coseg_store::Dataset::read_labelling_at(labels, category)?;
+    let most = rows.iter().flat_map(|(_, l)| l.iter()).max().copied();
+    config.k = config.k.max(most.map_or(0, |m| m as usize + 1));
+    let start = Instant::now();
+    let descent = coseg_cosegment::descend_over_regions(
+        &prior,
+        &dataset,
+        &config,
+        category,
+        &rows,
+        sweeps,
+        |sweep, moved, loss| {
+            println!(
+                "sweep {sweep}: {moved} shapes moved a region, loss {loss:.4} ({:.1} s)",
+                start.elapsed().as_secs_f64()
+            );
+        },
+    )?;
+    for m in &descent.log {
+        println!("move: shape {}, {} points, {} -> {}, {:+.4}", m.shape, m.points, m.from, m.to, m.change);
+    }
+    println!(
+        "loss {:.4} -> {:.4}, {} moves in {} sweeps",
+        descent.before, descent.after, descent.moves, descent.sweeps
+    );
+    let ids: Vec<String> = descent.labels.iter().map(|(id, _)| id.clone()).collect();
+    let name = dataset.category(category)?.name.clone();
+    let shapes = dataset.read_shapes_of(&name, &ids)?;
+    let mut writer = coseg_store::DatasetWriter::create(&Location::parse(&out.display().to_string())?)?;
+    for (id, labels) in &descent.labels {
+        let shape = shapes.iter().find(|s| &s.shape_id == id).context("shape")?;
+        writer.add_shape(shape.clone())?;
+        writer.add_segmentation(coseg_store::SegmentationRecord {
+            category: shape.category.clone(),
+            shape_id: id.clone(),
+            segmentation_id: "descent".into(),
+            kind: coseg_store::SegmentationKind::Predicted,
+            point_labels: labels.clone(),
+            element_labels: None,
+            label_names: None,
+            provenance: None,
+        })?;
+    }
+    writer.commit(coseg_store::Manifest::default())?;
     Ok(())
 }
 

@@ -18,6 +18,7 @@
 //! ```
 
 mod config;
+mod descent;
 mod kmeans;
 mod mirror;
 mod model;
@@ -27,6 +28,7 @@ pub use config::{
     Ablation, ClassifierConfig, CosegConfig, Descriptor, LabelPairs, LabelSource, LossConfig, Pooling, Rank, Recompose,
     RestartChoice, Schedule, Sharpen, USED_LABEL_SHARE,
 };
+pub use descent::{Descent, RegionMove, descend_over_regions};
 pub use kmeans::{Baseline, baseline, kmeans};
 pub use mirror::{MIRRORED_SHARE, MirroredMerge, merge_mirrored_labels, symmetry_plane};
 pub use model::{LossTerms, PartClassifier};

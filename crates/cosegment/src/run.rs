@@ -283,7 +283,7 @@ pub fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<u
 
 /// Given labels of the set's shapes, in its order: every shape needs a row of its point
 /// count, in 0..K.
-fn labels_in_set_order(
+pub(crate) fn labels_in_set_order(
     shapes: &[ShapeRecord],
     given: &[(String, Vec<i32>)],
     k: usize,
@@ -728,10 +728,10 @@ fn restart_seed(seed: u64, restart: usize) -> u64 {
 
 /// A set being co-segmented: its shapes, their grouping plans, and the frozen prior with the
 /// shapes' whole-shape features.
-struct SetInputs<'a> {
-    shapes: &'a [ShapeRecord],
-    plans: &'a [GroupingPlan],
-    frozen: FrozenPrior<'a>,
+pub(crate) struct SetInputs<'a> {
+    pub(crate) shapes: &'a [ShapeRecord],
+    pub(crate) plans: &'a [GroupingPlan],
+    pub(crate) frozen: FrozenPrior<'a>,
 }
 
 impl SetInputs<'_> {
@@ -760,7 +760,7 @@ impl SetInputs<'_> {
 
     /// Fixed `labels` of the shapes `chunk` as one-hot proposals through the frozen prior,
     /// recomposed and scored (no gradients): the given labels (`[B, N]`) and the pass.
-    fn score_fixed(&self, labels: &[Vec<i32>], chunk: &[usize], config: &CosegConfig) -> (Tensor, Forward) {
+    pub(crate) fn score_fixed(&self, labels: &[Vec<i32>], chunk: &[usize], config: &CosegConfig) -> (Tensor, Forward) {
         let (given, one_hot) = self.one_hot(labels, chunk, config.k);
         let out = coseg_nn::tch::no_grad(|| {
             refine_and_score(
@@ -794,7 +794,7 @@ struct Attempt {
 
 /// The set's minibatches in `order`: a lone last shape says nothing about consistency, so it
 /// joins the one before.
-fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
+pub(crate) fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
     let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch.max(1)).map(<[usize]>::to_vec).collect();
     if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {
         let last = chunks.pop().unwrap_or_default();
@@ -807,7 +807,7 @@ fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
 
 /// Orders of the set whose minibatches score a labelling: the group loss of a minibatch
 /// depends on which shapes it holds, so a score averages several.
-const SCORING_ORDERS: usize = 4;
+pub(crate) const SCORING_ORDERS: usize = 4;
 
 /// The co-segmentation loss of fixed labels (0..K per point): each shape's labels as one-hot
 /// proposals through the frozen prior, recomposed and scored as the optimisation scores its

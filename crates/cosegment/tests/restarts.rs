@@ -285,3 +285,56 @@ fn labels_the_prior_gives_back_as_one_part_are_merged() {
     }
     assert!(labels_left >= 2, "never fewer than two labels: {:?}", merged.merges);
 }
+
+#[test]
+fn a_descent_over_regions_lowers_the_loss_by_moving_whole_regions() {
+    let (prior, data, _meshes) = prior_and_chairs("descent-test");
+    let (truth, k) = truth_and_k(&data);
+    let mut config = coseg_fast();
+    config.k = k;
+    // Few regions and one sweep: a test's budget (the chairs' 256 points).
+    config.regions = 8;
+    let mut sweeps = Vec::new();
+    let descent =
+        coseg_cosegment::descend_over_regions(&prior, &data, &config, "chair", &truth, 1, |sweep, moved, loss| {
+            sweeps.push((sweep, moved, loss));
+        })
+        .unwrap();
+    assert_eq!(sweeps.len(), 1);
+    assert!((sweeps[0].2 - descent.after).abs() < 1e-9);
+    let start = labeling_loss(&prior, &data, &config, "chair", &truth).unwrap().loss.total;
+    let end = labeling_loss(&prior, &data, &config, "chair", &descent.labels).unwrap().loss.total;
+    // The losses it reports are the labellings' own, and a move is taken only when it lowers it.
+    assert!((descent.before - start).abs() < 1e-4, "{} against {start}", descent.before);
+    assert!((descent.after - end).abs() < 1e-4, "{} against {end}", descent.after);
+    assert!(descent.moves > 0 && descent.after < descent.before, "{descent:?}");
+    assert_eq!(descent.log.len(), descent.moves);
+    assert_eq!(sweeps[0].1, descent.moves, "one sweep: one move per shape at most");
+    assert!(descent.log.iter().all(|m| m.change < 0.0 && m.from != m.to), "{:?}", descent.log);
+
+    // What moved is whole regions: a region's points changed all together or not at all.
+    let shapes = data.read_shapes("chair").unwrap();
+    let regions = coseg_cosegment::PointRegions::read(&shapes, config.regions).unwrap();
+    let regions = regions.per_shape().unwrap();
+    let mut changed_points = 0;
+    for (shape, regions) in shapes.iter().zip(regions) {
+        let before = &truth.iter().find(|(id, _)| *id == shape.shape_id).unwrap().1;
+        let after = &descent.labels.iter().find(|(id, _)| *id == shape.shape_id).unwrap().1;
+        assert!(after.iter().all(|&l| (0..k as i32).contains(&l)));
+        for region in regions.iter().collect::<std::collections::BTreeSet<_>>() {
+            let points: Vec<usize> = (0..regions.len()).filter(|&p| regions[p] == *region).collect();
+            let changed = points.iter().filter(|&&p| before[p] != after[p]).count();
+            let relabelled = points.iter().all(|&p| after[p] == after[points[0]]);
+            assert!(changed == 0 || relabelled, "shape {}: region {region} moved in part", shape.shape_id);
+            changed_points += changed;
+        }
+    }
+    assert!(changed_points > 0);
+
+    // Without regions there is nothing to move: the preset is named.
+    config.regions = 0;
+    let err = coseg_cosegment::descend_over_regions(&prior, &data, &config, "chair", &truth, 1, |_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("coseg-fast") && err.contains("regions"), "{err}");
+}
