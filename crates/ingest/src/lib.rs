@@ -110,7 +110,17 @@ const CHUNK: usize = 32;
 /// The shapes of a collection that `ingest` reads with these options (its categories and
 /// split), in the order it reads them; none is an error saying what the collection has.
 pub fn select(format: Format, input: &Path, options: &IngestOptions) -> Result<Vec<SourceShape>, IngestError> {
-    let mut sources = discover(format, input)?;
+    select_from(discover(format, input)?, format, input, options)
+}
+
+/// [`select`] from the shapes `discover` found in `input` already: a caller that looked at
+/// the collection first (the categories it has) does not read it again.
+pub fn select_from(
+    mut sources: Vec<SourceShape>,
+    format: Format,
+    input: &Path,
+    options: &IngestOptions,
+) -> Result<Vec<SourceShape>, IngestError> {
     if !options.categories.is_empty() {
         let available = category_names(&sources);
         sources.retain(|s| options.categories.iter().any(|c| c.eq_ignore_ascii_case(&s.category)));
@@ -148,14 +158,14 @@ pub fn category_names(sources: &[SourceShape]) -> Vec<String> {
     names
 }
 
-/// Every file the shapes `ingest` would read with these options are made from, sorted: what
-/// a job fingerprints to tell whether its dataset is still what its inputs make. Files of
-/// categories or splits it leaves out are not among them.
-pub fn source_files(format: Format, input: &Path, options: &IngestOptions) -> Result<Vec<PathBuf>, IngestError> {
-    let mut files: Vec<PathBuf> = select(format, input, options)?.iter().flat_map(SourceShape::files).collect();
+/// Every file the `selected` shapes are made from, sorted: what a job fingerprints to tell
+/// whether its dataset is still what its inputs make. Files of categories or splits
+/// [`select`] left out are not among them.
+pub fn files_of(selected: &[SourceShape]) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = selected.iter().flat_map(SourceShape::files).collect();
     files.sort();
     files.dedup();
-    Ok(files)
+    files
 }
 
 /// Reads one collection into a dataset at `out` (see `coseg_store::Dataset`).
@@ -166,7 +176,18 @@ pub fn ingest(
     options: &IngestOptions,
     progress: &mut dyn FnMut(IngestProgress),
 ) -> Result<IngestSummary, IngestError> {
-    let sources = select(format, input, options)?;
+    ingest_selected(&select(format, input, options)?, format, input, out, options, progress)
+}
+
+/// [`ingest`] of the shapes [`select`] chose from `input` with the same `options`.
+pub fn ingest_selected(
+    sources: &[SourceShape],
+    format: Format,
+    input: &Path,
+    out: &Location,
+    options: &IngestOptions,
+    progress: &mut dyn FnMut(IngestProgress),
+) -> Result<IngestSummary, IngestError> {
     progress(IngestProgress::Found(sources.len()));
     let mut writer = DatasetWriter::create(out)?;
     let mut summary = IngestSummary { points: options.points, ..Default::default() };
@@ -328,7 +349,7 @@ mod tests {
     #[test]
     fn a_selection_is_made_from_its_own_shapes_files_and_the_collection_files_read_for_them() {
         let options = IngestOptions { categories: vec!["chair".into()], ..IngestOptions::default() };
-        let chairs = |format: Format, root: &Path| source_files(format, root, &options).unwrap();
+        let chairs = |format: Format, root: &Path| files_of(&select(format, root, &options).unwrap());
         // The PSB: models 101 (a chair) and 141 (a table) in one off/ and seg/.
         let psb = tempfile::tempdir().unwrap();
         let r = psb.path();

@@ -30,13 +30,18 @@ impl Stages {
         }
     }
 
-    /// What the dataset is ingested from.
-    pub(super) fn ingest_inputs(&self, input: &str) -> Result<Inputs, JobError> {
+    /// The shapes of `input` the job ingests.
+    fn select_input(&self, input: &str) -> Result<Vec<SourceShape>, JobError> {
+        Ok(coseg_ingest::select(self.job.input.format, Path::new(input), &self.input_options())?)
+    }
+
+    /// What the dataset is ingested from: the `selected` shapes of `input`.
+    pub(super) fn ingest_inputs(&self, input: &str, selected: &[SourceShape]) -> Result<Inputs, JobError> {
         let i = &self.job.input;
         Ok(Inputs::from([
             ("format".into(), i.format.name().to_string()),
             ("path".into(), input.to_string()),
-            ("files".into(), sources_fingerprint(i.format, input, &self.input_options())?),
+            ("files".into(), sources_fingerprint(input, selected)?),
             ("points".into(), i.points.to_string()),
             ("categories".into(), if i.categories.is_empty() { "all".into() } else { i.categories.join(",") }),
         ]))
@@ -47,10 +52,11 @@ impl Stages {
     pub fn ingest(&mut self) -> Result<(StageOutcome, Vec<String>), JobError> {
         let at = self.dataset_at();
         let input = self.job.expand(&self.job.input.path, &self.out_dir, "");
-        let inputs = self.ingest_inputs(&input)?;
+        let selected = self.select_input(&input)?;
+        let inputs = self.ingest_inputs(&input, &selected)?;
         let mut outcome = remake_unless_current(&at, "ingest", &inputs, || {
             let (input_format, options) = (self.job.input.format, self.input_options());
-            let run = || ingest(input_format, Path::new(&input), &at, &options, &mut |_| {});
+            let run = || ingest_selected(&selected, input_format, Path::new(&input), &at, &options, &mut |_| {});
             // The job's other workers wait while one ingests: the sampling gets every core of
             // the host, not this process's share (`run` sizes the global pool to that share).
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -82,9 +88,11 @@ impl Stages {
         // Made again when the folder's files are not the ones it was ingested from: shapes
         // put in the folder since are then added too, not left out by an earlier ingest.
         let added_at = self.layout.added(&key(&[url]));
-        let inputs = self.ingest_inputs(url)?;
+        let selected = self.select_input(url)?;
+        let inputs = self.ingest_inputs(url, &selected)?;
         remake_unless_current(&added_at, "add", &inputs, || {
-            ingest(self.job.input.format, Path::new(url), &added_at, &self.input_options(), &mut |_| {})?;
+            let (format, options) = (self.job.input.format, self.input_options());
+            ingest_selected(&selected, format, Path::new(url), &added_at, &options, &mut |_| {})?;
             Ok(())
         })?;
         let added = Dataset::open(&added_at)?;

@@ -21,7 +21,7 @@ use std::rc::Rc;
 
 use coseg_cosegment::{CosegConfig, CosegOptions, cosegment, write_result};
 use coseg_geometry::global_descriptor;
-use coseg_ingest::{IngestOptions, ingest};
+use coseg_ingest::{IngestOptions, SourceShape, ingest_selected};
 use coseg_model::ShapeLabels;
 use coseg_prior::{PriorConfig, TrainOptions, TrainedPrior, train};
 use coseg_stitch::ensemble::VoteMethod;

@@ -32,7 +32,9 @@ impl Stages {
                 // Only the prior's category is read (of the PSB's, or the MeshCNN folder's
                 // sets): its data is not made again when another category's files change.
                 let wanted = self.job.prior.category.as_deref().unwrap_or(category);
-                let found = coseg_ingest::category_names(&coseg_ingest::discover(format, Path::new(&input))?);
+                // The collection is read once: its categories, the selection, the ingest.
+                let discovered = coseg_ingest::discover(format, Path::new(&input))?;
+                let found = coseg_ingest::category_names(&discovered);
                 let prior_category =
                     found.iter().find(|c| coseg_prior::same_category(c, wanted)).cloned().ok_or_else(|| {
                         stage_error(
@@ -46,12 +48,13 @@ impl Stages {
                     categories: vec![prior_category.clone()],
                     ..IngestOptions::default()
                 };
+                let selected = coseg_ingest::select_from(discovered, format, Path::new(&input), &options)?;
                 let mut data_inputs = Inputs::from([
                     ("format".into(), format.name().to_string()),
                     ("path".into(), input.clone()),
                     // The category's files name the category (the prior's own inputs name
                     // it too): the demo's data, one category to a folder, keeps its key.
-                    ("files".into(), sources_fingerprint(format, &input, &options)?),
+                    ("files".into(), sources_fingerprint(&input, &selected)?),
                     ("points".into(), points.to_string()),
                 ]);
                 // Only when asked for: the keys of jobs without them stay what they were.
@@ -60,7 +63,7 @@ impl Stages {
                     data_inputs.insert("geometric parts".into(), counts.join(","));
                 }
                 remake_unless_current(&prior_data_at, "prior data", &data_inputs, || {
-                    ingest(format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
+                    ingest_selected(&selected, format, Path::new(&input), &prior_data_at, &options, &mut |_| {})?;
                     Ok(())
                 })?;
                 let prior_data = Dataset::open(&prior_data_at)?;
