@@ -17,6 +17,46 @@ struct Args {
     command: Bench,
 }
 
+/// One set scored by the co-segmentation loss under one prior.
+#[derive(clap::Args)]
+struct ScoredSet {
+    /// The category's trained prior.
+    #[arg(long)]
+    prior: String,
+    /// The dataset holding the shapes.
+    #[arg(long)]
+    data: String,
+    #[arg(long)]
+    category: String,
+    /// The co-segmentation preset whose loss scores them.
+    #[arg(long)]
+    config: PathBuf,
+    /// The prior is of another category, as a job's `[prior] category` gives it.
+    #[arg(long)]
+    another_category: bool,
+}
+
+impl ScoredSet {
+    /// The prior, the dataset and the preset, its K raised to the labellings' largest label
+    /// (every labelling scored at one K).
+    fn load<'a>(
+        &self,
+        labellings: impl IntoIterator<Item = &'a coseg_store::Labelling>,
+    ) -> anyhow::Result<(coseg_prior::TrainedPrior, coseg_store::Dataset, coseg_cosegment::CosegConfig)> {
+        let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
+        let mut prior = coseg_prior::TrainedPrior::load(&Location::existing(&self.prior)?, runtime.device)?;
+        if self.another_category {
+            // What the job does with a cross-category prior: it serves the job's category.
+            prior.metadata.category = self.category.clone();
+        }
+        let dataset = coseg_store::Dataset::open(&Location::existing(&self.data)?)?;
+        let mut config = coseg_cosegment::CosegConfig::from_file(&self.config)?;
+        let most = labellings.into_iter().flat_map(|rows| rows.iter().flat_map(|(_, l)| l.iter())).max().copied();
+        config.k = config.k.max(most.map_or(0, |m| m as usize + 1));
+        Ok((prior, dataset, config))
+    }
+}
+
 #[derive(Subcommand)]
 enum Bench {
     /// This host's sgemm GFLOP/s (1 and 2 threads, through libtorch), memory copy GB/s and
@@ -83,17 +123,8 @@ enum Bench {
     /// run's labels, the truth permuted per shape…): lower than the truth's means the
     /// objective, not the search, is what a wrong labelling comes from.
     GroupLoss {
-        /// The category's trained prior.
-        #[arg(long)]
-        prior: String,
-        /// The dataset holding the shapes.
-        #[arg(long)]
-        data: String,
-        #[arg(long)]
-        category: String,
-        /// The co-segmentation preset whose loss scores them.
-        #[arg(long)]
-        config: PathBuf,
+        #[command(flatten)]
+        set: ScoredSet,
         /// `NAME=DATASET[#SEGMENTATION]` per labelling (the segmentation may be left out when
         /// the dataset has one per shape); only the shapes every labelling has are scored.
         #[arg(long, required = true)]
@@ -102,24 +133,16 @@ enum Bench {
         /// the same parts, no longer consistent.
         #[arg(long)]
         permuted: Vec<String>,
-        /// The prior is of another category, as a job's `[prior] category` gives it.
-        #[arg(long)]
-        another_category: bool,
     },
     /// Fixed labels of one set moved region by region while the co-segmentation loss falls
     /// (`coseg_cosegment::descend_over_regions`), written as a dataset of `predicted` labels.
     RegionDescent {
-        #[arg(long)]
-        prior: String,
-        #[arg(long)]
-        data: String,
-        #[arg(long)]
-        category: String,
-        #[arg(long)]
-        config: PathBuf,
-        /// `DATASET[#SEGMENTATION]`.
+        #[command(flatten)]
+        set: ScoredSet,
+        /// The labels to start from, `DATASET[#SEGMENTATION]`.
         #[arg(long)]
         labels: String,
+        /// Where the labels after the descent are written (a dataset; `coseg eval --pred`).
         #[arg(long)]
         out: PathBuf,
         #[arg(long, default_value_t = 10)]
@@ -296,12 +319,8 @@ fn main() -> anyhow::Result<()> {
             ingest_once(&input, &out)?;
             println!("{}", peak_rss_kib()?);
         }
-        Bench::GroupLoss { prior, data, category, config, labels, permuted, another_category } => {
-            group_loss(&prior, &data, &category, &config, &labels, &permuted, another_category)?;
-        }
-        Bench::RegionDescent { prior, data, category, config, labels, out, sweeps } => {
-            region_descent(&prior, &data, &category, &config, &labels, &out, sweeps)?;
-        }
+        Bench::GroupLoss { set, labels, permuted } => group_loss(&set, &labels, &permuted)?,
+        Bench::RegionDescent { set, labels, out, sweeps } => region_descent(&set, &labels, &out, sweeps)?,
         Bench::JobScale { shapes, processes, prior, coseg, epochs, batch, overlap } => {
             let settings = coseg_bench::JobSettings { prior, coseg, epochs, batch, overlap };
             job_scale(&shapes, processes, &settings)?;
@@ -317,23 +336,8 @@ fn read_labelling(spec: &str, category: &str) -> anyhow::Result<(String, coseg_s
     Ok((name.to_string(), coseg_store::Dataset::read_labelling_at(rest, category)?))
 }
 
-fn group_loss(
-    prior: &str,
-    data: &str,
-    category: &str,
-    config: &Path,
-    specs: &[String],
-    permuted: &[String],
-    another_category: bool,
-) -> anyhow::Result<()> {
-    let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
-    let mut prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
-    if another_category {
-        // What the job does with a cross-category prior: it serves the job's category.
-        prior.metadata.category = category.to_string();
-    }
-    let dataset = coseg_store::Dataset::open(&Location::existing(data)?)?;
-    let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
+fn group_loss(set: &ScoredSet, specs: &[String], permuted: &[String]) -> anyhow::Result<()> {
+    let category = set.category.as_str();
     let mut labellings = specs.iter().map(|s| read_labelling(s, category)).collect::<anyhow::Result<Vec<_>>>()?;
     for name in permuted {
         let (_, rows) = labellings
@@ -351,9 +355,8 @@ fn group_loss(
             .collect();
         labellings.push((format!("{name}, permuted per shape"), rows));
     }
-    // Every labelling scored at one K, and on the shapes all of them have.
-    let most = labellings.iter().flat_map(|(_, rows)| rows.iter().flat_map(|(_, l)| l.iter())).max().copied();
-    config.k = config.k.max(most.map_or(0, |m| m as usize + 1));
+    let (prior, dataset, config) = set.load(labellings.iter().map(|(_, rows)| rows))?;
+    // Scored on the shapes every labelling has.
     let common: Vec<String> = labellings[0]
         .1
         .iter()
@@ -375,22 +378,10 @@ fn group_loss(
     Ok(())
 }
 
-fn region_descent(
-    prior: &str,
-    data: &str,
-    category: &str,
-    config: &Path,
-    labels: &str,
-    out: &Path,
-    sweeps: usize,
-) -> anyhow::Result<()> {
-    let runtime = coseg_nn::Runtime::cpu_or_all_cores(None);
-    let prior = coseg_prior::TrainedPrior::load(&Location::existing(prior)?, runtime.device)?;
-    let dataset = coseg_store::Dataset::open(&Location::existing(data)?)?;
-    let mut config = coseg_cosegment::CosegConfig::from_file(config)?;
+fn region_descent(set: &ScoredSet, labels: &str, out: &Path, sweeps: usize) -> anyhow::Result<()> {
+    let category = set.category.as_str();
     let rows = coseg_store::Dataset::read_labelling_at(labels, category)?;
-    let most = rows.iter().flat_map(|(_, l)| l.iter()).max().copied();
-    config.k = config.k.max(most.map_or(0, |m| m as usize + 1));
+    let (prior, dataset, config) = set.load([&rows])?;
     let start = Instant::now();
     let descent = coseg_cosegment::descend_over_regions(
         &prior,
