@@ -7,11 +7,8 @@
 //! the ground truth, a descent that lowers the loss while leaving the truth says the
 //! objective, not the search, is what stands between the runs and the truth.
 
-use crate::run::{
-    SCORING_ORDERS, SetInputs, labels_in_set_order, minibatches, plans, prior_msg_features, prior_shape_features,
-    select_shapes,
-};
-use crate::{CosegConfig, CosegError, PointRegions, epoch_order};
+use crate::run::{SetInputs, scoring_passes, with_labelled_set};
+use crate::{CosegConfig, CosegError, PointRegions};
 use coseg_prior::TrainedPrior;
 use coseg_store::Dataset;
 
@@ -69,21 +66,23 @@ pub fn descend_over_regions(
     category: &str,
     labelled: &[(String, Vec<i32>)],
     max_sweeps: usize,
+    progress: impl FnMut(usize, usize, f64),
+) -> Result<Descent, CosegError> {
+    with_labelled_set(prior, dataset, config, category, labelled, |set, labels| {
+        descend(set, labels, config, max_sweeps, progress)
+    })
+}
+
+/// [`descend_over_regions`] of the set's `labels` (in the set's order).
+fn descend(
+    set: &SetInputs<'_>,
+    mut labels: Vec<Vec<i32>>,
+    config: &CosegConfig,
+    max_sweeps: usize,
     mut progress: impl FnMut(usize, usize, f64),
 ) -> Result<Descent, CosegError> {
-    let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
-    let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
-    let mut labels = labels_in_set_order(&shapes, labelled, config.k)?;
-    let plans = plans(&shapes, prior, dataset)?;
-    let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-    let msg_features = prior_msg_features(prior, &shapes, &plans)?;
-    let frozen = crate::model::FrozenPrior {
-        network: &prior.network,
-        shape_features: &shape_features,
-        msg_features: msg_features.as_deref(),
-    };
-    let set = SetInputs { shapes: &shapes, plans: &plans, frozen };
-    let regions = PointRegions::read(&shapes, config.regions)?;
+    let shapes = set.shapes;
+    let regions = PointRegions::read(shapes, config.regions)?;
     let per_shape_regions: Vec<Vec<Vec<usize>>> = match regions.per_shape() {
         Some(per_shape) => per_shape.iter().map(|r| points_by_region(r)).collect(),
         None => {
@@ -93,10 +92,7 @@ pub fn descend_over_regions(
             });
         }
     };
-    let minibatch = config.schedule.minibatch.min(shapes.len()).max(2);
-    let chunks: Vec<Vec<usize>> = (0..SCORING_ORDERS)
-        .flat_map(|pass| minibatches(&epoch_order(config.schedule.seed, "scoring", pass, shapes.len()), minibatch))
-        .collect();
+    let chunks: Vec<Vec<usize>> = scoring_passes(shapes.len(), config).into_iter().flatten().collect();
     let score = |labels: &[Vec<i32>], chunk: &[usize]| set.score_fixed(labels, chunk, config).1.terms.total;
     let mut chunk_loss: Vec<f64> = chunks.iter().map(|c| score(&labels, c)).collect();
     let members: Vec<Vec<usize>> =

@@ -283,7 +283,7 @@ pub fn epoch_order(seed: u64, phase: &str, epoch: usize, shapes: usize) -> Vec<u
 
 /// Given labels of the set's shapes, in its order: every shape needs a row of its point
 /// count, in 0..K.
-pub(crate) fn labels_in_set_order(
+fn labels_in_set_order(
     shapes: &[ShapeRecord],
     given: &[(String, Vec<i32>)],
     k: usize,
@@ -567,6 +567,20 @@ pub fn labeling_loss(
     category: &str,
     labelled: &[(String, Vec<i32>)],
 ) -> Result<LabellingScore, CosegError> {
+    with_labelled_set(prior, dataset, config, category, labelled, |set, labels| score_labels(set, &labels, config))
+}
+
+/// `body` of the set of the `labelled` shapes of `dataset` under the frozen `prior`, and of
+/// their labels in the set's order (each checked to be in `0..config.k`): what scoring fixed
+/// labels starts from.
+pub(crate) fn with_labelled_set<T>(
+    prior: &TrainedPrior,
+    dataset: &Dataset,
+    config: &CosegConfig,
+    category: &str,
+    labelled: &[(String, Vec<i32>)],
+    body: impl FnOnce(&SetInputs<'_>, Vec<Vec<i32>>) -> Result<T, CosegError>,
+) -> Result<T, CosegError> {
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
@@ -575,8 +589,7 @@ pub fn labeling_loss(
     let msg_features = prior_msg_features(prior, &shapes, &plans)?;
     let frozen =
         FrozenPrior { network: &prior.network, shape_features: &shape_features, msg_features: msg_features.as_deref() };
-    let set = SetInputs { shapes: &shapes, plans: &plans, frozen };
-    score_labels(&set, &labels, config)
+    body(&SetInputs { shapes: &shapes, plans: &plans, frozen }, labels)
 }
 
 /// A category's labels after [`merge_labels`], shape by shape, and the merges made.
@@ -794,7 +807,7 @@ struct Attempt {
 
 /// The set's minibatches in `order`: a lone last shape says nothing about consistency, so it
 /// joins the one before.
-pub(crate) fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
+fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> {
     let mut chunks: Vec<Vec<usize>> = order.chunks(minibatch.max(1)).map(<[usize]>::to_vec).collect();
     if chunks.len() > 1 && chunks.last().is_some_and(|c| c.len() < 2) {
         let last = chunks.pop().unwrap_or_default();
@@ -807,7 +820,16 @@ pub(crate) fn minibatches(order: &[usize], minibatch: usize) -> Vec<Vec<usize>> 
 
 /// Orders of the set whose minibatches score a labelling: the group loss of a minibatch
 /// depends on which shapes it holds, so a score averages several.
-pub(crate) const SCORING_ORDERS: usize = 4;
+const SCORING_ORDERS: usize = 4;
+
+/// The minibatches of each of the [`SCORING_ORDERS`] fixed orders of a set of `shapes`
+/// that fixed labels are scored over (the preset's minibatch size, at least 2).
+pub(crate) fn scoring_passes(shapes: usize, config: &CosegConfig) -> Vec<Vec<Vec<usize>>> {
+    let minibatch = config.schedule.minibatch.min(shapes).max(2);
+    (0..SCORING_ORDERS)
+        .map(|pass| minibatches(&epoch_order(config.schedule.seed, "scoring", pass, shapes), minibatch))
+        .collect()
+}
 
 /// The co-segmentation loss of fixed labels (0..K per point): each shape's labels as one-hot
 /// proposals through the frozen prior, recomposed and scored as the optimisation scores its
@@ -816,12 +838,10 @@ pub(crate) const SCORING_ORDERS: usize = 4;
 /// truth is involved: it is what restarts are chosen by, and what tells whether a wrong
 /// labelling is the search's fault (the truth scores lower) or the objective's.
 fn score_labels(set: &SetInputs<'_>, labels: &[Vec<i32>], config: &CosegConfig) -> Result<LabellingScore, CosegError> {
-    let minibatch = config.schedule.minibatch.min(set.shapes.len()).max(2);
     let (mut sum, mut count) = (LossTerms::ZERO, 0usize);
     let (mut kept, mut points) = (0usize, 0usize);
-    for pass in 0..SCORING_ORDERS {
-        let order = epoch_order(config.schedule.seed, "scoring", pass, set.shapes.len());
-        for chunk in minibatches(&order, minibatch) {
+    for (pass, chunks) in scoring_passes(set.shapes.len(), config).into_iter().enumerate() {
+        for chunk in chunks {
             let (given, out) = set.score_fixed(labels, &chunk, config);
             sum = sum.plus(&out.terms);
             count += 1;
