@@ -166,7 +166,7 @@ pub(crate) fn prior_shape_features(
 /// The frozen prior's MSG features of every shape, `[C, N]` each, when its MSG encoder does
 /// not see the indicator (`[msg] indicator = false`): then they too are the shape's own, and
 /// are computed once instead of once per proposal map and step.
-pub(crate) fn prior_msg_features(
+fn prior_msg_features(
     prior: &TrainedPrior,
     shapes: &[ShapeRecord],
     plans: &[GroupingPlan],
@@ -365,18 +365,8 @@ pub fn cosegment(
     let epochs = options.epochs.unwrap_or(config.schedule.epochs);
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
     let regions = PointRegions::read(&shapes, config.regions)?;
-    let plans = plans(&shapes, prior, dataset)?;
-    let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-    let msg_features = prior_msg_features(prior, &shapes, &plans)?;
-    let set = SetInputs {
-        shapes: &shapes,
-        plans: &plans,
-        frozen: FrozenPrior {
-            network: &prior.network,
-            shape_features: &shape_features,
-            msg_features: msg_features.as_deref(),
-        },
-    };
+    let pass = PriorPass::of(prior, &shapes, dataset)?;
+    let set = pass.set(prior, &shapes);
 
     let restarts = config.schedule.restarts.max(1);
     let steps = minibatches(&(0..shapes.len()).collect::<Vec<_>>(), config.schedule.minibatch.min(shapes.len())).len();
@@ -584,12 +574,8 @@ pub(crate) fn with_labelled_set<T>(
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
-    let plans = plans(&shapes, prior, dataset)?;
-    let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-    let msg_features = prior_msg_features(prior, &shapes, &plans)?;
-    let frozen =
-        FrozenPrior { network: &prior.network, shape_features: &shape_features, msg_features: msg_features.as_deref() };
-    body(&SetInputs { shapes: &shapes, plans: &plans, frozen }, labels)
+    let pass = PriorPass::of(prior, &shapes, dataset)?;
+    body(&pass.set(prior, &shapes), labels)
 }
 
 /// A category's labels after [`merge_labels`], shape by shape, and the merges made.
@@ -643,23 +629,12 @@ pub fn merge_labels(
     };
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, first, category, &ids)?;
-    let mut inputs = Vec::with_capacity(priors.len());
+    let mut passes = Vec::with_capacity(priors.len());
     for prior in priors {
         served_category(dataset, prior, category)?;
-        let plans = plans(&shapes, prior, dataset)?;
-        let shape_features = prior_shape_features(prior, &shapes, &plans)?;
-        let msg_features = prior_msg_features(prior, &shapes, &plans)?;
-        inputs.push((plans, shape_features, msg_features));
+        passes.push(PriorPass::of(prior, &shapes, dataset)?);
     }
-    let sets: Vec<SetInputs<'_>> = priors
-        .iter()
-        .zip(&inputs)
-        .map(|(prior, (plans, shape_features, msg_features))| SetInputs {
-            shapes: &shapes,
-            plans,
-            frozen: FrozenPrior { network: &prior.network, shape_features, msg_features: msg_features.as_deref() },
-        })
-        .collect();
+    let sets: Vec<SetInputs<'_>> = priors.iter().zip(&passes).map(|(prior, pass)| pass.set(prior, &shapes)).collect();
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
     let (labels, merges) = merged_while_fewer_unclaimed(labels, |l| {
         sets.iter().map(|set| unclaimed_share(set, l, config)).collect::<Result<Vec<f64>, _>>()
@@ -737,6 +712,39 @@ fn vote(labellings: &[&[Vec<i32>]], k: usize) -> Result<Vec<Vec<i32>>, CosegErro
 /// Restart `r`'s seed: the preset's for the first, so one restart is the run it always was.
 fn restart_seed(seed: u64, restart: usize) -> u64 {
     if restart == 0 { seed } else { derive_seed(seed, &format!("restart-{restart}")) }
+}
+
+/// What a frozen prior computes of a set's shapes before anything is scored: their grouping
+/// plans, their whole-shape features and, for a prior whose MSG encoder sees the points
+/// alone, their MSG features. The co-segmentation, scoring fixed labels and the merge of
+/// labels start from it.
+pub(crate) struct PriorPass {
+    plans: Vec<GroupingPlan>,
+    shape_features: Vec<Tensor>,
+    msg_features: Option<Vec<Tensor>>,
+}
+
+impl PriorPass {
+    pub(crate) fn of(prior: &TrainedPrior, shapes: &[ShapeRecord], dataset: &Dataset) -> Result<Self, CosegError> {
+        let plans = plans(shapes, prior, dataset)?;
+        let shape_features = prior_shape_features(prior, shapes, &plans)?;
+        let msg_features = prior_msg_features(prior, shapes, &plans)?;
+        Ok(Self { plans, shape_features, msg_features })
+    }
+
+    /// The set of `shapes` (the ones this pass was computed of) under `prior` (the one it was
+    /// computed by).
+    pub(crate) fn set<'a>(&'a self, prior: &'a TrainedPrior, shapes: &'a [ShapeRecord]) -> SetInputs<'a> {
+        SetInputs {
+            shapes,
+            plans: &self.plans,
+            frozen: FrozenPrior {
+                network: &prior.network,
+                shape_features: &self.shape_features,
+                msg_features: self.msg_features.as_deref(),
+            },
+        }
+    }
 }
 
 /// A set being co-segmented: its shapes, their grouping plans, and the frozen prior with the
