@@ -129,10 +129,10 @@ fn cosegment_synthetic_chairs_and_score_them() {
         ("no-prior", "prior = true", "prior = false"),
         ("no-contrastive", "contrastive = true", "contrastive = false"),
         ("shape-descriptor", "descriptor = \"msg\"", "descriptor = \"shape\""),
-        ("no-completeness", "completeness = 0.3", "completeness = 0.0"),
+        ("no-completeness", "completeness = 1.0", "completeness = 0.0"),
         ("sigma2", "rank = \"ratio\"", "rank = \"sigma2\""),
         ("softmax", "recompose = \"l1\"", "recompose = \"softmax\""),
-        ("sharpen", "completeness = 0.3", "completeness = 0.3\nsharpen = { threshold = 0.26, power = 8 }"),
+        ("sharpen", "completeness = 1.0", "completeness = 1.0\nsharpen = { threshold = 0.26, power = 8 }"),
     ];
     for (name, from, to) in variants {
         assert!(fast_text.contains(from), "{from}");
