@@ -366,7 +366,7 @@ pub fn cosegment(
     let (category, shapes) = select_shapes(dataset, prior, &options.category, &options.shapes)?;
     let regions = PointRegions::read(&shapes, config.regions)?;
     let pass = PriorPass::of(prior, &shapes, dataset)?;
-    let set = pass.set(prior, &shapes);
+    let set = pass.set();
 
     let restarts = config.schedule.restarts.max(1);
     let steps = minibatches(&(0..shapes.len()).collect::<Vec<_>>(), config.schedule.minibatch.min(shapes.len())).len();
@@ -571,11 +571,24 @@ pub(crate) fn with_labelled_set<T>(
     labelled: &[(String, Vec<i32>)],
     body: impl FnOnce(&SetInputs<'_>, Vec<Vec<i32>>) -> Result<T, CosegError>,
 ) -> Result<T, CosegError> {
+    let (shapes, labels) = labelled_shapes(dataset, prior, config, category, labelled)?;
+    let pass = PriorPass::of(prior, &shapes, dataset)?;
+    body(&pass.set(), labels)
+}
+
+/// The `labelled` shapes of `dataset`'s `category` as `prior` selects them, and their labels
+/// in that order (each checked to be in `0..config.k`), before any prior computes anything.
+fn labelled_shapes(
+    dataset: &Dataset,
+    prior: &TrainedPrior,
+    config: &CosegConfig,
+    category: &str,
+    labelled: &[(String, Vec<i32>)],
+) -> Result<(Vec<ShapeRecord>, Vec<Vec<i32>>), CosegError> {
     let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
     let (_, shapes) = select_shapes(dataset, prior, category, &ids)?;
     let labels = labels_in_set_order(&shapes, labelled, config.k)?;
-    let pass = PriorPass::of(prior, &shapes, dataset)?;
-    body(&pass.set(prior, &shapes), labels)
+    Ok((shapes, labels))
 }
 
 /// A category's labels after [`merge_labels`], shape by shape, and the merges made.
@@ -627,15 +640,13 @@ pub fn merge_labels(
     let Some(first) = priors.first() else {
         return Err(CosegError::Internal("merge_labels needs a prior".into()));
     };
-    let ids: Vec<String> = labelled.iter().map(|(id, _)| id.clone()).collect();
-    let (_, shapes) = select_shapes(dataset, first, category, &ids)?;
+    let (shapes, labels) = labelled_shapes(dataset, first, config, category, labelled)?;
     let mut passes = Vec::with_capacity(priors.len());
     for prior in priors {
         served_category(dataset, prior, category)?;
         passes.push(PriorPass::of(prior, &shapes, dataset)?);
     }
-    let sets: Vec<SetInputs<'_>> = priors.iter().zip(&passes).map(|(prior, pass)| pass.set(prior, &shapes)).collect();
-    let labels = labels_in_set_order(&shapes, labelled, config.k)?;
+    let sets: Vec<SetInputs<'_>> = passes.iter().map(PriorPass::set).collect();
     let (labels, merges) = merged_while_fewer_unclaimed(labels, |l| {
         sets.iter().map(|set| unclaimed_share(set, l, config)).collect::<Result<Vec<f64>, _>>()
     })?;
@@ -718,28 +729,33 @@ fn restart_seed(seed: u64, restart: usize) -> u64 {
 /// plans, their whole-shape features and, for a prior whose MSG encoder sees the points
 /// alone, their MSG features. The co-segmentation, scoring fixed labels and the merge of
 /// labels start from it.
-pub(crate) struct PriorPass {
+pub(crate) struct PriorPass<'a> {
+    prior: &'a TrainedPrior,
+    shapes: &'a [ShapeRecord],
     plans: Vec<GroupingPlan>,
     shape_features: Vec<Tensor>,
     msg_features: Option<Vec<Tensor>>,
 }
 
-impl PriorPass {
-    pub(crate) fn of(prior: &TrainedPrior, shapes: &[ShapeRecord], dataset: &Dataset) -> Result<Self, CosegError> {
+impl<'a> PriorPass<'a> {
+    pub(crate) fn of(
+        prior: &'a TrainedPrior,
+        shapes: &'a [ShapeRecord],
+        dataset: &Dataset,
+    ) -> Result<Self, CosegError> {
         let plans = plans(shapes, prior, dataset)?;
         let shape_features = prior_shape_features(prior, shapes, &plans)?;
         let msg_features = prior_msg_features(prior, shapes, &plans)?;
-        Ok(Self { plans, shape_features, msg_features })
+        Ok(Self { prior, shapes, plans, shape_features, msg_features })
     }
 
-    /// The set of `shapes` (the ones this pass was computed of) under `prior` (the one it was
-    /// computed by).
-    pub(crate) fn set<'a>(&'a self, prior: &'a TrainedPrior, shapes: &'a [ShapeRecord]) -> SetInputs<'a> {
+    /// The set of the pass's shapes under its frozen prior.
+    pub(crate) fn set(&self) -> SetInputs<'_> {
         SetInputs {
-            shapes,
+            shapes: self.shapes,
             plans: &self.plans,
             frozen: FrozenPrior {
-                network: &prior.network,
+                network: &self.prior.network,
                 shape_features: &self.shape_features,
                 msg_features: self.msg_features.as_deref(),
             },
