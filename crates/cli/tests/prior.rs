@@ -55,6 +55,11 @@ fn train_then_eval_a_prior_from_synthetic_components() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("nowhere: not a usable location: no such folder"), "{err}");
     assert!(!dir.path().join("nowhere").exists(), "reading a prior created its folder");
+    // The checkpoint file given for its folder: the error names the folder to give.
+    let checkpoint = p("prior/prior.safetensors");
+    let out = coseg(&["prior", "eval", "--prior", &checkpoint, "--data", &p("data"), "--category", "chair"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("a file, not a folder (the folder holding it: {})", p("prior"))), "{err}");
 }
 
 #[test]

@@ -117,7 +117,16 @@ impl Location {
                 std::fs::create_dir_all(path).map_err(|e| bad(format!("cannot create folder: {e}")))?;
             }
             Missing::Refuse if !path.is_dir() => {
-                return Err(bad(if path.exists() { "not a folder" } else { "no such folder" }.into()));
+                // A file where a folder is asked for is most often the file a folder holds (a
+                // prior's `prior.safetensors`, a dataset's Parquet file): name that folder.
+                let reason = match path.parent().filter(|_| path.is_file()) {
+                    Some(parent) if !parent.as_os_str().is_empty() => {
+                        format!("a file, not a folder (the folder holding it: {})", parent.display())
+                    }
+                    _ if path.exists() => "not a folder".to_string(),
+                    _ => "no such folder".to_string(),
+                };
+                return Err(bad(reason));
             }
             Missing::Refuse => {}
         }
@@ -266,7 +275,14 @@ mod tests {
         let err = Location::existing(&format!("file://{text}")).unwrap_err().to_string();
         assert!(err.ends_with("no such folder") && !missing.exists(), "{err}");
         std::fs::write(&missing, b"x").unwrap();
-        assert!(Location::existing(&text).unwrap_err().to_string().ends_with("not a folder"));
+        let err = Location::existing(&text).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            format!(
+                "{text}: not a usable location: a file, not a folder (the folder holding it: {})",
+                dir.path().display()
+            )
+        );
         assert!(Location::existing(&dir.path().display().to_string()).is_ok());
         assert!(Location::existing("memory://existing-test/any").is_ok());
         // A location to write is created, as before.
