@@ -4,8 +4,12 @@
 use serde::{Deserialize, Serialize};
 
 /// A label covering at least this share of all points is a collapse into one part (the
-/// demo's chairs before this check: one label on 14 of 16 shapes, 1 − RI 0.66).
-pub const COLLAPSE_SHARE: f64 = 0.8;
+/// demo's chairs before this check: one label on 99.6% of the points, 14 of 16 shapes one
+/// part, 1 − RI 0.66). Not 0.8, as it was: a category with one large part reaches that with
+/// its own ground truth (the Labeled PSB tables' tops hold 81.9% of their sampled points,
+/// the job's labels, better than people's, 81.6%; the demo's tables' tops 70–71%, the
+/// MeshCNN vases' bodies 75%), and a warning that calls the truth collapsed says nothing.
+pub const COLLAPSE_SHARE: f64 = 0.9;
 /// More than this share of shapes with a single part is flagged.
 pub const SINGLE_PART_SHARE: f64 = 0.25;
 
@@ -85,6 +89,11 @@ mod tests {
         assert_eq!(counts.warnings.len(), 2, "{:?}", counts.warnings);
         assert!(counts.warnings[0].starts_with("COLLAPSED: label 0 covers 93.3%"), "{}", counts.warnings[0]);
         assert!(counts.warnings[1].contains("2 of 3 shapes got a single part: a, b"), "{}", counts.warnings[1]);
+        // One large part and a small one on every shape (a table's top and legs, as the
+        // Labeled PSB tables' truth: 82% and 18%): split, so nothing to say.
+        let table = [0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 1];
+        let tables = part_counts([("a", &table[..]), ("b", &table[..])]);
+        assert!(tables.largest_label_share > 0.8 && tables.warnings.is_empty(), "{:?}", tables.warnings);
         // Balanced parts on every shape: nothing to say.
         let split = [0, 0, 1, 1, 2, 2];
         let fine = part_counts([("a", &split[..]), ("b", &split[..])]);
