@@ -119,8 +119,9 @@ impl Location {
             Missing::Refuse if !path.is_dir() => {
                 // A file where a folder is asked for is most often the file a folder holds (a
                 // prior's `prior.safetensors`, a dataset's Parquet file): name that folder.
-                let reason = match path.parent().filter(|_| path.is_file()) {
-                    Some(parent) if !parent.as_os_str().is_empty() => {
+                let parent = path.parent().filter(|parent| !parent.as_os_str().is_empty());
+                let reason = match parent {
+                    Some(parent) if path.is_file() => {
                         format!("a file, not a folder (the folder holding it: {})", parent.display())
                     }
                     _ if path.exists() => "not a folder".to_string(),
