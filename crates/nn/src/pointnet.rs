@@ -52,6 +52,15 @@ impl MlpLayer {
         }
     }
 
+    /// The layer before its ReLU: an eval-mode forward of a frozen network takes the folded
+    /// convolution, any other the convolution and its batch norm.
+    fn pre_activation(&self, x: &Tensor, train: bool) -> Tensor {
+        match (&self.folded, train) {
+            (Some((weight, bias)), false) => x.conv2d(weight, Some(bias), [1, 1], [0, 0], [1, 1], 1),
+            _ => self.forward_t(x, train),
+        }
+    }
+
     /// What `x.apply(&conv).apply_t(&bn, train)` computed with tch's modules, call for call.
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
         let config = crate::batch_norm_config();
@@ -99,10 +108,24 @@ impl SharedMlp {
     }
 
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
-        self.layers.iter().fold(x.shallow_clone(), |x, layer| match (&layer.folded, train) {
-            (Some((weight, bias)), false) => x.conv2d(weight, Some(bias), [1, 1], [0, 0], [1, 1], 1).relu_(),
-            _ => layer.forward_t(&x, train).relu_(),
-        })
+        self.layers.iter().fold(x.shallow_clone(), |x, layer| layer.pre_activation(&x, train).relu_())
+    }
+
+    /// `forward_t` then the max over `dim` (kept when `keepdim`), with the last layer's ReLU
+    /// after the max instead of before. A ReLU is monotone, so the max of the ReLUs is the ReLU
+    /// of the max to the bit, and the gradient reaches the same elements: where the max is
+    /// positive the ReLU's ties and the max's are the same elements, where it is not neither
+    /// order passes any gradient. Forward and backward give the same bits with one ReLU pass
+    /// over the pooled tensor instead of the grouped one, a set abstraction's largest (test
+    /// `pooling_before_the_last_relu_gives_the_same_bits`). A set abstraction pools its
+    /// samples with `max_dim` (`keepdim` false), a group-all its points with `amax` (true), as
+    /// they did before.
+    pub fn forward_t_max_pooled(&self, x: &Tensor, dim: i64, keepdim: bool, train: bool) -> Tensor {
+        let pool = |t: &Tensor| if keepdim { t.amax([dim], true) } else { t.max_dim(dim, false).0 };
+        let Some((last, hidden)) = self.layers.split_last() else { return pool(x) };
+        let x = hidden.iter().fold(x.shallow_clone(), |x, layer| layer.pre_activation(&x, train).relu_());
+        // Not in place: `amax`'s backward reads its result.
+        pool(&last.pre_activation(&x, train)).relu()
     }
 
     /// Folds each batch norm's eval-mode map (`(x − mean) / √(var + ε) · γ + β`, per channel)
@@ -179,7 +202,7 @@ impl SetAbstraction {
                     Some(f) => Tensor::cat(&[rel, gather_groups(f, idx, m, scale.samples)], 1),
                     None => rel,
                 };
-                scale.mlp.forward_t(&grouped, train).max_dim(3, false).0
+                scale.mlp.forward_t_max_pooled(&grouped, 3, false, train)
             })
             .collect();
         Tensor::cat(&pooled, 1)
@@ -217,7 +240,7 @@ impl GroupAll {
             Some(f) => Tensor::cat(&[xyz.shallow_clone(), f.shallow_clone()], 1),
             None => xyz.shallow_clone(),
         };
-        self.mlp.forward_t(&x.unsqueeze(-1), train).amax([2], true).squeeze_dim(-1)
+        self.mlp.forward_t_max_pooled(&x.unsqueeze(-1), 2, true, train).squeeze_dim(-1)
     }
 
     /// `SharedMlp::fold_batch_norm`.
@@ -335,5 +358,69 @@ mod tests {
         let loss = dense.mean(Kind::Float);
         opt.backward_step(&loss);
         assert!(vs.trainable_variables().iter().all(|v| v.grad().defined()));
+    }
+
+    /// The old order, the MLP with every ReLU and then the max, against
+    /// `forward_t_max_pooled`: the same output, input gradient and parameter gradients to the
+    /// bit, in training mode and with folded batch norms, with ties among the samples (a
+    /// ball query pads a sparse neighbourhood with copies of one point) and channels whose
+    /// every value the ReLU zeroes.
+    #[test]
+    fn pooling_before_the_last_relu_gives_the_same_bits() {
+        let bits = |t: &Tensor| -> Vec<u32> {
+            Vec::<f32>::try_from(t.flatten(0, -1)).unwrap().iter().map(|v| v.to_bits()).collect()
+        };
+        for (dim, keepdim) in [(3i64, false), (2, true)] {
+            for folded in [false, true] {
+                tch::manual_seed(7);
+                let vs = nn::VarStore::new(tch::Device::Cpu);
+                let mut mlp = SharedMlp::new(&vs.root(), 4, &[8, 16]);
+                let train = !folded;
+                if folded {
+                    // Statistics that make some channels negative everywhere.
+                    tch::no_grad(|| {
+                        for layer in &mlp.layers {
+                            layer.running_mean.shallow_clone().copy_(
+                                &(Tensor::randn([layer.running_mean.size()[0]], (Kind::Float, tch::Device::Cpu)) * 3.0),
+                            );
+                        }
+                    });
+                    mlp.fold_batch_norm();
+                }
+                let distinct = Tensor::randn([2, 4, 3, 3], (Kind::Float, tch::Device::Cpu));
+                // The pooled dimension's second half repeats its first: ties in every max.
+                let x = Tensor::cat(&[&distinct, &distinct], dim).set_requires_grad(true);
+                let run = |pooled: &dyn Fn() -> Tensor| {
+                    vs.trainable_variables().iter().for_each(|v| {
+                        let mut g = v.grad();
+                        if g.defined() {
+                            let _ = g.zero_();
+                        }
+                    });
+                    let mut gx = x.grad();
+                    if gx.defined() {
+                        let _ = gx.zero_();
+                    }
+                    let out = pooled();
+                    let weights = Tensor::randn(out.size(), (Kind::Float, tch::Device::Cpu));
+                    (&out * weights).sum(Kind::Float).backward();
+                    let mut all = vec![bits(&out), bits(&x.grad())];
+                    all.extend(vs.trainable_variables().iter().filter(|v| v.grad().defined()).map(|v| bits(&v.grad())));
+                    all
+                };
+                tch::manual_seed(1);
+                let before = run(&|| {
+                    let y = mlp.forward_t(&x, train);
+                    if keepdim { y.amax([dim], true) } else { y.max_dim(dim, false).0 }
+                });
+                tch::manual_seed(1);
+                let after = run(&|| mlp.forward_t_max_pooled(&x, dim, keepdim, train));
+                assert_eq!(before, after, "dim {dim}, folded {folded}");
+                assert!(
+                    before[0].contains(&0),
+                    "dim {dim}, folded {folded}: some pooled channel is zeroed by the ReLU"
+                );
+            }
+        }
     }
 }
