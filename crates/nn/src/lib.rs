@@ -203,14 +203,23 @@ pub fn host_numerics_or_reason() -> String {
 mod tests {
     use super::*;
 
+    /// libtorch's thread count is the process's, and this crate's tests run side by side in
+    /// one process: a test that sets it, or whose bits depend on it staying put, holds this.
+    pub(crate) fn libtorch_threads_held() -> std::sync::MutexGuard<'static, ()> {
+        static THREADS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        THREADS.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
     #[test]
     fn libtorch_computes_with_the_requested_threads() {
+        let _held = libtorch_threads_held();
         let report = Runtime::cpu(2).self_check().unwrap();
         assert_eq!(report.threads, 2);
     }
 
     #[test]
     fn the_numerics_fingerprint_repeats_itself() {
+        let _held = libtorch_threads_held();
         let runtime = Runtime::cpu(1);
         let first = runtime.numerics().unwrap();
         assert_eq!(first.len(), 16);

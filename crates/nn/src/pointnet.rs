@@ -364,15 +364,16 @@ mod tests {
     /// `forward_t_max_pooled`: the same output, input gradient and parameter gradients to the
     /// bit, in training mode and with folded batch norms, with ties among the samples (a
     /// ball query pads a sparse neighbourhood with copies of one point) and channels whose
-    /// every value the ReLU zeroes.
+    /// every value the ReLU zeroes. Every random tensor is drawn once, before both orders run,
+    /// so that other tests drawing from libtorch's generator meanwhile change nothing.
     #[test]
     fn pooling_before_the_last_relu_gives_the_same_bits() {
+        let _held = crate::tests::libtorch_threads_held();
         let bits = |t: &Tensor| -> Vec<u32> {
             Vec::<f32>::try_from(t.flatten(0, -1)).unwrap().iter().map(|v| v.to_bits()).collect()
         };
         for (dim, keepdim) in [(3i64, false), (2, true)] {
             for folded in [false, true] {
-                tch::manual_seed(7);
                 let vs = nn::VarStore::new(tch::Device::Cpu);
                 let mut mlp = SharedMlp::new(&vs.root(), 4, &[8, 16]);
                 let train = !folded;
@@ -380,9 +381,8 @@ mod tests {
                     // Statistics that make some channels negative everywhere.
                     tch::no_grad(|| {
                         for layer in &mlp.layers {
-                            layer.running_mean.shallow_clone().copy_(
-                                &(Tensor::randn([layer.running_mean.size()[0]], (Kind::Float, tch::Device::Cpu)) * 3.0),
-                            );
+                            let means = Tensor::randn([layer.running_mean.size()[0]], (Kind::Float, tch::Device::Cpu));
+                            layer.running_mean.shallow_clone().copy_(&(means * 3.0));
                         }
                     });
                     mlp.fold_batch_norm();
@@ -390,30 +390,30 @@ mod tests {
                 let distinct = Tensor::randn([2, 4, 3, 3], (Kind::Float, tch::Device::Cpu));
                 // The pooled dimension's second half repeats its first: ties in every max.
                 let x = Tensor::cat(&[&distinct, &distinct], dim).set_requires_grad(true);
+                let mut pooled_size = x.size();
+                pooled_size[1] = 16;
+                if keepdim {
+                    pooled_size[dim as usize] = 1;
+                } else {
+                    pooled_size.remove(dim as usize);
+                }
+                let loss_weights = Tensor::randn(&pooled_size[..], (Kind::Float, tch::Device::Cpu));
                 let run = |pooled: &dyn Fn() -> Tensor| {
-                    vs.trainable_variables().iter().for_each(|v| {
-                        let mut g = v.grad();
-                        if g.defined() {
-                            let _ = g.zero_();
+                    for mut grad in vs.trainable_variables().iter().map(Tensor::grad).chain([x.grad()]) {
+                        if grad.defined() {
+                            let _ = grad.zero_();
                         }
-                    });
-                    let mut gx = x.grad();
-                    if gx.defined() {
-                        let _ = gx.zero_();
                     }
                     let out = pooled();
-                    let weights = Tensor::randn(out.size(), (Kind::Float, tch::Device::Cpu));
-                    (&out * weights).sum(Kind::Float).backward();
+                    (&out * &loss_weights).sum(Kind::Float).backward();
                     let mut all = vec![bits(&out), bits(&x.grad())];
                     all.extend(vs.trainable_variables().iter().filter(|v| v.grad().defined()).map(|v| bits(&v.grad())));
                     all
                 };
-                tch::manual_seed(1);
                 let before = run(&|| {
                     let y = mlp.forward_t(&x, train);
                     if keepdim { y.amax([dim], true) } else { y.max_dim(dim, false).0 }
                 });
-                tch::manual_seed(1);
                 let after = run(&|| mlp.forward_t_max_pooled(&x, dim, keepdim, train));
                 assert_eq!(before, after, "dim {dim}, folded {folded}");
                 assert!(
