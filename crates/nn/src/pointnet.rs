@@ -108,7 +108,12 @@ impl SharedMlp {
     }
 
     pub fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
-        self.layers.iter().fold(x.shallow_clone(), |x, layer| layer.pre_activation(&x, train).relu_())
+        Self::activated(&self.layers, x, train)
+    }
+
+    /// `layers` one after the other, each followed by its ReLU.
+    fn activated(layers: &[MlpLayer], x: &Tensor, train: bool) -> Tensor {
+        layers.iter().fold(x.shallow_clone(), |x, layer| layer.pre_activation(&x, train).relu_())
     }
 
     /// `forward_t` then the max over `dim` (kept when `keepdim`), with the last layer's ReLU
@@ -123,9 +128,8 @@ impl SharedMlp {
     pub fn forward_t_max_pooled(&self, x: &Tensor, dim: i64, keepdim: bool, train: bool) -> Tensor {
         let pool = |t: &Tensor| if keepdim { t.amax([dim], true) } else { t.max_dim(dim, false).0 };
         let Some((last, hidden)) = self.layers.split_last() else { return pool(x) };
-        let x = hidden.iter().fold(x.shallow_clone(), |x, layer| layer.pre_activation(&x, train).relu_());
         // Not in place: `amax`'s backward reads its result.
-        pool(&last.pre_activation(&x, train)).relu()
+        pool(&last.pre_activation(&Self::activated(hidden, x, train), train)).relu()
     }
 
     /// Folds each batch norm's eval-mode map (`(x − mean) / √(var + ε) · γ + β`, per channel)
@@ -391,7 +395,7 @@ mod tests {
                 // The pooled dimension's second half repeats its first: ties in every max.
                 let x = Tensor::cat(&[&distinct, &distinct], dim).set_requires_grad(true);
                 let mut pooled_size = x.size();
-                pooled_size[1] = 16;
+                pooled_size[1] = mlp.out;
                 if keepdim {
                     pooled_size[dim as usize] = 1;
                 } else {
