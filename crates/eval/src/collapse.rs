@@ -5,10 +5,11 @@ use serde::{Deserialize, Serialize};
 
 /// A label covering at least this share of all points is a collapse into one part (the
 /// demo's chairs before this check: one label on 14 of 16 shapes, 1 − RI 0.66; the demo's
-/// collapses measured since held 93–99.6% of the points). Not 0.8, as it was: a category with one large part reaches that with
-/// its own ground truth (the Labeled PSB tables' tops hold 81.9% of their sampled points,
-/// the job's labels, better than people's, 81.6%; the demo's tables' tops 70–71%, the
-/// MeshCNN vases' bodies 75%), and a warning that calls the truth collapsed says nothing.
+/// collapses measured since held 93–99.6% of the points). Not 0.8, as it was: a category
+/// with one large part reaches that with its own ground truth (the Labeled PSB tables' tops
+/// hold 81.9% of their sampled points, the job's labels, better than people's, 81.6%; the
+/// demo's tables' tops 70–71%, the MeshCNN vases' bodies 75%), and a warning that calls the
+/// truth collapsed says nothing.
 pub const COLLAPSE_SHARE: f64 = 0.9;
 /// More than this share of shapes with a single part is flagged.
 pub const SINGLE_PART_SHARE: f64 = 0.25;
